@@ -1,0 +1,20 @@
+"""Agent loops, one per ``agent.kind``.
+
+Each loop takes a :class:`~fastslow.experiments.context.RunContext` and returns summary
+metrics. The loops are built from the library's components and read top to bottom.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from typing import Any
+
+from fastslow.agents.evaluate import evaluate
+from fastslow.agents.random_agent import run_random
+
+__all__ = ["AGENTS", "evaluate", "run_random"]
+
+#: ``agent.kind`` -> loop.
+AGENTS: dict[str, Callable[..., dict[str, Any]]] = {
+    "random": run_random,
+}

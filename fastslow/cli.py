@@ -1,0 +1,128 @@
+"""The ``fastslow`` command line: run recipes, print resolved configs and the key reference.
+
+Exit status: 0 on success, 2 on a bad recipe or override (a one-line message, no
+traceback), 130 when stopped with Ctrl-C (the run directory stays readable).
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+import warnings
+from collections.abc import Sequence
+
+from fastslow import __version__
+
+__all__ = ["main"]
+
+EPILOG = """\
+examples:
+  fastslow run recipes/quickstart.yaml
+  fastslow run recipes/quickstart.yaml run.seed=3 agent.total_steps=2000
+  fastslow run recipes/quickstart.yaml 'env.shifts=[{at_step: 1000, gravity: 5.0}]'
+  fastslow config recipes/quickstart.yaml logging.wandb.enabled=true
+  fastslow reference > keys.md
+
+overrides are KEY=VALUE with a dotted KEY (section.key, lists indexed by number:
+env.shifts.0.gravity=5) and a YAML VALUE (3, 1e-3, true, null, [a, b]).
+"""
+
+
+def _parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(
+        prog="fastslow",
+        description="Agents that think fast (model-based SAC) and slow (CEM planning) on "
+        "one learned dynamics model. Runs recipes: typed YAML files under recipes/.",
+        epilog=EPILOG,
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+    )
+    parser.add_argument("--version", action="version", version=f"fastslow {__version__}")
+    sub = parser.add_subparsers(dest="command", metavar="COMMAND")
+
+    run = sub.add_parser(
+        "run",
+        help="run a recipe and write a run directory",
+        description="Load RECIPE, apply overrides, validate, and run its agent. Writes "
+        "<logging.root_dir>/<run name>/ with config.yaml (the resolved recipe), "
+        "metrics.jsonl and run.json; with logging.wandb.enabled=true also a W&B run "
+        "(offline unless logging.wandb.mode=online).",
+        epilog=EPILOG,
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+    )
+    run.add_argument("recipe", metavar="RECIPE", help="recipe YAML file")
+    run.add_argument("overrides", nargs="*", metavar="KEY=VALUE", help="dotted overrides")
+    run.add_argument("--no-progress", action="store_true", help="hide the progress bar")
+
+    config = sub.add_parser(
+        "config",
+        help="print the resolved config of a recipe",
+        description="Load RECIPE, apply overrides, validate, and print the resolved "
+        "config as YAML (every key, defaults filled in). Runs nothing.",
+        epilog=EPILOG,
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+    )
+    config.add_argument("recipe", metavar="RECIPE", help="recipe YAML file")
+    config.add_argument("overrides", nargs="*", metavar="KEY=VALUE", help="dotted overrides")
+
+    sub.add_parser(
+        "reference",
+        help="print every recipe key (type, default, bounds, meaning, paper source)",
+        description="Print the recipe key reference as Markdown (docs/recipes.md holds it).",
+    )
+    return parser
+
+
+def _fail(message: str) -> int:
+    print(f"fastslow: error: {message}", file=sys.stderr)
+    return 2
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Entry point of the ``fastslow`` command.
+
+    Args:
+        argv: Arguments without the program name; ``None`` reads ``sys.argv``.
+
+    Returns:
+        The exit status.
+    """
+    from fastslow.config import ConfigError, load_config, reference_markdown, to_yaml
+
+    parser = _parser()
+    args = parser.parse_args(argv)
+    if args.command is None:
+        parser.print_help()
+        return 2
+    if args.command == "reference":
+        sys.stdout.write(reference_markdown())
+        return 0
+    try:
+        cfg = load_config(args.recipe, args.overrides)
+    except ConfigError as exc:
+        return _fail(str(exc))
+    if args.command == "config":
+        sys.stdout.write(to_yaml(cfg))
+        return 0
+
+    from fastslow.experiments.runner import run_experiment
+
+    warnings.filterwarnings("ignore", message=".*compiler attribute 'settotalmass'.*")
+    try:
+        result = run_experiment(cfg, recipe=args.recipe, overrides=list(args.overrides),
+                                progress=False if args.no_progress else None)
+    except FileExistsError as exc:
+        return _fail(str(exc))
+    except KeyboardInterrupt:
+        print("fastslow: interrupted; the run directory keeps what was written",
+              file=sys.stderr)
+        return 130
+    summary = ", ".join(f"{k}={v:.4g}" if isinstance(v, float) else f"{k}={v}"
+                        for k, v in result.summary.items())
+    print(f"run finished: {result.run_dir.path}")
+    if summary:
+        print(f"  {summary}")
+    return 0
+
+
+if __name__ == "__main__":  # pragma: no cover
+    sys.exit(main())

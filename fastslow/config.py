@@ -1,0 +1,700 @@
+"""Typed recipes: YAML files that map onto dataclasses, with dotted overrides.
+
+A recipe has one section per part of the system (``env``, ``agent``, ``model``,
+``planner``, ``sac``, ``switching``, ``logging``, ``run``). Every key has a type, a
+default, a one-line meaning and, where the paper fixes it, the paper's value and
+section. Loading is strict: unknown keys (with the closest valid key suggested), wrong
+types and impossible values raise :class:`ConfigError` naming the file and the key.
+
+Why not Hydra/OmegaConf: the recipes are small and flat, and we want each error to name
+one file and one key with no interpolation chains to trace (DESIGN.md, principle 5).
+
+Example:
+    >>> from fastslow.config import Config, apply_overrides, from_dict
+    >>> cfg = from_dict(apply_overrides({}, ["agent.total_steps=500"]), source="<doc>")
+    >>> cfg.agent.total_steps, cfg.env.name, cfg.env.max_episode_steps
+    (500, 'HalfCheetah-v5', 250)
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import difflib
+import itertools
+import math
+import types
+import typing
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Literal
+
+import yaml
+
+__all__ = [
+    "AgentConfig",
+    "Config",
+    "ConfigError",
+    "EnvConfig",
+    "LoggingConfig",
+    "ModelConfig",
+    "PlannerConfig",
+    "RunConfig",
+    "SACConfig",
+    "ShiftConfig",
+    "SwitchingConfig",
+    "WandbConfig",
+    "apply_overrides",
+    "from_dict",
+    "load_config",
+    "reference_markdown",
+    "to_dict",
+    "to_yaml",
+]
+
+
+class ConfigError(ValueError):
+    """A recipe or override that cannot become a valid :class:`Config`.
+
+    The message is one line that names the source (file and override), the dotted key
+    and what was expected, so that a CLI can print it as it is.
+    """
+
+
+def _f(
+    default: Any = dataclasses.MISSING,
+    *,
+    help: str,
+    paper: str | None = None,
+    ge: float | None = None,
+    gt: float | None = None,
+    le: float | None = None,
+    factory: Any = dataclasses.MISSING,
+) -> Any:
+    """A dataclass field with its documentation and bounds in the metadata."""
+    meta = {"help": help, "paper": paper, "ge": ge, "gt": gt, "le": le}
+    if factory is not dataclasses.MISSING:
+        return field(default_factory=factory, metadata=meta)
+    return field(default=default, metadata=meta)
+
+
+# --------------------------------------------------------------------------- sections
+@dataclass
+class ShiftConfig:
+    """One scheduled change of the environment's physics.
+
+    From global real-env step ``at_step`` on, each parameter that is set here takes
+    its new value; parameters left unset keep theirs.
+    """
+
+    at_step: int = _f(0, help="Global real-env step from which the new values hold.", ge=0)
+    gravity: float | None = _f(
+        None, help="Gravity magnitude in m/s^2 (MuJoCo default 9.81).", paper="Sec. IV-B", gt=0
+    )
+    body_mass_scale: float | None = _f(
+        None, help="Factor on every body's nominal mass and inertia.", gt=0
+    )
+    friction_scale: float | None = _f(
+        None, help="Factor on every geom's nominal sliding friction.", ge=0
+    )
+
+    def changes(self) -> dict[str, float]:
+        """The parameters this shift sets, by name."""
+        return {
+            name: value
+            for name in ("gravity", "body_mass_scale", "friction_scale")
+            if (value := getattr(self, name)) is not None
+        }
+
+    def _check(self) -> list[tuple[str, str]]:
+        if not self.changes():
+            return [("", "a shift must set at least one of gravity, body_mass_scale, "
+                         "friction_scale")]
+        return []
+
+
+@dataclass
+class EnvConfig:
+    """The real environment."""
+
+    name: str = _f(
+        "HalfCheetah-v5", help="Gymnasium environment id.", paper="Sec. IV (Half-Cheetah)"
+    )
+    max_episode_steps: int = _f(
+        250, help="Episode length (StepCounter truncation).", paper="Sec. IV-A: 250", ge=1
+    )
+    shifts: list[ShiftConfig] = _f(
+        factory=list,
+        help="Dynamics changes on a schedule of global real-env steps, in increasing order.",
+        paper="Sec. IV-B: gravity 9.81 -> another value",
+    )
+
+    def _check(self) -> list[tuple[str, str]]:
+        import gymnasium as gym
+
+        errors: list[tuple[str, str]] = []
+        if self.name not in gym.registry:
+            close = difflib.get_close_matches(self.name, list(gym.registry), n=1, cutoff=0.6)
+            hint = f"; did you mean {close[0]!r}?" if close else ""
+            errors.append(("name", f"unknown gymnasium environment {self.name!r}{hint}"))
+        steps = [s.at_step for s in self.shifts]
+        if any(b <= a for a, b in itertools.pairwise(steps)):
+            errors.append(("shifts", f"at_step values must increase strictly, got {steps}"))
+        return errors
+
+
+@dataclass
+class AgentConfig:
+    """Which agent runs and its real-env budget."""
+
+    kind: Literal["random"] = _f(
+        "random",
+        help="Agent loop to run. `random`: uniform random actions, the floor baseline.",
+    )
+    total_steps: int = _f(
+        10_000, help="Real-env steps of the whole run.", paper="Fig. 7: 145,000", ge=1
+    )
+    eval_every: int = _f(
+        2_500, help="Real-env steps between evaluations.", paper="Sec. IV-D: 2,500", ge=1
+    )
+    eval_episodes: int = _f(10, help="Episodes per evaluation.", paper="Sec. IV-D: 10", ge=1)
+    random_steps: int = _f(
+        7_500,
+        help="Random-action burn-in steps before the model and SAC train.",
+        paper="Sec. IV-A: 7,500",
+        ge=0,
+    )
+
+
+@dataclass
+class ModelConfig:
+    """The shared probabilistic-ensemble dynamics model."""
+
+    ensemble_size: int = _f(7, help="Ensemble members.", ge=1)
+    num_elites: int = _f(5, help="Members kept as elites (best on holdout).", ge=1)
+    hidden_layers: int = _f(2, help="Hidden layers per member.", paper="Sec. IV: 2", ge=1)
+    hidden_size: int = _f(200, help="Units per hidden layer.", paper="Sec. IV: 200", ge=1)
+    learning_rate: float = _f(1e-3, help="Adam learning rate.", gt=0)
+    weight_decay: float = _f(5e-5, help="L2 weight decay.", ge=0)
+    batch_size: int = _f(256, help="Minibatch size per member.", ge=1)
+    holdout_ratio: float = _f(0.2, help="Share of D_real held out for early stopping.", ge=0,
+                              le=0.9)
+    max_epochs: int = _f(100, help="Epoch cap per fit.", paper="Sec. IV-A: 100", ge=1)
+    patience: int = _f(5, help="Epochs without holdout improvement before stopping.", ge=1)
+
+    def _check(self) -> list[tuple[str, str]]:
+        if self.num_elites > self.ensemble_size:
+            return [("num_elites", f"must be <= model.ensemble_size ({self.ensemble_size}), "
+                                   f"got {self.num_elites}")]
+        return []
+
+
+@dataclass
+class PlannerConfig:
+    """The CEM / iCEM planner (the slow system)."""
+
+    horizon: int = _f(30, help="Planning horizon T in steps.", paper="Eq. 4", ge=1)
+    population: int = _f(400, help="Candidate action sequences per iteration.", ge=1)
+    elites: int = _f(64, help="Top candidates that refit the sampling distribution.", ge=1)
+    iterations: int = _f(5, help="CEM iterations per action.", ge=1)
+    discount: float = _f(1.0, help="Discount gamma of the planning objective.", paper="Eq. 4",
+                         gt=0, le=1)
+    prior: Literal["zero", "sac"] = _f(
+        "sac", help="Sampling mean: `zero` (plain CEM) or the SAC policy (SAC-adjusted).",
+        paper="Sec. IV-C",
+    )
+
+    def _check(self) -> list[tuple[str, str]]:
+        if self.elites > self.population:
+            return [("elites", f"must be <= planner.population ({self.population}), "
+                               f"got {self.elites}")]
+        return []
+
+
+@dataclass
+class SACConfig:
+    """Model-based SAC (the fast system), MBPO-style."""
+
+    hidden_size: int = _f(256, help="Units per hidden layer of actor and critics.", ge=1)
+    batch_size: int = _f(256, help="SAC minibatch size.", ge=1)
+    gamma: float = _f(0.99, help="Discount factor.", gt=0, le=1)
+    tau: float = _f(0.005, help="Soft target-update rate.", gt=0, le=1)
+    learning_rate: float = _f(3e-4, help="Adam learning rate of actor, critics and alpha.", gt=0)
+    rollout_length: int = _f(10, help="Model rollout length k.", paper="Sec. IV-A: 10", ge=1)
+    rollouts_initial: int = _f(
+        10_000, help="Model transitions written to D_art before SAC starts.",
+        paper="Sec. IV-A: 10,000", ge=0,
+    )
+    rollouts_per_epoch: int = _f(
+        5_000, help="Model transitions written to D_art per epoch.", paper="Sec. IV-A: 5,000",
+        ge=0,
+    )
+
+
+@dataclass
+class SwitchingConfig:
+    """When to switch from fast to slow and back (Algorithm 1)."""
+
+    detector: Literal["oracle"] = _f(
+        "oracle", help="Change detector; `oracle` reads the env.shifts schedule.",
+        paper="Sec. IV-D",
+    )
+    planner_steps: int = _f(
+        10_000, help="Real steps the planner acts after a change (fixed budget).",
+        paper="Sec. IV-D: 10,000", ge=0,
+    )
+    sac_burn_in: int = _f(
+        2_500, help="Real steps after a change before SAC training resumes.",
+        paper="Sec. IV-B/IV-D: 2,500", ge=0,
+    )
+    new_sample_weight: float = _f(
+        1.0, help="Model-training weight of samples collected after a change (1 = none).",
+        paper="Sec. III (value not given)", gt=0,
+    )
+
+
+@dataclass
+class WandbConfig:
+    """Weights & Biases logging (off unless enabled; offline unless online is asked)."""
+
+    enabled: bool = _f(False, help="Write a W&B run next to the metrics file.")
+    mode: Literal["offline", "online"] = _f(
+        "offline", help="`offline` never touches the network; `online` only if you say so."
+    )
+    project: str = _f("fastslow", help="W&B project.")
+    entity: str | None = _f(None, help="W&B entity (team or user); None for your default.")
+    group: str | None = _f(None, help="W&B group; None groups by recipe name.")
+    tags: list[str] = _f(factory=list, help="W&B tags.")
+
+
+@dataclass
+class LoggingConfig:
+    """Where and how a run records itself."""
+
+    root_dir: str = _f("runs", help="Directory under which run directories are created.")
+    run_name: str | None = _f(
+        None, help="Run directory name; None gives <recipe>-s<seed>-<timestamp>."
+    )
+    progress: bool = _f(True, help="Show a progress bar on stderr.")
+    wandb: WandbConfig = _f(factory=WandbConfig, help="Weights & Biases settings.")
+
+
+@dataclass
+class RunConfig:
+    """Seed, device and threads."""
+
+    seed: int = _f(0, help="Seeds torch, numpy, random and the envs.", ge=0)
+    device: str = _f("cpu", help="Torch device for networks and models (`cpu`, `cuda`, …).")
+    threads: int | None = _f(None, help="torch.set_num_threads; None keeps torch's default.",
+                             ge=1)
+
+    def _check(self) -> list[tuple[str, str]]:
+        if not (self.device == "cpu" or self.device.startswith(("cuda", "mps", "xpu"))):
+            return [("device", f"expected 'cpu' or a torch device such as 'cuda:0', "
+                               f"got {self.device!r}")]
+        return []
+
+
+@dataclass
+class Config:
+    """A whole recipe: one field per section."""
+
+    env: EnvConfig = _f(factory=EnvConfig, help="The real environment.")
+    agent: AgentConfig = _f(factory=AgentConfig, help="Which agent runs, and its budget.")
+    model: ModelConfig = _f(factory=ModelConfig, help="The dynamics model.")
+    planner: PlannerConfig = _f(factory=PlannerConfig, help="The planner.")
+    sac: SACConfig = _f(factory=SACConfig, help="Model-based SAC.")
+    switching: SwitchingConfig = _f(factory=SwitchingConfig, help="Fast/slow switching.")
+    logging: LoggingConfig = _f(factory=LoggingConfig, help="Run directory and logging.")
+    run: RunConfig = _f(factory=RunConfig, help="Seed and device.")
+
+
+# ------------------------------------------------------------------------- conversion
+_TYPE_WORDS = {bool: "a boolean", int: "an integer", float: "a number", str: "a string"}
+
+
+def _type_name(tp: Any) -> str:
+    origin = typing.get_origin(tp)
+    if tp in _TYPE_WORDS:
+        return _TYPE_WORDS[tp]
+    if origin is Literal:
+        return "one of " + ", ".join(repr(a) for a in typing.get_args(tp))
+    if origin in (typing.Union, types.UnionType):
+        return " or ".join(
+            "null" if a is type(None) else _type_name(a) for a in typing.get_args(tp)
+        )
+    if origin is list:
+        return f"a list of {_type_name(typing.get_args(tp)[0])}"
+    if dataclasses.is_dataclass(tp):
+        return f"a mapping ({tp.__name__})"
+    return str(tp)
+
+
+def _got(value: Any) -> str:
+    text = repr(value)
+    if len(text) > 60:
+        text = text[:57] + "..."
+    return f"{text} ({type(value).__name__})"
+
+
+class _Fail(Exception):
+    def __init__(self, path: str, message: str):
+        super().__init__(message)
+        self.path = path
+        self.message = message
+
+
+def _number_from_str(value: str) -> float | None:
+    # PyYAML reads YAML 1.1, where `1e-3` and `1e5` are strings: accept them as numbers.
+    try:
+        number = float(value.replace("_", ""))
+    except ValueError:
+        return None
+    return number
+
+
+def _convert(value: Any, tp: Any, path: str) -> Any:
+    origin = typing.get_origin(tp)
+    if dataclasses.is_dataclass(tp):
+        return _build(tp, value, path)
+    if origin in (typing.Union, types.UnionType):
+        args = typing.get_args(tp)
+        if value is None and type(None) in args:
+            return None
+        for arg in args:
+            if arg is type(None):
+                continue
+            try:
+                return _convert(value, arg, path)
+            except _Fail:
+                pass
+        raise _Fail(path, f"expected {_type_name(tp)}, got {_got(value)}")
+    if origin is Literal:
+        allowed = typing.get_args(tp)
+        if value not in allowed:
+            hint = ""
+            if isinstance(value, str):
+                close = difflib.get_close_matches(value, [str(a) for a in allowed], n=1)
+                hint = f"; did you mean {close[0]!r}?" if close else ""
+            raise _Fail(path, f"expected {_type_name(tp)}, got {_got(value)}{hint}")
+        return value
+    if origin is list:
+        if not isinstance(value, list):
+            raise _Fail(path, f"expected {_type_name(tp)}, got {_got(value)}")
+        (item_tp,) = typing.get_args(tp)
+        return [_convert(v, item_tp, f"{path}[{i}]") for i, v in enumerate(value)]
+    if tp is bool:
+        if not isinstance(value, bool):
+            raise _Fail(path, f"expected a boolean (true/false), got {_got(value)}")
+        return value
+    if tp is int:
+        if isinstance(value, bool):
+            raise _Fail(path, f"expected an integer, got {_got(value)}")
+        number = _number_from_str(value) if isinstance(value, str) else value
+        if isinstance(number, float) and number.is_integer() and abs(number) < 2**62:
+            return int(number)
+        if isinstance(number, int):
+            return number
+        raise _Fail(path, f"expected an integer, got {_got(value)}")
+    if tp is float:
+        if isinstance(value, bool):
+            raise _Fail(path, f"expected a number, got {_got(value)}")
+        number = _number_from_str(value) if isinstance(value, str) else value
+        if isinstance(number, (int, float)) and math.isfinite(number):
+            return float(number)
+        raise _Fail(path, f"expected a finite number, got {_got(value)}")
+    if tp is str:
+        if not isinstance(value, str):
+            raise _Fail(path, f"expected a string, got {_got(value)}")
+        return value
+    raise TypeError(f"unsupported config type {tp!r} at {path}")  # a bug in a dataclass
+
+
+def _join(path: str, key: str) -> str:
+    return f"{path}.{key}" if path else key
+
+
+def _all_keys(cls: type, prefix: str = "") -> list[str]:
+    out = []
+    for f in dataclasses.fields(cls):
+        tp = typing.get_type_hints(cls)[f.name]
+        key = _join(prefix, f.name)
+        out.append(key)
+        if dataclasses.is_dataclass(tp):
+            out.extend(_all_keys(tp, key))
+    return out
+
+
+def _build(cls: type, raw: Any, path: str) -> Any:
+    if raw is None:
+        raw = {}
+    if not isinstance(raw, Mapping):
+        raise _Fail(path or "<top>", f"expected {_type_name(cls)}, got {_got(raw)}")
+    hints = typing.get_type_hints(cls)
+    fields = {f.name: f for f in dataclasses.fields(cls)}
+    kwargs = {}
+    for key, value in raw.items():
+        key_path = _join(path, str(key))
+        if key not in fields:
+            names = list(fields)
+            close = difflib.get_close_matches(str(key), names, n=1, cutoff=0.5)
+            if not close:  # a key in the wrong section: look through the whole tree
+                root = _all_keys(Config)
+                close = difflib.get_close_matches(key_path, root, n=1, cutoff=0.6)
+                hint = f"; did you mean {close[0]!r}?" if close else ""
+            else:
+                hint = f"; did you mean {_join(path, close[0])!r}?"
+            section = f"'{path}'" if path else "the recipe"
+            raise _Fail(key_path, f"unknown key in {section}{hint} (valid: {', '.join(names)})")
+        kwargs[key] = _convert(value, hints[key], key_path)
+    obj = cls(**kwargs)
+    for f in dataclasses.fields(cls):
+        value = getattr(obj, f.name)
+        if isinstance(value, (int, float)) and not isinstance(value, bool):
+            _check_bounds(value, f.metadata, _join(path, f.name))
+    if hasattr(obj, "_check"):
+        for key, message in obj._check():
+            raise _Fail(_join(path, key) if key else path, message)
+    return obj
+
+
+def _check_bounds(value: float, meta: Mapping[str, Any], path: str) -> None:
+    if meta.get("ge") is not None and value < meta["ge"]:
+        raise _Fail(path, f"must be >= {meta['ge']}, got {value}")
+    if meta.get("gt") is not None and value <= meta["gt"]:
+        raise _Fail(path, f"must be > {meta['gt']}, got {value}")
+    if meta.get("le") is not None and value > meta["le"]:
+        raise _Fail(path, f"must be <= {meta['le']}, got {value}")
+
+
+def from_dict(raw: Any, source: str = "<dict>") -> Config:
+    """Build and validate a :class:`Config` from plain data (a parsed recipe).
+
+    Args:
+        raw: A mapping of sections, as ``yaml.safe_load`` returns it; ``None`` is empty.
+        source: What to name in error messages (a file, or a file with overrides).
+
+    Returns:
+        The validated config.
+
+    Raises:
+        ConfigError: On an unknown key, a wrong type or an impossible value.
+    """
+    try:
+        return _build(Config, raw, "")
+    except _Fail as fail:
+        raise ConfigError(f"{source}: {fail.path}: {fail.message}") from None
+
+
+def to_dict(cfg: Any) -> dict[str, Any]:
+    """The config as plain data, ready for YAML, JSON or W&B."""
+    return dataclasses.asdict(cfg)
+
+
+def to_yaml(cfg: Config) -> str:
+    """The resolved config as a YAML recipe that :func:`load_config` reads back."""
+    return yaml.safe_dump(to_dict(cfg), sort_keys=False)
+
+
+# -------------------------------------------------------------------------- overrides
+def _parse_override(text: str) -> tuple[list[str], Any]:
+    if "=" not in text:
+        raise ConfigError(f"override {text!r}: expected KEY=VALUE, e.g. agent.total_steps=500")
+    key, _, value_text = text.partition("=")
+    parts = key.strip().split(".")
+    if not key.strip() or any(not p for p in parts):
+        raise ConfigError(f"override {text!r}: malformed key {key!r}")
+    try:
+        value = yaml.safe_load(value_text) if value_text.strip() else None
+    except yaml.YAMLError as exc:
+        raise ConfigError(f"override {text!r}: value is not valid YAML: "
+                          f"{str(exc).splitlines()[0]}") from None
+    return parts, value
+
+
+def apply_overrides(raw: Any, overrides: Sequence[str]) -> dict[str, Any]:
+    """Apply ``key.sub=value`` overrides to a parsed recipe (a copy; the input is kept).
+
+    Values are read as YAML (``true``, ``3``, ``1e-3``, ``[1, 2]``, ``null``). A numeric
+    part indexes a list: ``env.shifts.0.gravity=5.0``.
+
+    Args:
+        raw: The parsed recipe (a mapping, or ``None`` for an empty one).
+        overrides: Strings of the form ``a.b.c=value``.
+
+    Returns:
+        A new nested dict with the overrides applied.
+
+    Raises:
+        ConfigError: On a malformed override or one that walks through a non-mapping.
+    """
+    import copy
+
+    data = copy.deepcopy(dict(raw or {}))
+    for text in overrides:
+        parts, value = _parse_override(text)
+        node: Any = data
+        for i, part in enumerate(parts):
+            last = i == len(parts) - 1
+            if isinstance(node, list):
+                if not part.isdigit() or int(part) >= len(node):
+                    raise ConfigError(f"override {text!r}: {'.'.join(parts[:i + 1])!r}: "
+                                      f"expected a list index below {len(node)}")
+                if last:
+                    node[int(part)] = value
+                else:
+                    node = node[int(part)]
+            elif isinstance(node, dict):
+                if last:
+                    node[part] = value
+                else:
+                    if node.get(part) is None:
+                        node[part] = {}
+                    node = node[part]
+            else:
+                raise ConfigError(f"override {text!r}: {'.'.join(parts[:i])!r} is "
+                                  f"{_got(node)}, not a mapping")
+    return data
+
+
+# ------------------------------------------------------------------------------ files
+def read_recipe(path: str | Path) -> dict[str, Any]:
+    """Read a recipe file into plain data, with one-line errors for missing or bad files.
+
+    Args:
+        path: The recipe's path.
+
+    Returns:
+        The parsed mapping (empty for an empty file).
+
+    Raises:
+        ConfigError: If the file is missing, unreadable, not YAML or not a mapping.
+    """
+    path = Path(path)
+    if not path.exists():
+        raise ConfigError(f"{path}: recipe file not found")
+    if path.is_dir():
+        raise ConfigError(f"{path}: is a directory, expected a recipe YAML file")
+    try:
+        text = path.read_text(encoding="utf-8")
+    except (OSError, UnicodeDecodeError) as exc:
+        raise ConfigError(f"{path}: cannot read recipe: {exc}") from None
+    try:
+        raw = yaml.safe_load(text)
+    except yaml.YAMLError as exc:
+        mark = getattr(exc, "problem_mark", None)
+        where = f":{mark.line + 1}:{mark.column + 1}" if mark is not None else ""
+        problem = getattr(exc, "problem", None) or str(exc).splitlines()[0]
+        raise ConfigError(f"{path}{where}: malformed YAML: {problem}") from None
+    if raw is None:
+        return {}
+    if not isinstance(raw, dict):
+        raise ConfigError(f"{path}: expected a mapping of sections at the top, got {_got(raw)}")
+    return raw
+
+
+def load_config(path: str | Path, overrides: Sequence[str] = ()) -> Config:
+    """Load a recipe, apply dotted overrides and validate.
+
+    The file is validated on its own first, so that an error is blamed on the file or on
+    the one override that caused it.
+
+    Args:
+        path: The recipe YAML file.
+        overrides: ``key.sub=value`` strings applied in order.
+
+    Returns:
+        The resolved, validated config.
+
+    Raises:
+        ConfigError: With a one-line message naming the file, the override and the key.
+    """
+    raw = read_recipe(path)
+    cfg = from_dict(raw, source=str(path))
+    for i, text in enumerate(overrides):
+        try:
+            applied = apply_overrides(raw, overrides[: i + 1])
+        except ConfigError as exc:
+            raise ConfigError(f"{path}: {exc}") from None
+        cfg = from_dict(applied, source=f"{path} (override {text!r})")
+    return cfg
+
+
+# -------------------------------------------------------------------------- reference
+def _default_text(f: dataclasses.Field) -> str:
+    if f.default is not dataclasses.MISSING:
+        value = f.default
+    elif f.default_factory is not dataclasses.MISSING:
+        value = f.default_factory()
+        if dataclasses.is_dataclass(value):
+            return "(section)"
+    else:
+        return "(required)"
+    return "`" + yaml.safe_dump(value, default_flow_style=True).strip().removesuffix("...")\
+        .strip() + "`"
+
+
+def _tp_text(tp: Any) -> str:
+    origin = typing.get_origin(tp)
+    if origin is Literal:
+        return " \\| ".join(f"`{a}`" for a in typing.get_args(tp))
+    if origin in (typing.Union, types.UnionType):
+        return " \\| ".join("null" if a is type(None) else _tp_text(a)
+                            for a in typing.get_args(tp))
+    if origin is list:
+        return f"list[{_tp_text(typing.get_args(tp)[0])}]"
+    if dataclasses.is_dataclass(tp):
+        return tp.__name__
+    return getattr(tp, "__name__", str(tp))
+
+
+def _bounds_text(meta: Mapping[str, Any]) -> str:
+    parts = []
+    if meta.get("gt") is not None:
+        parts.append(f"> {meta['gt']}")
+    if meta.get("ge") is not None:
+        parts.append(f">= {meta['ge']}")
+    if meta.get("le") is not None:
+        parts.append(f"<= {meta['le']}")
+    return ", ".join(parts)
+
+
+def reference_markdown() -> str:
+    """Markdown tables of every recipe key: type, default, meaning, paper source.
+
+    ``docs/recipes.md`` holds this text between markers; a test keeps them in step.
+
+    Returns:
+        The reference as Markdown.
+    """
+    lines: list[str] = []
+
+    def section(cls: type, prefix: str) -> None:
+        hints = typing.get_type_hints(cls)
+        lines.append(f"### `{prefix}`" if prefix else "### top level")
+        lines.append("")
+        doc = (cls.__doc__ or "").strip().splitlines()[0]
+        lines.append(doc)
+        lines.append("")
+        lines.append("| key | type | default | bounds | meaning | paper |")
+        lines.append("| --- | --- | --- | --- | --- | --- |")
+        nested = []
+        for f in dataclasses.fields(cls):
+            tp = hints[f.name]
+            key = _join(prefix, f.name)
+            row = [f"`{key}`", _tp_text(tp), _default_text(f), _bounds_text(f.metadata),
+                   f.metadata["help"], f.metadata.get("paper") or ""]
+            lines.append("| " + " | ".join(row) + " |")
+            if dataclasses.is_dataclass(tp):
+                nested.append((tp, key))
+            elif typing.get_origin(tp) is list and dataclasses.is_dataclass(
+                typing.get_args(tp)[0]
+            ):
+                nested.append((typing.get_args(tp)[0], key + "[]"))
+        lines.append("")
+        for sub, key in nested:
+            section(sub, key)
+
+    for f in dataclasses.fields(Config):
+        section(typing.get_type_hints(Config)[f.name], f.name)
+    return "\n".join(lines).rstrip() + "\n"

@@ -1,0 +1,85 @@
+"""Build the real environment of a recipe as a TorchRL env."""
+
+from __future__ import annotations
+
+import torch
+from torchrl.envs import (
+    Compose,
+    DoubleToFloat,
+    GymEnv,
+    InitTracker,
+    RewardSum,
+    StepCounter,
+    TransformedEnv,
+)
+
+from fastslow.config import EnvConfig
+from fastslow.envs.shifts import DynamicsShift, Shift
+
+__all__ = ["dynamics_shift", "make_env"]
+
+
+def make_env(
+    cfg: EnvConfig,
+    *,
+    seed: int | None = None,
+    device: str | torch.device = "cpu",
+    schedule: bool = True,
+) -> TransformedEnv:
+    """The real environment: ``GymEnv`` plus the standard transforms and dynamics shifts.
+
+    Transforms, in order: ``StepCounter(cfg.max_episode_steps)`` (truncation at the
+    paper's 250 steps), ``DoubleToFloat`` (float32 observations), ``RewardSum``
+    (``episode_reward``), ``InitTracker`` (``is_init``) and :class:`DynamicsShift`.
+
+    Args:
+        cfg: The ``env`` section of a recipe.
+        seed: Seed for the env's reset RNG; ``None`` leaves it unseeded.
+        device: Device of the TensorDicts the env returns.
+        schedule: Apply ``cfg.shifts``. An evaluation env passes ``False`` and mirrors
+            the training env's values with :meth:`DynamicsShift.set_values` instead.
+
+    Returns:
+        The transformed env.
+
+    Example:
+        >>> from fastslow.config import EnvConfig, ShiftConfig
+        >>> env = make_env(EnvConfig(shifts=[ShiftConfig(at_step=100, gravity=15.0)]), seed=0)
+        >>> td = env.rollout(3)
+        >>> td["next", "observation"].shape, td["next", "observation"].dtype
+        (torch.Size([3, 17]), torch.float32)
+        >>> sorted(td["next"].keys())[:4]
+        ['done', 'dynamics', 'episode_reward', 'is_init']
+    """
+    base = GymEnv(cfg.name, device=device)
+    env = TransformedEnv(
+        base,
+        Compose(
+            StepCounter(max_steps=cfg.max_episode_steps),
+            DoubleToFloat(),
+            RewardSum(),
+            InitTracker(),
+            dynamics_shift(cfg, schedule=schedule),
+        ),
+    )
+    if seed is not None:
+        env.set_seed(seed)
+    return env
+
+
+def dynamics_shift(cfg: EnvConfig, *, schedule: bool = True) -> DynamicsShift:
+    """The :class:`DynamicsShift` transform for a recipe's ``env.shifts``.
+
+    Args:
+        cfg: The ``env`` section of a recipe.
+        schedule: Include the schedule; without it the transform tracks the same
+            parameters but changes them only by hand.
+
+    Returns:
+        The transform.
+    """
+    shifts = [Shift(s.at_step, s.changes()) for s in cfg.shifts]
+    params = ["gravity"]
+    for s in shifts:
+        params += [n for n in s.values if n not in params]
+    return DynamicsShift(shifts if schedule else (), params=params)

@@ -1,0 +1,296 @@
+"""Run directories: the resolved config, a metrics file and the run's status.
+
+Layout of one run::
+
+    runs/<run_name>/
+      config.yaml      the resolved recipe (load it back with fastslow.config.load_config)
+      run.json         status (running | finished | interrupted | failed), recipe, overrides,
+                       seed, versions, start/end times, W&B run id
+      metrics.jsonl    one JSON object per line: {"step": ..., "time": ..., "<group>/<name>": ...}
+      wandb/           the W&B run, when logging.wandb.enabled
+
+The metrics file is ours, not TorchRL's ``CSVLogger``: that one writes one file per
+scalar, while a plot or a resume wants every metric of a step on one line, flushed as
+it is written so that a killed run leaves a readable file. W&B goes through TorchRL's
+``WandbLogger``.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+import time
+import warnings
+from collections.abc import Mapping
+from datetime import datetime, timezone
+from pathlib import Path
+from typing import Any
+
+from fastslow.config import Config, WandbConfig, to_dict, to_yaml
+
+__all__ = ["MetricsLogger", "RunDir", "read_metrics"]
+
+
+def _atomic_write(path: Path, text: str) -> None:
+    tmp = path.with_name(f".{path.name}.tmp")
+    with open(tmp, "w", encoding="utf-8") as fh:
+        fh.write(text)
+        fh.flush()
+        os.fsync(fh.fileno())
+    os.replace(tmp, path)
+
+
+class RunDir:
+    """A run's directory on disk.
+
+    Args:
+        path: The directory; it must not exist yet or be empty.
+
+    Example:
+        >>> import tempfile
+        >>> from fastslow.config import Config
+        >>> rd = RunDir.create(Config(), root=tempfile.mkdtemp(), name="demo")
+        >>> sorted(p.name for p in rd.path.iterdir())
+        ['config.yaml', 'run.json']
+        >>> rd.status()
+        'running'
+    """
+
+    CONFIG = "config.yaml"
+    STATUS = "run.json"
+    METRICS = "metrics.jsonl"
+
+    def __init__(self, path: str | Path) -> None:
+        self.path = Path(path)
+
+    @classmethod
+    def create(
+        cls,
+        cfg: Config,
+        *,
+        root: str | Path | None = None,
+        name: str,
+        recipe: str | None = None,
+        overrides: list[str] | None = None,
+    ) -> RunDir:
+        """Make the directory, write the resolved config and a ``running`` status.
+
+        Raises:
+            FileExistsError: If the directory exists and is not empty; nothing in it is
+                touched.
+        """
+        import fastslow
+
+        path = Path(root if root is not None else cfg.logging.root_dir) / name
+        if path.exists() and any(path.iterdir()):
+            raise FileExistsError(f"run directory {path} already exists and is not empty; "
+                                  "choose another logging.run_name")
+        path.mkdir(parents=True, exist_ok=True)
+        rd = cls(path)
+        _atomic_write(path / cls.CONFIG, to_yaml(cfg))
+        import torch
+        import torchrl
+
+        rd.write_status({
+            "status": "running",
+            "recipe": recipe,
+            "overrides": list(overrides or []),
+            "seed": cfg.run.seed,
+            "started": datetime.now(timezone.utc).isoformat(timespec="seconds"),
+            "versions": {"fastslow": fastslow.__version__, "torch": torch.__version__,
+                         "torchrl": torchrl.__version__},
+        })
+        return rd
+
+    def read_status(self) -> dict[str, Any]:
+        """The contents of ``run.json``."""
+        return json.loads((self.path / self.STATUS).read_text(encoding="utf-8"))
+
+    def status(self) -> str:
+        """``running``, ``finished``, ``interrupted`` or ``failed``."""
+        return str(self.read_status()["status"])
+
+    def write_status(self, data: Mapping[str, Any]) -> None:
+        """Replace ``run.json`` atomically."""
+        _atomic_write(self.path / self.STATUS, json.dumps(dict(data), indent=2) + "\n")
+
+    def update_status(self, **fields: Any) -> None:
+        """Merge fields into ``run.json`` atomically."""
+        data = self.read_status() if (self.path / self.STATUS).exists() else {}
+        data.update(fields)
+        self.write_status(data)
+
+    def finish(self, status: str, **fields: Any) -> None:
+        """Record the end of the run."""
+        self.update_status(status=status,
+                           ended=datetime.now(timezone.utc).isoformat(timespec="seconds"),
+                           **fields)
+
+    @property
+    def metrics_path(self) -> Path:
+        """Path of ``metrics.jsonl``."""
+        return self.path / self.METRICS
+
+
+def _clean(value: Any) -> Any:
+    if hasattr(value, "item") and getattr(value, "numel", lambda: 1)() == 1:
+        value = value.item()
+    if isinstance(value, float) and not math.isfinite(value):
+        return str(value)
+    return value
+
+
+class MetricsLogger:
+    """Writes metrics to ``metrics.jsonl`` and, when enabled, to a W&B run.
+
+    Each :meth:`log` call writes one line with the real-env step, the wall time since
+    the logger started and the given metrics (named ``group/name``: ``train/…``,
+    ``eval/…``, ``env/…``). Strings (such as the acting system, ``fast``/``slow``)
+    go to the file; W&B gets the numbers.
+
+    Args:
+        run_dir: The run's directory.
+        wandb: W&B settings; ``None`` or ``enabled: false`` for none.
+        config: The resolved config, attached to the W&B run.
+        name: The W&B run name.
+        group: The W&B group (e.g. the recipe name).
+
+    Example:
+        >>> import tempfile
+        >>> from fastslow.config import Config
+        >>> rd = RunDir.create(Config(), root=tempfile.mkdtemp(), name="demo")
+        >>> with MetricsLogger(rd) as log:
+        ...     log.log(250, {"train/episode_return": -31.5, "agent/mode": "random"})
+        >>> read_metrics(rd.metrics_path)[0]["train/episode_return"]
+        -31.5
+    """
+
+    def __init__(
+        self,
+        run_dir: RunDir,
+        wandb: WandbConfig | None = None,
+        *,
+        config: Config | None = None,
+        name: str | None = None,
+        group: str | None = None,
+    ) -> None:
+        self.run_dir = run_dir
+        self._fh = open(run_dir.metrics_path, "a", encoding="utf-8")  # noqa: SIM115
+        self._t0 = time.monotonic()
+        self.wandb = None
+        self.wandb_id: str | None = None
+        if wandb is not None and wandb.enabled:
+            self.wandb, mode = _make_wandb(run_dir, wandb, config=config, name=name,
+                                           group=wandb.group or group)
+            self.wandb_id = self.wandb.experiment.id
+            run_dir.update_status(wandb_id=self.wandb_id, wandb_mode=mode)
+
+    def log(self, step: int, metrics: Mapping[str, Any]) -> None:
+        """Record metrics at a real-env step."""
+        row = {"step": int(step), "time": round(time.monotonic() - self._t0, 3)}
+        row.update({k: _clean(v) for k, v in metrics.items()})
+        self._fh.write(json.dumps(row) + "\n")
+        self._fh.flush()
+        if self.wandb is not None:
+            numbers = {k: v for k, v in row.items()
+                       if k not in ("step", "time") and isinstance(v, (int, float))
+                       and not isinstance(v, bool)}
+            if numbers:
+                self.wandb.log_metrics(numbers, step=int(step))
+
+    def close(self) -> None:
+        """Flush and close the file; finish the W&B run."""
+        if not self._fh.closed:
+            self._fh.close()
+        if self.wandb is not None:
+            self.wandb.experiment.finish()
+            self.wandb = None
+
+    def __enter__(self) -> MetricsLogger:
+        return self
+
+    def __exit__(self, *exc: Any) -> None:
+        self.close()
+
+
+def _wandb_reachable(timeout: float = 3.0) -> str | None:
+    """Why W&B online mode cannot work right now, or None if it may."""
+    import socket
+    from urllib.parse import urlparse
+
+    if not (os.environ.get("WANDB_API_KEY") or _netrc_has_wandb()):
+        return "no W&B API key (set WANDB_API_KEY or run `wandb login`)"
+    url = urlparse(os.environ.get("WANDB_BASE_URL", "https://api.wandb.ai"))
+    host, port = url.hostname or "api.wandb.ai", url.port or (443 if url.scheme != "http"
+                                                              else 80)
+    try:
+        with socket.create_connection((host, port), timeout=timeout):
+            return None
+    except OSError as exc:
+        return f"cannot reach {host}:{port} ({exc})"
+
+
+def _netrc_has_wandb() -> bool:
+    import netrc
+
+    try:
+        hosts = netrc.netrc().hosts
+    except (OSError, netrc.NetrcParseError):
+        return False
+    return any("wandb" in h for h in hosts)
+
+
+def _make_wandb(run_dir: RunDir, cfg: WandbConfig, *, config: Config | None,
+                name: str | None, group: str | None) -> tuple[Any, str]:
+    from torchrl.record.loggers import WandbLogger
+
+    mode = cfg.mode
+    if mode == "online":
+        why = _wandb_reachable()
+        if why is not None:
+            warnings.warn(f"logging.wandb.mode=online but {why}; logging offline instead "
+                          f"(sync later with `wandb sync {run_dir.path / 'wandb'}`)",
+                          stacklevel=3)
+            mode = "offline"
+    os.environ.setdefault("WANDB_SILENT", "true")
+    logger = WandbLogger(
+        exp_name=name or run_dir.path.name,
+        offline=mode == "offline",
+        save_dir=str(run_dir.path),
+        project=cfg.project,
+        entity=cfg.entity,
+        group=group,
+        tags=list(cfg.tags) or None,
+        config=to_dict(config) if config is not None else None,
+        mode=mode,
+        log_env_packages=False,
+        settings={"init_timeout": 30, "console": "off"},
+    )
+    return logger, mode
+
+
+def read_metrics(path: str | Path) -> list[dict[str, Any]]:
+    """Read a ``metrics.jsonl`` file, skipping a last line cut short by a crash.
+
+    Args:
+        path: The file, or the run directory that holds it.
+
+    Returns:
+        One dict per logged row, in order.
+    """
+    path = Path(path)
+    if path.is_dir():
+        path = path / RunDir.METRICS
+    rows = []
+    lines = path.read_text(encoding="utf-8").splitlines()
+    for i, line in enumerate(lines):
+        if not line.strip():
+            continue
+        try:
+            rows.append(json.loads(line))
+        except json.JSONDecodeError:
+            if i == len(lines) - 1:  # the process died mid-write
+                break
+            raise
+    return rows

@@ -1,0 +1,47 @@
+"""Every TensorDict key name fastslow reads or writes, in one place.
+
+Modules, transforms and agents import their keys from here; nothing else spells a key
+as a bare string. The names that TorchRL already fixes (``observation``, ``action``,
+``reward``, ``done``…) are repeated here so that a reader finds the whole vocabulary of
+a fastslow TensorDict on one page.
+
+Example:
+    >>> from fastslow import keys
+    >>> keys.OBSERVATION, keys.NEXT
+    ('observation', 'next')
+    >>> keys.dynamics("gravity")
+    ('dynamics', 'gravity')
+"""
+
+from __future__ import annotations
+
+from typing import Final
+
+# --- TorchRL's standard names -------------------------------------------------------
+OBSERVATION: Final = "observation"
+ACTION: Final = "action"
+REWARD: Final = "reward"
+DONE: Final = "done"
+TERMINATED: Final = "terminated"
+TRUNCATED: Final = "truncated"
+NEXT: Final = "next"
+
+# --- written by the standard transforms of ``make_env`` -----------------------------
+STEP_COUNT: Final = "step_count"  #: StepCounter: steps since the episode started.
+EPISODE_RETURN: Final = "episode_reward"  #: RewardSum: return accumulated so far.
+IS_INIT: Final = "is_init"  #: InitTracker: True on the first step of an episode.
+
+# --- written by fastslow ------------------------------------------------------------
+DYNAMICS: Final = "dynamics"  #: DynamicsShift: sub-TensorDict of physical parameters.
+
+
+def dynamics(param: str) -> tuple[str, str]:
+    """Key of one physical parameter written by :class:`~fastslow.envs.DynamicsShift`.
+
+    Args:
+        param: A parameter name such as ``"gravity"``.
+
+    Returns:
+        The nested key ``("dynamics", param)``.
+    """
+    return (DYNAMICS, param)
