@@ -89,10 +89,16 @@ def main(argv: Sequence[str] | None = None) -> int:
     from fastslow.config import ConfigError, load_config, reference_markdown, to_yaml
 
     parser = _parser()
-    args = parser.parse_args(argv)
+    # parse_known_args lets overrides stand after options (`run R --no-progress a=1`).
+    args, extra = parser.parse_known_args(argv)
     if args.command is None:
         parser.print_help()
         return 2
+    unknown = [e for e in extra if e.startswith("-") or args.command == "reference"]
+    if unknown:
+        parser.error(f"unrecognized arguments: {' '.join(unknown)}")
+    if extra:
+        args.overrides = [*args.overrides, *extra]
     if args.command == "reference":
         sys.stdout.write(reference_markdown())
         return 0
@@ -108,16 +114,20 @@ def main(argv: Sequence[str] | None = None) -> int:
 
     warnings.filterwarnings("ignore", message=".*compiler attribute 'settotalmass'.*")
     try:
-        result = run_experiment(cfg, recipe=args.recipe, overrides=list(args.overrides),
-                                progress=False if args.no_progress else None)
+        result = run_experiment(
+            cfg,
+            recipe=args.recipe,
+            overrides=list(args.overrides),
+            progress=False if args.no_progress else None,
+        )
     except FileExistsError as exc:
         return _fail(str(exc))
     except KeyboardInterrupt:
-        print("fastslow: interrupted; the run directory keeps what was written",
-              file=sys.stderr)
+        print("fastslow: interrupted; the run directory keeps what was written", file=sys.stderr)
         return 130
-    summary = ", ".join(f"{k}={v:.4g}" if isinstance(v, float) else f"{k}={v}"
-                        for k, v in result.summary.items())
+    summary = ", ".join(
+        f"{k}={v:.4g}" if isinstance(v, float) else f"{k}={v}" for k, v in result.summary.items()
+    )
     print(f"run finished: {result.run_dir.path}")
     if summary:
         print(f"  {summary}")

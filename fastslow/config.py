@@ -9,7 +9,7 @@ types and impossible values raise :class:`ConfigError` naming the file and the k
 Why not Hydra/OmegaConf: the recipes are small and flat, and we want each error to name
 one file and one key with no interpolation chains to trace (DESIGN.md, principle 5).
 
-Example:
+Examples:
     >>> from fastslow.config import Config, apply_overrides, from_dict
     >>> cfg = from_dict(apply_overrides({}, ["agent.total_steps=500"]), source="<doc>")
     >>> cfg.agent.total_steps, cfg.env.name, cfg.env.max_episode_steps
@@ -108,8 +108,9 @@ class ShiftConfig:
 
     def _check(self) -> list[tuple[str, str]]:
         if not self.changes():
-            return [("", "a shift must set at least one of gravity, body_mass_scale, "
-                         "friction_scale")]
+            return [
+                ("", "a shift must set at least one of gravity, body_mass_scale, friction_scale")
+            ]
         return []
 
 
@@ -177,15 +178,20 @@ class ModelConfig:
     learning_rate: float = _f(1e-3, help="Adam learning rate.", gt=0)
     weight_decay: float = _f(5e-5, help="L2 weight decay.", ge=0)
     batch_size: int = _f(256, help="Minibatch size per member.", ge=1)
-    holdout_ratio: float = _f(0.2, help="Share of D_real held out for early stopping.", ge=0,
-                              le=0.9)
+    holdout_ratio: float = _f(
+        0.2, help="Share of D_real held out for early stopping.", ge=0, le=0.9
+    )
     max_epochs: int = _f(100, help="Epoch cap per fit.", paper="Sec. IV-A: 100", ge=1)
     patience: int = _f(5, help="Epochs without holdout improvement before stopping.", ge=1)
 
     def _check(self) -> list[tuple[str, str]]:
         if self.num_elites > self.ensemble_size:
-            return [("num_elites", f"must be <= model.ensemble_size ({self.ensemble_size}), "
-                                   f"got {self.num_elites}")]
+            return [
+                (
+                    "num_elites",
+                    f"must be <= model.ensemble_size ({self.ensemble_size}), got {self.num_elites}",
+                )
+            ]
         return []
 
 
@@ -197,17 +203,20 @@ class PlannerConfig:
     population: int = _f(400, help="Candidate action sequences per iteration.", ge=1)
     elites: int = _f(64, help="Top candidates that refit the sampling distribution.", ge=1)
     iterations: int = _f(5, help="CEM iterations per action.", ge=1)
-    discount: float = _f(1.0, help="Discount gamma of the planning objective.", paper="Eq. 4",
-                         gt=0, le=1)
+    discount: float = _f(
+        1.0, help="Discount gamma of the planning objective.", paper="Eq. 4", gt=0, le=1
+    )
     prior: Literal["zero", "sac"] = _f(
-        "sac", help="Sampling mean: `zero` (plain CEM) or the SAC policy (SAC-adjusted).",
+        "sac",
+        help="Sampling mean: `zero` (plain CEM) or the SAC policy (SAC-adjusted).",
         paper="Sec. IV-C",
     )
 
     def _check(self) -> list[tuple[str, str]]:
         if self.elites > self.population:
-            return [("elites", f"must be <= planner.population ({self.population}), "
-                               f"got {self.elites}")]
+            return [
+                ("elites", f"must be <= planner.population ({self.population}), got {self.elites}")
+            ]
         return []
 
 
@@ -222,11 +231,15 @@ class SACConfig:
     learning_rate: float = _f(3e-4, help="Adam learning rate of actor, critics and alpha.", gt=0)
     rollout_length: int = _f(10, help="Model rollout length k.", paper="Sec. IV-A: 10", ge=1)
     rollouts_initial: int = _f(
-        10_000, help="Model transitions written to D_art before SAC starts.",
-        paper="Sec. IV-A: 10,000", ge=0,
+        10_000,
+        help="Model transitions written to D_art before SAC starts.",
+        paper="Sec. IV-A: 10,000",
+        ge=0,
     )
     rollouts_per_epoch: int = _f(
-        5_000, help="Model transitions written to D_art per epoch.", paper="Sec. IV-A: 5,000",
+        5_000,
+        help="Model transitions written to D_art per epoch.",
+        paper="Sec. IV-A: 5,000",
         ge=0,
     )
 
@@ -236,20 +249,27 @@ class SwitchingConfig:
     """When to switch from fast to slow and back (Algorithm 1)."""
 
     detector: Literal["oracle"] = _f(
-        "oracle", help="Change detector; `oracle` reads the env.shifts schedule.",
+        "oracle",
+        help="Change detector; `oracle` reads the env.shifts schedule.",
         paper="Sec. IV-D",
     )
     planner_steps: int = _f(
-        10_000, help="Real steps the planner acts after a change (fixed budget).",
-        paper="Sec. IV-D: 10,000", ge=0,
+        10_000,
+        help="Real steps the planner acts after a change (fixed budget).",
+        paper="Sec. IV-D: 10,000",
+        ge=0,
     )
     sac_burn_in: int = _f(
-        2_500, help="Real steps after a change before SAC training resumes.",
-        paper="Sec. IV-B/IV-D: 2,500", ge=0,
+        2_500,
+        help="Real steps after a change before SAC training resumes.",
+        paper="Sec. IV-B/IV-D: 2,500",
+        ge=0,
     )
     new_sample_weight: float = _f(
-        1.0, help="Model-training weight of samples collected after a change (1 = none).",
-        paper="Sec. III (value not given)", gt=0,
+        1.0,
+        help="Model-training weight of samples collected after a change (1 = none).",
+        paper="Sec. III (value not given)",
+        gt=0,
     )
 
 
@@ -285,13 +305,16 @@ class RunConfig:
 
     seed: int = _f(0, help="Seeds torch, numpy, random and the envs.", ge=0)
     device: str = _f("cpu", help="Torch device for networks and models (`cpu`, `cuda`, …).")
-    threads: int | None = _f(None, help="torch.set_num_threads; None keeps torch's default.",
-                             ge=1)
+    threads: int | None = _f(None, help="torch.set_num_threads; None keeps torch's default.", ge=1)
 
     def _check(self) -> list[tuple[str, str]]:
         if not (self.device == "cpu" or self.device.startswith(("cuda", "mps", "xpu"))):
-            return [("device", f"expected 'cpu' or a torch device such as 'cuda:0', "
-                               f"got {self.device!r}")]
+            return [
+                (
+                    "device",
+                    f"expected 'cpu' or a torch device such as 'cuda:0', got {self.device!r}",
+                )
+            ]
         return []
 
 
@@ -507,8 +530,9 @@ def _parse_override(text: str) -> tuple[list[str], Any]:
     try:
         value = yaml.safe_load(value_text) if value_text.strip() else None
     except yaml.YAMLError as exc:
-        raise ConfigError(f"override {text!r}: value is not valid YAML: "
-                          f"{str(exc).splitlines()[0]}") from None
+        raise ConfigError(
+            f"override {text!r}: value is not valid YAML: {str(exc).splitlines()[0]}"
+        ) from None
     return parts, value
 
 
@@ -538,8 +562,10 @@ def apply_overrides(raw: Any, overrides: Sequence[str]) -> dict[str, Any]:
             last = i == len(parts) - 1
             if isinstance(node, list):
                 if not part.isdigit() or int(part) >= len(node):
-                    raise ConfigError(f"override {text!r}: {'.'.join(parts[:i + 1])!r}: "
-                                      f"expected a list index below {len(node)}")
+                    raise ConfigError(
+                        f"override {text!r}: {'.'.join(parts[: i + 1])!r}: "
+                        f"expected a list index below {len(node)}"
+                    )
                 if last:
                     node[int(part)] = value
                 else:
@@ -552,8 +578,9 @@ def apply_overrides(raw: Any, overrides: Sequence[str]) -> dict[str, Any]:
                         node[part] = {}
                     node = node[part]
             else:
-                raise ConfigError(f"override {text!r}: {'.'.join(parts[:i])!r} is "
-                                  f"{_got(node)}, not a mapping")
+                raise ConfigError(
+                    f"override {text!r}: {'.'.join(parts[:i])!r} is {_got(node)}, not a mapping"
+                )
     return data
 
 
@@ -630,8 +657,11 @@ def _default_text(f: dataclasses.Field) -> str:
             return "(section)"
     else:
         return "(required)"
-    return "`" + yaml.safe_dump(value, default_flow_style=True).strip().removesuffix("...")\
-        .strip() + "`"
+    return (
+        "`"
+        + yaml.safe_dump(value, default_flow_style=True).strip().removesuffix("...").strip()
+        + "`"
+    )
 
 
 def _tp_text(tp: Any) -> str:
@@ -639,8 +669,7 @@ def _tp_text(tp: Any) -> str:
     if origin is Literal:
         return " \\| ".join(f"`{a}`" for a in typing.get_args(tp))
     if origin in (typing.Union, types.UnionType):
-        return " \\| ".join("null" if a is type(None) else _tp_text(a)
-                            for a in typing.get_args(tp))
+        return " \\| ".join("null" if a is type(None) else _tp_text(a) for a in typing.get_args(tp))
     if origin is list:
         return f"list[{_tp_text(typing.get_args(tp)[0])}]"
     if dataclasses.is_dataclass(tp):
@@ -682,14 +711,18 @@ def reference_markdown() -> str:
         for f in dataclasses.fields(cls):
             tp = hints[f.name]
             key = _join(prefix, f.name)
-            row = [f"`{key}`", _tp_text(tp), _default_text(f), _bounds_text(f.metadata),
-                   f.metadata["help"], f.metadata.get("paper") or ""]
+            row = [
+                f"`{key}`",
+                _tp_text(tp),
+                _default_text(f),
+                _bounds_text(f.metadata),
+                f.metadata["help"],
+                f.metadata.get("paper") or "",
+            ]
             lines.append("| " + " | ".join(row) + " |")
             if dataclasses.is_dataclass(tp):
                 nested.append((tp, key))
-            elif typing.get_origin(tp) is list and dataclasses.is_dataclass(
-                typing.get_args(tp)[0]
-            ):
+            elif typing.get_origin(tp) is list and dataclasses.is_dataclass(typing.get_args(tp)[0]):
                 nested.append((typing.get_args(tp)[0], key + "[]"))
         lines.append("")
         for sub, key in nested:

@@ -5,7 +5,7 @@ as a bare string. The names that TorchRL already fixes (``observation``, ``actio
 ``reward``, ``done``…) are repeated here so that a reader finds the whole vocabulary of
 a fastslow TensorDict on one page.
 
-Example:
+Examples:
     >>> from fastslow import keys
     >>> keys.OBSERVATION, keys.NEXT
     ('observation', 'next')

@@ -22,7 +22,7 @@ def seed_everything(seed: int) -> None:
     Args:
         seed: A non-negative integer.
 
-    Example:
+    Examples:
         >>> seed_everything(0); a = torch.rand(2)
         >>> seed_everything(0); bool((a == torch.rand(2)).all())
         True

@@ -35,10 +35,10 @@ def evaluate(
     Returns:
         ``return_mean``, ``return_std``, ``return_min``, ``return_max`` over the episodes.
 
-    Example:
+    Examples:
         >>> from torchrl.envs import GymEnv
         >>> from torchrl.envs.utils import RandomPolicy
-        >>> env = GymEnv("Pendulum-v1"); env.set_seed(0)
+        >>> env = GymEnv("Pendulum-v1"); _ = env.set_seed(0)
         >>> out = evaluate(env, RandomPolicy(env.action_spec), episodes=2, max_steps=20)
         >>> sorted(out)
         ['return_max', 'return_mean', 'return_min', 'return_std']

@@ -42,8 +42,7 @@ def run_random(ctx: RunContext) -> dict[str, Any]:
 
     def run_eval(step: int) -> dict[str, float]:
         eval_shift.set_values(shift.values)
-        out = evaluate(eval_env, policy, episodes=cfg.agent.eval_episodes,
-                       max_steps=episode_len)
+        out = evaluate(eval_env, policy, episodes=cfg.agent.eval_episodes, max_steps=episode_len)
         metrics = {f"eval/{k}": v for k, v in out.items()}
         metrics.update({f"eval/{k}": v for k, v in eval_shift.values.items()})
         ctx.logger.log(step, metrics)
@@ -51,8 +50,12 @@ def run_random(ctx: RunContext) -> dict[str, Any]:
 
     last_eval = run_eval(0)
     next_eval = cfg.agent.eval_every
-    collector = Collector(env, policy, frames_per_batch=min(episode_len, cfg.agent.total_steps),
-                          total_frames=cfg.agent.total_steps)
+    collector = Collector(
+        env,
+        policy,
+        frames_per_batch=min(episode_len, cfg.agent.total_steps),
+        total_frames=cfg.agent.total_steps,
+    )
     step = 0
     try:
         for batch in collector:
@@ -68,8 +71,12 @@ def run_random(ctx: RunContext) -> dict[str, Any]:
                 last_eval = run_eval(step)
                 while next_eval <= step:
                     next_eval += cfg.agent.eval_every
-            ctx.progress.advance(batch.numel(), eval=last_eval["eval/return_mean"],
-                                 mode="random", g=shift.values.get("gravity"))
+            ctx.progress.advance(
+                batch.numel(),
+                eval=last_eval["eval/return_mean"],
+                mode="random",
+                g=shift.values.get("gravity"),
+            )
     finally:
         collector.shutdown()
     return last_eval

@@ -42,7 +42,7 @@ def make_env(
     Returns:
         The transformed env.
 
-    Example:
+    Examples:
         >>> from fastslow.config import EnvConfig, ShiftConfig
         >>> env = make_env(EnvConfig(shifts=[ShiftConfig(at_step=100, gravity=15.0)]), seed=0)
         >>> td = env.rollout(3)

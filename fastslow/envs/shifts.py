@@ -170,7 +170,7 @@ PARAMETERS: dict[str, type[DynamicsParameter]] = {
 class Shift:
     """New parameter values that hold from global real step ``at_step`` on.
 
-    Example:
+    Examples:
         >>> Shift(5_000, {"gravity": 15.0})
         Shift(at_step=5000, values={'gravity': 15.0})
     """
@@ -198,7 +198,7 @@ class DynamicsShift(Transform):
         params: Parameter names to track and write; defaults to those in the schedule
             plus ``"gravity"``.
 
-    Example:
+    Examples:
         >>> from torchrl.envs import GymEnv, TransformedEnv
         >>> env = TransformedEnv(GymEnv("HalfCheetah-v5"),
         ...                      DynamicsShift([Shift(3, {"gravity": 15.0})]))
@@ -209,22 +209,22 @@ class DynamicsShift(Transform):
         5
     """
 
-    def __init__(
-        self, schedule: Sequence[Shift] = (), params: Sequence[str] | None = None
-    ) -> None:
+    def __init__(self, schedule: Sequence[Shift] = (), params: Sequence[str] | None = None) -> None:
         super().__init__(in_keys=[], out_keys=[])
         schedule = sorted(schedule, key=lambda s: s.at_step)
         steps = [s.at_step for s in schedule]
         if len(set(steps)) != len(steps) or any(s < 0 for s in steps):
-            raise ValueError(f"DynamicsShift: at_step values must be distinct and >= 0, "
-                             f"got {steps}")
+            raise ValueError(
+                f"DynamicsShift: at_step values must be distinct and >= 0, got {steps}"
+            )
         names = list(params) if params is not None else ["gravity"]
         for shift in schedule:
             names += [n for n in shift.values if n not in names]
         unknown = [n for n in names if n not in PARAMETERS]
         if unknown:
-            raise ValueError(f"DynamicsShift: unknown parameter(s) {unknown}; "
-                             f"known: {sorted(PARAMETERS)}")
+            raise ValueError(
+                f"DynamicsShift: unknown parameter(s) {unknown}; known: {sorted(PARAMETERS)}"
+            )
         self.schedule: tuple[Shift, ...] = tuple(schedule)
         self.params = {n: PARAMETERS[n]() for n in names}
         self.out_keys = [keys.dynamics(n) for n in names]
@@ -243,8 +243,10 @@ class DynamicsShift(Transform):
         if gym_env is None or not hasattr(gym_env, "unwrapped"):
             raise TypeError(f"DynamicsShift needs a TorchRL GymEnv, got {type(base).__name__}")
         if base.batch_size.numel() != 1:
-            raise TypeError("DynamicsShift supports one (non-batched) gymnasium env; "
-                            f"got batch size {tuple(base.batch_size)}")
+            raise TypeError(
+                "DynamicsShift supports one (non-batched) gymnasium env; "
+                f"got batch size {tuple(base.batch_size)}"
+            )
         return gym_env.unwrapped
 
     def _bind(self) -> Any:
@@ -293,8 +295,10 @@ class DynamicsShift(Transform):
         """Set parameters by hand (e.g. to mirror a training env in an eval env)."""
         unknown = [n for n in values if n not in self.params]
         if unknown:
-            raise KeyError(f"DynamicsShift.set_values: untracked parameter(s) {unknown}; "
-                           f"tracked: {list(self.params)}")
+            raise KeyError(
+                f"DynamicsShift.set_values: untracked parameter(s) {unknown}; "
+                f"tracked: {list(self.params)}"
+            )
         self._bind()
         self._manual.update(values)
         self._set_params(values)
@@ -305,8 +309,9 @@ class DynamicsShift(Transform):
         self._bind()
         self._set_params(self.scheduled_values(int(step)))
 
-    def _load_from_state_dict(self, state_dict: Any, prefix: str, *args: Any,
-                              **kwargs: Any) -> None:
+    def _load_from_state_dict(
+        self, state_dict: Any, prefix: str, *args: Any, **kwargs: Any
+    ) -> None:
         super()._load_from_state_dict(state_dict, prefix, *args, **kwargs)
         if self.parent is not None:
             self.set_global_step(int(self._global_step))
@@ -315,17 +320,20 @@ class DynamicsShift(Transform):
     def _write(self, td: TensorDictBase) -> TensorDictBase:
         env = self._bind()
         for name, param in self.params.items():
-            td.set(keys.dynamics(name),
-                   torch.full((*td.batch_size, 1), param.read(env), dtype=torch.float32,
-                              device=td.device))
+            td.set(
+                keys.dynamics(name),
+                torch.full(
+                    (*td.batch_size, 1), param.read(env), dtype=torch.float32, device=td.device
+                ),
+            )
         return td
 
-    def _reset(self, tensordict: TensorDictBase, tensordict_reset: TensorDictBase
-               ) -> TensorDictBase:
+    def _reset(
+        self, tensordict: TensorDictBase, tensordict_reset: TensorDictBase
+    ) -> TensorDictBase:
         return self._write(tensordict_reset)
 
-    def _step(self, tensordict: TensorDictBase, next_tensordict: TensorDictBase
-              ) -> TensorDictBase:
+    def _step(self, tensordict: TensorDictBase, next_tensordict: TensorDictBase) -> TensorDictBase:
         self._global_step += 1
         step = int(self._global_step)
         if step in self._boundaries:
@@ -336,9 +344,9 @@ class DynamicsShift(Transform):
         """Declare ``("dynamics", <param>)`` entries of shape ``[1]``."""
         device = observation_spec.device
         observation_spec[keys.DYNAMICS] = Composite(
-            {n: Unbounded(shape=(1,), dtype=torch.float32, device=device)
-             for n in self.params},
-            shape=(), device=device,
+            {n: Unbounded(shape=(1,), dtype=torch.float32, device=device) for n in self.params},
+            shape=(),
+            device=device,
         )
         return observation_spec
 

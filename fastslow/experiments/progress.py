@@ -18,7 +18,7 @@ class Progress:
         enabled: Draw the bar (on stderr); when False every call is a no-op.
         initial: Steps already done (a resumed run).
 
-    Example:
+    Examples:
         >>> bar = Progress(1000, enabled=False)
         >>> bar.advance(250, mode="fast", eval_return=12.5)
         >>> bar.n
@@ -30,16 +30,29 @@ class Progress:
         self.n = initial
         self._postfix: dict[str, Any] = {}
         self._bar = (
-            tqdm(total=total, initial=initial, unit="step", desc="real steps",
-                 dynamic_ncols=True, mininterval=0.5, file=sys.stderr)
-            if enabled else None
+            tqdm(
+                total=total,
+                initial=initial,
+                unit="step",
+                desc="real steps",
+                dynamic_ncols=True,
+                mininterval=0.5,
+                file=sys.stderr,
+            )
+            if enabled
+            else None
         )
 
     def advance(self, steps: int, **postfix: Any) -> None:
         """Count ``steps`` more real steps and update the shown values."""
         self.n += steps
-        self._postfix.update({k: (round(v, 1) if isinstance(v, float) else v)
-                              for k, v in postfix.items() if v is not None})
+        self._postfix.update(
+            {
+                k: (round(v, 1) if isinstance(v, float) else v)
+                for k, v in postfix.items()
+                if v is not None
+            }
+        )
         if self._bar is not None:
             self._bar.set_postfix(self._postfix, refresh=False)
             self._bar.update(steps)

@@ -47,7 +47,7 @@ class RunDir:
     Args:
         path: The directory; it must not exist yet or be empty.
 
-    Example:
+    Examples:
         >>> import tempfile
         >>> from fastslow.config import Config
         >>> rd = RunDir.create(Config(), root=tempfile.mkdtemp(), name="demo")
@@ -84,23 +84,30 @@ class RunDir:
 
         path = Path(root if root is not None else cfg.logging.root_dir) / name
         if path.exists() and any(path.iterdir()):
-            raise FileExistsError(f"run directory {path} already exists and is not empty; "
-                                  "choose another logging.run_name")
+            raise FileExistsError(
+                f"run directory {path} already exists and is not empty; "
+                "choose another logging.run_name"
+            )
         path.mkdir(parents=True, exist_ok=True)
         rd = cls(path)
         _atomic_write(path / cls.CONFIG, to_yaml(cfg))
         import torch
         import torchrl
 
-        rd.write_status({
-            "status": "running",
-            "recipe": recipe,
-            "overrides": list(overrides or []),
-            "seed": cfg.run.seed,
-            "started": datetime.now(timezone.utc).isoformat(timespec="seconds"),
-            "versions": {"fastslow": fastslow.__version__, "torch": torch.__version__,
-                         "torchrl": torchrl.__version__},
-        })
+        rd.write_status(
+            {
+                "status": "running",
+                "recipe": recipe,
+                "overrides": list(overrides or []),
+                "seed": cfg.run.seed,
+                "started": datetime.now(timezone.utc).isoformat(timespec="seconds"),
+                "versions": {
+                    "fastslow": fastslow.__version__,
+                    "torch": torch.__version__,
+                    "torchrl": torchrl.__version__,
+                },
+            }
+        )
         return rd
 
     def read_status(self) -> dict[str, Any]:
@@ -123,9 +130,9 @@ class RunDir:
 
     def finish(self, status: str, **fields: Any) -> None:
         """Record the end of the run."""
-        self.update_status(status=status,
-                           ended=datetime.now(timezone.utc).isoformat(timespec="seconds"),
-                           **fields)
+        self.update_status(
+            status=status, ended=datetime.now(timezone.utc).isoformat(timespec="seconds"), **fields
+        )
 
     @property
     def metrics_path(self) -> Path:
@@ -156,7 +163,7 @@ class MetricsLogger:
         name: The W&B run name.
         group: The W&B group (e.g. the recipe name).
 
-    Example:
+    Examples:
         >>> import tempfile
         >>> from fastslow.config import Config
         >>> rd = RunDir.create(Config(), root=tempfile.mkdtemp(), name="demo")
@@ -181,8 +188,9 @@ class MetricsLogger:
         self.wandb = None
         self.wandb_id: str | None = None
         if wandb is not None and wandb.enabled:
-            self.wandb, mode = _make_wandb(run_dir, wandb, config=config, name=name,
-                                           group=wandb.group or group)
+            self.wandb, mode = _make_wandb(
+                run_dir, wandb, config=config, name=name, group=wandb.group or group
+            )
             self.wandb_id = self.wandb.experiment.id
             run_dir.update_status(wandb_id=self.wandb_id, wandb_mode=mode)
 
@@ -193,9 +201,13 @@ class MetricsLogger:
         self._fh.write(json.dumps(row) + "\n")
         self._fh.flush()
         if self.wandb is not None:
-            numbers = {k: v for k, v in row.items()
-                       if k not in ("step", "time") and isinstance(v, (int, float))
-                       and not isinstance(v, bool)}
+            numbers = {
+                k: v
+                for k, v in row.items()
+                if k not in ("step", "time")
+                and isinstance(v, (int, float))
+                and not isinstance(v, bool)
+            }
             if numbers:
                 self.wandb.log_metrics(numbers, step=int(step))
 
@@ -222,8 +234,7 @@ def _wandb_reachable(timeout: float = 3.0) -> str | None:
     if not (os.environ.get("WANDB_API_KEY") or _netrc_has_wandb()):
         return "no W&B API key (set WANDB_API_KEY or run `wandb login`)"
     url = urlparse(os.environ.get("WANDB_BASE_URL", "https://api.wandb.ai"))
-    host, port = url.hostname or "api.wandb.ai", url.port or (443 if url.scheme != "http"
-                                                              else 80)
+    host, port = url.hostname or "api.wandb.ai", url.port or (443 if url.scheme != "http" else 80)
     try:
         with socket.create_connection((host, port), timeout=timeout):
             return None
@@ -241,17 +252,20 @@ def _netrc_has_wandb() -> bool:
     return any("wandb" in h for h in hosts)
 
 
-def _make_wandb(run_dir: RunDir, cfg: WandbConfig, *, config: Config | None,
-                name: str | None, group: str | None) -> tuple[Any, str]:
+def _make_wandb(
+    run_dir: RunDir, cfg: WandbConfig, *, config: Config | None, name: str | None, group: str | None
+) -> tuple[Any, str]:
     from torchrl.record.loggers import WandbLogger
 
     mode = cfg.mode
     if mode == "online":
         why = _wandb_reachable()
         if why is not None:
-            warnings.warn(f"logging.wandb.mode=online but {why}; logging offline instead "
-                          f"(sync later with `wandb sync {run_dir.path / 'wandb'}`)",
-                          stacklevel=3)
+            warnings.warn(
+                f"logging.wandb.mode=online but {why}; logging offline instead "
+                f"(sync later with `wandb sync {run_dir.path / 'wandb'}`)",
+                stacklevel=3,
+            )
             mode = "offline"
     os.environ.setdefault("WANDB_SILENT", "true")
     logger = WandbLogger(

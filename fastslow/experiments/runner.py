@@ -61,19 +61,25 @@ def run_experiment(
 
     late = [s.at_step for s in cfg.env.shifts if s.at_step >= cfg.agent.total_steps]
     if late:
-        warnings.warn(f"env.shifts at steps {late} lie beyond agent.total_steps "
-                      f"({cfg.agent.total_steps}) and will not happen", stacklevel=2)
+        warnings.warn(
+            f"env.shifts at steps {late} lie beyond agent.total_steps "
+            f"({cfg.agent.total_steps}) and will not happen",
+            stacklevel=2,
+        )
 
-    run_dir = RunDir.create(cfg, name=default_run_name(cfg, recipe), recipe=recipe,
-                            overrides=overrides)
+    run_dir = RunDir.create(
+        cfg, name=default_run_name(cfg, recipe), recipe=recipe, overrides=overrides
+    )
     if cfg.run.threads is not None:
         torch.set_num_threads(cfg.run.threads)
     seed_everything(cfg.run.seed)
     group = Path(recipe).stem if recipe else None
-    logger = MetricsLogger(run_dir, cfg.logging.wandb, config=cfg, name=run_dir.path.name,
-                           group=group)
-    bar = Progress(cfg.agent.total_steps,
-                   enabled=cfg.logging.progress if progress is None else progress)
+    logger = MetricsLogger(
+        run_dir, cfg.logging.wandb, config=cfg, name=run_dir.path.name, group=group
+    )
+    bar = Progress(
+        cfg.agent.total_steps, enabled=cfg.logging.progress if progress is None else progress
+    )
     ctx = RunContext(cfg=cfg, run_dir=run_dir, logger=logger, progress=bar)
     status = "failed"
     summary: dict[str, Any] = {}

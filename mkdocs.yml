@@ -1,0 +1,39 @@
+site_name: fastslow
+site_description: TorchRL components for agents that think fast (model-based SAC) and slow (CEM planning).
+repo_url: https://example.invalid/fastslow
+docs_dir: docs
+strict: true
+theme:
+  name: material
+  font: false          # no web fonts: the docs build and render offline
+  features:
+    - navigation.sections
+    - content.code.copy
+nav:
+  - Overview: index.md
+  - Quickstart: quickstart.md
+  - Recipes: recipes.md
+  - Environments and dynamics shifts: environments.md
+  - Runs and logging: runs.md
+  - Glossary: glossary.md
+  - API reference: api.md
+plugins:
+  - search
+  - mkdocstrings:
+      default_handler: python
+      handlers:
+        python:
+          options:
+            docstring_style: google
+            show_source: false
+            show_root_heading: true
+            members_order: source
+            separate_signature: true
+            show_signature_annotations: true
+markdown_extensions:
+  - admonition
+  - tables
+  - toc:
+      permalink: true
+  - pymdownx.highlight
+  - pymdownx.superfences
