@@ -182,7 +182,29 @@ class ModelConfig:
         0.2, help="Share of D_real held out for early stopping.", ge=0, le=0.9
     )
     max_epochs: int = _f(100, help="Epoch cap per fit.", paper="Sec. IV-A: 100", ge=1)
-    patience: int = _f(5, help="Epochs without holdout improvement before stopping.", ge=1)
+    patience: int = _f(5, help="Epochs without a > 1 % holdout improvement before stopping.", ge=1)
+    propagation: Literal["random_member", "fixed_member", "mean"] = _f(
+        "random_member",
+        help="Rollout member choice: a random elite per step, one elite per particle, "
+        "or the elites' mean.",
+    )
+    weighting: Literal["uniform", "after_change", "exponential"] = _f(
+        "after_change",
+        help="Per-sample weights of D_real in model fits: uniform, new_sample_weight for "
+        "samples since the last change, or halving every weight_half_life steps of age.",
+        paper="Sec. III: new samples weighted higher",
+    )
+    new_sample_weight: float = _f(
+        5.0,
+        help="Weight of samples since the last change (after_change); 1 = uniform.",
+        paper="Sec. III (value not given; 5 is ours)",
+        gt=0,
+    )
+    weight_half_life: float = _f(
+        10_000.0,
+        help="Age in real steps at which a sample's weight halves (exponential).",
+        gt=0,
+    )
 
     def _check(self) -> list[tuple[str, str]]:
         if self.num_elites > self.ensemble_size:
@@ -264,12 +286,6 @@ class SwitchingConfig:
         help="Real steps after a change before SAC training resumes.",
         paper="Sec. IV-B/IV-D: 2,500",
         ge=0,
-    )
-    new_sample_weight: float = _f(
-        1.0,
-        help="Model-training weight of samples collected after a change (1 = none).",
-        paper="Sec. III (value not given)",
-        gt=0,
     )
 
 

@@ -33,6 +33,8 @@ IS_INIT: Final = "is_init"  #: InitTracker: True on the first step of an episode
 
 # --- written by fastslow ------------------------------------------------------------
 DYNAMICS: Final = "dynamics"  #: DynamicsShift: sub-TensorDict of physical parameters.
+MEMBER: Final = "member"  #: Ensemble member that predicts a particle (fixed_member mode).
+COLLECTED_AT: Final = "collected_at"  #: Global real step at which a transition was taken.
 
 
 def dynamics(param: str) -> tuple[str, str]:

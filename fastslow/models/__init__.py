@@ -1,0 +1,23 @@
+"""The shared dynamics model: probabilistic ensemble, weighted trainer, model env."""
+
+from fastslow.models.diagnostics import model_error_by_source, plot_model_error
+from fastslow.models.ensemble import EnsembleLinear, GaussianEnsemble, Propagation
+from fastslow.models.model_env import ModelEnv
+from fastslow.models.module import DynamicsModule
+from fastslow.models.trainer import EnsembleTrainer, FitResult, transitions
+from fastslow.models.weights import Weighting, recency_weights
+
+__all__ = [
+    "DynamicsModule",
+    "EnsembleLinear",
+    "EnsembleTrainer",
+    "FitResult",
+    "GaussianEnsemble",
+    "ModelEnv",
+    "Propagation",
+    "Weighting",
+    "model_error_by_source",
+    "plot_model_error",
+    "recency_weights",
+    "transitions",
+]
