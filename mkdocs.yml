@@ -14,6 +14,8 @@ nav:
   - Quickstart: quickstart.md
   - Recipes: recipes.md
   - Environments and dynamics shifts: environments.md
+  - Dynamics model: model.md
+  - Performance: performance.md
   - Runs and logging: runs.md
   - Glossary: glossary.md
   - API reference: api.md

@@ -64,10 +64,25 @@ def _parser() -> argparse.ArgumentParser:
     config.add_argument("recipe", metavar="RECIPE", help="recipe YAML file")
     config.add_argument("overrides", nargs="*", metavar="KEY=VALUE", help="dotted overrides")
 
-    sub.add_parser(
+    bench = sub.add_parser(
+        "bench",
+        help="run the benchmark suite (ours vs baselines, same run) and write JSON",
+        description="Run the benchmarks; write fastslow-bench.json into the current "
+        "directory and print a table. ratio > 1 means ours is better.",
+    )
+    bench.add_argument("--quick", action="store_true", help="a smaller version, for CI")
+    bench.add_argument("--only", nargs="+", metavar="GROUP", help="groups to run (default all)")
+    bench.add_argument("--out", default="fastslow-bench.json", help="JSON report path")
+
+    ref = sub.add_parser(
         "reference",
         help="print every recipe key (type, default, bounds, meaning, paper source)",
         description="Print the recipe key reference as Markdown (docs/recipes.md holds it).",
+    )
+    ref.add_argument(
+        "--update",
+        metavar="FILE",
+        help="rewrite the block between the reference markers of FILE instead",
     )
     return parser
 
@@ -75,6 +90,19 @@ def _parser() -> argparse.ArgumentParser:
 def _fail(message: str) -> int:
     print(f"fastslow: error: {message}", file=sys.stderr)
     return 2
+
+
+def _update_reference(path: str, text: str) -> int:
+    import re
+    from pathlib import Path
+
+    file = Path(path)
+    old = file.read_text(encoding="utf-8")
+    pattern = re.compile(r"(<!-- reference:start[^>]*-->\n).*?(<!-- reference:end -->)", re.S)
+    if not pattern.search(old):
+        return _fail(f"{path}: no <!-- reference:start --> ... <!-- reference:end --> block")
+    file.write_text(pattern.sub(lambda m: m.group(1) + text + m.group(2), old), encoding="utf-8")
+    return 0
 
 
 def main(argv: Sequence[str] | None = None) -> int:
@@ -94,13 +122,25 @@ def main(argv: Sequence[str] | None = None) -> int:
     if args.command is None:
         parser.print_help()
         return 2
-    unknown = [e for e in extra if e.startswith("-") or args.command == "reference"]
+    unknown = [e for e in extra if e.startswith("-") or args.command in ("reference", "bench")]
     if unknown:
         parser.error(f"unrecognized arguments: {' '.join(unknown)}")
     if extra:
         args.overrides = [*args.overrides, *extra]
     if args.command == "reference":
+        if args.update:
+            return _update_reference(args.update, reference_markdown())
         sys.stdout.write(reference_markdown())
+        return 0
+    if args.command == "bench":
+        from fastslow.bench import format_table, run_suite
+
+        try:
+            report = run_suite(args.only, quick=args.quick, out=args.out)
+        except ValueError as exc:
+            return _fail(str(exc))
+        print(format_table(report))
+        print(f"wrote {args.out}")
         return 0
     try:
         cfg = load_config(args.recipe, args.overrides)
@@ -111,6 +151,9 @@ def main(argv: Sequence[str] | None = None) -> int:
         return 0
 
     from fastslow.experiments.runner import run_experiment
+    from fastslow.perf import tune_malloc
+
+    tune_malloc()
 
     warnings.filterwarnings("ignore", message=".*compiler attribute 'settotalmass'.*")
     try:

@@ -473,10 +473,11 @@ def _build(cls: type, raw: Any, path: str) -> Any:
     fields = {f.name: f for f in dataclasses.fields(cls)}
     kwargs = {}
     for key, value in raw.items():
-        key_path = _join(path, str(key))
+        shown = key if isinstance(key, str) and key.isprintable() and key else repr(key)
+        key_path = _join(path, shown)
         if key not in fields:
             names = list(fields)
-            close = difflib.get_close_matches(str(key), names, n=1, cutoff=0.5)
+            close = difflib.get_close_matches(shown, names, n=1, cutoff=0.5)
             if not close:  # a key in the wrong section: look through the whole tree
                 root = _all_keys(Config)
                 close = difflib.get_close_matches(key_path, root, n=1, cutoff=0.6)

@@ -88,6 +88,9 @@ class GaussianEnsemble(nn.Module):
         (torch.Size([8, 3]), torch.Size([8, 1]))
     """
 
+    #: Rows per member above which a no-grad forward pass is chunked.
+    infer_chunk_rows: int = 2048
+
     def __init__(
         self,
         obs_dim: int,
@@ -156,8 +159,18 @@ class GaussianEnsemble(nn.Module):
         Returns:
             ``(mean, logvar)``, each ``[M, B, out_dim]``.
         """
+        rows = self.infer_chunk_rows
+        if not torch.is_grad_enabled() and x.shape[1] > rows:
+            # Inference on many rows: chunk them so the intermediates stay in cache and
+            # under the allocator's mmap threshold (see fastslow.perf).
+            parts = [self._forward(x[:, s : s + rows], members) for s in range(0, x.shape[1], rows)]
+            return torch.cat([p[0] for p in parts], 1), torch.cat([p[1] for p in parts], 1)
+        return self._forward(x, members)
+
+    def _forward(self, x: Tensor, members: Tensor | None) -> tuple[Tensor, Tensor]:
+        inplace = not torch.is_grad_enabled()  # saves an allocation per layer at inference
         for layer in self.layers:
-            x = F.silu(layer(x, members))
+            x = F.silu(layer(x, members), inplace=inplace)
         mean, raw = self.head(x, members).chunk(2, dim=-1)
         logvar = self.max_logvar - F.softplus(self.max_logvar - raw)
         logvar = self.min_logvar + F.softplus(logvar - self.min_logvar)

@@ -1,0 +1,69 @@
+"""``fastslow bench``: the benchmark suite, ours against baselines in the same run.
+
+Groups: ``model`` (batched ensemble vs a per-member loop; FLOP rate vs matmul). The
+planner, SAC, collection and end-to-end groups join as those components land. The
+result is written as JSON (``{"machine": …, "results": [{name, unit, ours, baseline,
+baseline_name, ratio}, …]}``) and printed as a table; ``ratio > 1`` means ours is
+better.
+"""
+
+from __future__ import annotations
+
+import json
+from collections.abc import Callable, Sequence
+from pathlib import Path
+
+from fastslow.bench.common import Result, machine_info
+
+__all__ = ["GROUPS", "format_table", "run_suite"]
+
+
+def _model(quick: bool) -> list[Result]:
+    from fastslow.bench.model import run
+
+    return run(quick=quick)
+
+
+#: Group name -> runner.
+GROUPS: dict[str, Callable[[bool], list[Result]]] = {"model": _model}
+
+
+def run_suite(
+    groups: Sequence[str] | None = None, *, quick: bool = False, out: str | Path | None = None
+) -> dict[str, object]:
+    """Run benchmark groups and optionally write the JSON report.
+
+    Args:
+        groups: Group names (default: all).
+        quick: A smaller, faster version (for CI).
+        out: Where to write the JSON report; ``None`` writes nothing.
+
+    Returns:
+        The report.
+    """
+    from fastslow.perf import tune_malloc
+
+    tune_malloc()
+    names = list(groups) if groups else list(GROUPS)
+    unknown = [g for g in names if g not in GROUPS]
+    if unknown:
+        raise ValueError(f"unknown benchmark group(s) {unknown}; known: {list(GROUPS)}")
+    results = [r for g in names for r in GROUPS[g](quick)]
+    report = {"machine": machine_info(), "quick": quick, "results": [r.as_dict() for r in results]}
+    if out is not None:
+        Path(out).write_text(json.dumps(report, indent=2) + "\n")
+    return report
+
+
+def format_table(report: dict[str, object]) -> str:
+    """The report as a fixed-width table."""
+    rows = report["results"]
+    assert isinstance(rows, list)
+    head = f"{'name':44s} {'ours':>12s} {'baseline':>12s} {'ratio':>6s}  unit / baseline"
+    lines = [head, "-" * len(head)]
+    for r in rows:
+        lines.append(
+            f"{r['name']:44s} {r['ours']:12.4g} {r['baseline']:12.4g} "
+            f"{r['ratio']:6.2f}  {r['unit']} vs {r['baseline_name']}"
+        )
+    return "\n".join(lines)

@@ -1,0 +1,80 @@
+"""Timing helpers and the result format of ``fastslow bench``.
+
+Every entry compares ours against a baseline measured in the same process, right
+after ours, and reports the ratio (> 1 means ours is better), so a noisy, shared
+machine moves both numbers together.
+"""
+
+from __future__ import annotations
+
+import os
+import platform
+import time
+from collections.abc import Callable
+from dataclasses import asdict, dataclass
+
+import torch
+
+__all__ = ["Result", "machine_info", "matmul_gflops", "per_second", "seconds"]
+
+
+@dataclass
+class Result:
+    """One benchmark entry.
+
+    Attributes:
+        name: ``group/name``, e.g. ``model/forward``.
+        unit: Unit of ``ours`` and ``baseline`` (e.g. ``samples/s``).
+        ours: Our figure.
+        baseline: The baseline's figure, same unit.
+        baseline_name: What the baseline is.
+        ratio: Better-is-bigger ratio of ours to the baseline.
+        note: Anything a reader needs to read the figures.
+    """
+
+    name: str
+    unit: str
+    ours: float
+    baseline: float
+    baseline_name: str
+    ratio: float
+    note: str = ""
+
+    def as_dict(self) -> dict[str, object]:
+        """Plain data for JSON."""
+        return asdict(self)
+
+
+def machine_info() -> dict[str, object]:
+    """Cores, torch version, threads and device of this run."""
+    return {
+        "cores": os.cpu_count(),
+        "torch": torch.__version__,
+        "threads": torch.get_num_threads(),
+        "device": "cpu",
+        "cpu": platform.processor() or platform.machine(),
+    }
+
+
+def seconds(fn: Callable[[], object], *, repeat: int = 5, warmup: int = 1) -> float:
+    """Median wall time of ``fn()`` over ``repeat`` calls after ``warmup`` calls."""
+    for _ in range(warmup):
+        fn()
+    times = []
+    for _ in range(repeat):
+        start = time.perf_counter()
+        fn()
+        times.append(time.perf_counter() - start)
+    times.sort()
+    return times[len(times) // 2]
+
+
+def per_second(work: float, fn: Callable[[], object], **kw: int) -> float:
+    """``work`` units divided by the median time of ``fn``."""
+    return work / seconds(fn, **kw)
+
+
+def matmul_gflops(n: int = 2048, dtype: torch.dtype = torch.float32, repeat: int = 5) -> float:
+    """The machine's dense matmul rate in GFLOP/s: the ceiling for model-heavy loops."""
+    a, b = torch.randn(n, n, dtype=dtype), torch.randn(n, n, dtype=dtype)
+    return 2 * n**3 / seconds(lambda: a @ b, repeat=repeat) / 1e9
