@@ -9,9 +9,9 @@ from __future__ import annotations
 import torch
 
 from fastslow.config import ModelConfig
-from fastslow.models import EnsembleTrainer, GaussianEnsemble
+from fastslow.models import EnsembleTrainer, GaussianEnsemble, recency_weights
 
-__all__ = ["make_model", "make_model_trainer"]
+__all__ = ["make_model", "make_model_trainer", "make_sample_weights"]
 
 
 def make_model(
@@ -44,4 +44,28 @@ def make_model_trainer(cfg: ModelConfig, model: GaussianEnsemble) -> EnsembleTra
         holdout_ratio=cfg.holdout_ratio,
         max_epochs=cfg.max_epochs,
         patience=cfg.patience,
+    )
+
+
+def make_sample_weights(
+    cfg: ModelConfig, collected_at: torch.Tensor, change_step: int | None
+) -> torch.Tensor:
+    """Per-sample weights of ``D_real`` for a model fit, from ``model.weighting``.
+
+    Args:
+        cfg: The ``model`` section.
+        collected_at: ``[N]`` global step at which each sample was collected.
+        change_step: Global step of the last detected dynamics change, or ``None``.
+
+    Examples:
+        >>> cfg = ModelConfig(weighting="after_change", new_sample_weight=4.0)
+        >>> make_sample_weights(cfg, torch.tensor([0, 10, 20]), change_step=10).tolist()
+        [1.0, 4.0, 4.0]
+    """
+    return recency_weights(
+        collected_at,
+        scheme=cfg.weighting,
+        change_step=change_step,
+        new_weight=cfg.new_sample_weight,
+        half_life=cfg.weight_half_life,
     )

@@ -34,6 +34,7 @@ IS_INIT: Final = "is_init"  #: InitTracker: True on the first step of an episode
 # --- written by fastslow ------------------------------------------------------------
 DYNAMICS: Final = "dynamics"  #: DynamicsShift: sub-TensorDict of physical parameters.
 MEMBER: Final = "member"  #: Ensemble member that predicts a particle (fixed_member mode).
+PLANNER: Final = "planner"  #: PlannerPolicy: sub-TensorDict of planning diagnostics.
 COLLECTED_AT: Final = "collected_at"  #: Global real step at which a transition was taken.
 
 

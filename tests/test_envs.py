@@ -108,6 +108,18 @@ def test_state_dict_restores_step_and_physics() -> None:
     assert fresh.base_env._env.unwrapped.model.opt.gravity[2] == pytest.approx(-4.0)
 
 
+@pytest.mark.parametrize("name", ["Hopper-v5", "InvertedPendulum-v5"])
+def test_works_on_other_mujoco_envs(name: str) -> None:
+    env = make_env(
+        EnvConfig(name=name, shifts=[ShiftConfig(at_step=2, gravity=3.0, friction_scale=2.0)]),
+        seed=0,
+    )
+    check_env_specs(env)
+    model = env.base_env._env.unwrapped.model
+    assert model.opt.gravity[2] == pytest.approx(-3.0)
+    assert env.transform[-1].values["friction_scale"] == 2.0
+
+
 def test_works_on_classic_control_gravity() -> None:
     env = TransformedEnv(GymEnv("Pendulum-v1"), DynamicsShift([Shift(2, {"gravity": 3.0})]))
     check_env_specs(env)  # takes steps: the shift has happened

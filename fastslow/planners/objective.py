@@ -1,0 +1,109 @@
+"""The planning objective: expected discounted return of action sequences on the model.
+
+``J(a_0..a_{H-1}) = E[ sum_t gamma^t r(s_t, a_t) | s_0 ]`` (paper Eq. 4), estimated with
+particles through the ensemble. Candidates are arranged per member, ``[M, P * k, ·]``:
+every candidate is evaluated by each of the ``M`` members used (the elites, or all
+members) ``k`` times (TS-inf propagation: a particle stays with its member), and the
+returns are averaged. The loop over the horizon calls the model's tensor-level
+:meth:`~fastslow.models.GaussianEnsemble.step_members` and nothing else, so
+``torch.compile`` can fuse it. A ``bfloat16`` option runs the network passes under
+CPU/CUDA autocast while the state and the returns stay float32.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+
+import torch
+from torch import Tensor
+
+from fastslow.models import GaussianEnsemble
+
+__all__ = ["ModelReturn"]
+
+
+class ModelReturn:
+    """Expected discounted return of candidate sequences from one start state.
+
+    Args:
+        model: The ensemble.
+        particles: Particles per candidate per member ``k``.
+        discount: ``gamma``.
+        all_members: Use every member instead of the elites.
+        deterministic: Step with Gaussian means (no sampling noise).
+        terminal_value: Optional ``V(s_H)`` ``[N, obs_dim] -> [N]`` added with weight
+            ``gamma**H`` (off by default; beyond the paper).
+        dtype: ``torch.float32`` or ``torch.bfloat16`` for the network passes.
+        compile: ``torch.compile`` the rollout loop (first call pays the compile).
+
+    Examples:
+        >>> model = GaussianEnsemble(3, 1, members=2, elites=2, hidden_size=16)
+        >>> J = ModelReturn(model, particles=1)
+        >>> J(torch.zeros(3), torch.zeros(10, 5, 1)).shape
+        torch.Size([10])
+    """
+
+    def __init__(
+        self,
+        model: GaussianEnsemble,
+        *,
+        particles: int = 1,
+        discount: float = 1.0,
+        all_members: bool = False,
+        deterministic: bool = False,
+        terminal_value: Callable[[Tensor], Tensor] | None = None,
+        dtype: torch.dtype = torch.float32,
+        compile: bool = False,
+    ) -> None:
+        if dtype not in (torch.float32, torch.bfloat16):
+            raise ValueError(f"ModelReturn: dtype must be float32 or bfloat16, got {dtype}")
+        self.model, self.particles, self.discount = model, particles, discount
+        self.all_members, self.deterministic = all_members, deterministic
+        self.terminal_value, self.dtype = terminal_value, dtype
+        self._rollout = (
+            torch.compile(self._rollout_impl, dynamic=False) if compile else self._rollout_impl
+        )
+
+    def members(self) -> Tensor:
+        """The members that evaluate every candidate."""
+        m = self.model
+        return (
+            torch.arange(m.members, device=m.elite_idx.device) if self.all_members else m.elite_idx
+        )
+
+    def _rollout_impl(self, obs: Tensor, actions: Tensor, members: Tensor) -> Tensor:
+        # obs [M, N, D]; actions [M, N, H, A] -> returns [M, N]
+        ret = torch.zeros(obs.shape[:2], device=obs.device)
+        scale = 1.0
+        for t in range(actions.shape[2]):
+            obs, rew = self.model.step_members(
+                obs, actions[:, :, t], members, deterministic=self.deterministic
+            )
+            ret = ret + scale * rew.squeeze(-1).float()
+            scale *= self.discount
+        if self.terminal_value is not None:
+            ret = ret + scale * self.terminal_value(obs.reshape(-1, obs.shape[-1])).reshape(
+                ret.shape
+            )
+        return ret
+
+    @torch.no_grad()
+    def __call__(self, obs: Tensor, actions: Tensor) -> Tensor:
+        """Returns ``[P]`` of candidates ``actions [P, H, A]`` from ``obs [obs_dim]``."""
+        p, h, a = actions.shape
+        if obs.shape != (self.model.obs_dim,):
+            raise ValueError(
+                f"ModelReturn: expected obs [{self.model.obs_dim}], got {tuple(obs.shape)}"
+            )
+        members = self.members()
+        m, k = members.numel(), self.particles
+        acts = actions.unsqueeze(0).expand(m, p, h, a)
+        if k > 1:
+            acts = acts.repeat_interleave(k, dim=1)
+        start = obs.float().expand(m, p * k, obs.shape[-1])
+        if self.dtype == torch.bfloat16:
+            with torch.autocast(start.device.type, dtype=torch.bfloat16):
+                ret = self._rollout(start, acts, members)
+        else:
+            ret = self._rollout(start, acts, members)
+        return ret.float().reshape(m, p, k).mean((0, 2))

@@ -1,0 +1,87 @@
+"""Where the planner's sampling distribution starts: zero, or the SAC policy.
+
+The paper's *SAC-adjusted planner* (Sec. IV-C) centres CEM's sampling distribution on
+what the SAC policy would do: roll the actor through the model from the current state
+and use the resulting action sequence as the initial mean. Optionally, samples of the
+policy's own distribution join the first iteration's candidates.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+
+import torch
+from torch import Tensor
+
+from fastslow.models import GaussianEnsemble
+
+__all__ = ["ActionFn", "PolicyPrior", "ZeroPrior"]
+
+#: A plain-tensor policy: observations ``[N, obs_dim]`` -> actions ``[N, act_dim]``.
+ActionFn = Callable[[Tensor], Tensor]
+
+
+class ZeroPrior:
+    """No prior: the planner starts from its warm start, or the action range's centre.
+
+    Examples:
+        >>> ZeroPrior()(torch.zeros(3)) is None
+        True
+    """
+
+    def __call__(self, obs: Tensor) -> Tensor | None:
+        """No mean."""
+        return None
+
+    def samples(self, obs: Tensor) -> Tensor | None:
+        """No extra candidates."""
+        return None
+
+
+class PolicyPrior:
+    """The SAC-adjusted prior: the policy's action sequence through the model.
+
+    Args:
+        model: The ensemble.
+        act: Deterministic policy (e.g. the SAC actor's mode), tensors in and out.
+        horizon: Planning horizon ``H``.
+        sample: Stochastic policy for extra candidates (``None``: none).
+        num_samples: Extra candidates drawn with ``sample``.
+
+    Examples:
+        >>> model = GaussianEnsemble(3, 1, members=2, elites=2, hidden_size=16)
+        >>> prior = PolicyPrior(model, lambda o: torch.tanh(o[:, :1]), horizon=4)
+        >>> prior(torch.zeros(3)).shape
+        torch.Size([4, 1])
+    """
+
+    def __init__(
+        self,
+        model: GaussianEnsemble,
+        act: ActionFn,
+        horizon: int,
+        *,
+        sample: ActionFn | None = None,
+        num_samples: int = 0,
+    ) -> None:
+        self.model, self.act, self.horizon = model, act, horizon
+        self.sample_fn, self.num_samples = sample, num_samples
+
+    @torch.no_grad()
+    def _roll(self, obs: Tensor, policy: ActionFn) -> Tensor:
+        actions = []
+        for _ in range(self.horizon):
+            a = policy(obs)
+            actions.append(a)
+            obs, _ = self.model.predict(obs, a, mode="mean")
+        return torch.stack(actions, 1)  # [N, H, A]
+
+    def __call__(self, obs: Tensor) -> Tensor:
+        """``[H, A]``: the policy's sequence from ``obs [obs_dim]`` on the model's mean."""
+        return self._roll(obs.float()[None], self.act)[0]
+
+    def samples(self, obs: Tensor) -> Tensor | None:
+        """``[num_samples, H, A]`` stochastic policy rollouts, or ``None``."""
+        if self.sample_fn is None or self.num_samples <= 0:
+            return None
+        return self._roll(obs.float().expand(self.num_samples, -1), self.sample_fn)
