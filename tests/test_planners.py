@@ -133,13 +133,14 @@ def test_planner_policy_resets_on_is_init() -> None:
     model = GaussianEnsemble(3, 1, members=2, elites=2, hidden_size=8)
     opt = CEMOptimizer(4, *bounds(1), population=16, elites=4, iterations=1, keep_elites=0.5)
     policy = PlannerPolicy(opt, ModelReturn(model))
-    td = lambda init: TensorDict(
-        {
-            keys.OBSERVATION: torch.zeros(3),  # noqa: E731
-            keys.IS_INIT: torch.tensor([init]),
-        },
-        [],
-    )
+    def td(init):
+        return TensorDict(
+            {
+                keys.OBSERVATION: torch.zeros(3),
+                keys.IS_INIT: torch.tensor([init]),
+            },
+            [],
+        )
     policy(td(True))
     assert opt.warm_mean is not None
     calls = []
@@ -249,7 +250,7 @@ def test_bad_input_is_named() -> None:
     policy = PlannerPolicy(
         CEMOptimizer(4, *bounds(1), population=8, elites=2, iterations=1), ModelReturn(model)
     )
-    with pytest.raises(ValueError, match="PlannerPolicy.*observation"):
+    with pytest.raises(ValueError, match=r"PlannerPolicy.*observation"):
         policy(TensorDict({keys.OBSERVATION: torch.zeros(5)}, []))
     with pytest.raises(ValueError, match="non-finite"):
         policy(TensorDict({keys.OBSERVATION: torch.tensor([0.0, float("nan"), 0.0])}, []))

@@ -274,7 +274,7 @@ class CEMOptimizer:
             new_mean, new_std = elite.mean(0), elite.std(0, unbiased=False)
             mean = self.momentum * mean + (1 - self.momentum) * new_mean
             std = torch.maximum(self.momentum * std + (1 - self.momentum) * new_std, self.min_std)
-            n_keep = int(round(self.keep_elites * k))
+            n_keep = round(self.keep_elites * k)
             kept = elite[:n_keep] if n_keep else None
         plan = best_seq if self.result == "best" else mean
         value = best_value if self.result == "best" else float(elite_values.mean())
