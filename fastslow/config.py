@@ -148,10 +148,13 @@ class EnvConfig:
 class AgentConfig:
     """Which agent runs and its real-env budget."""
 
-    kind: Literal["random"] = _f(
+    kind: Literal["random", "planner"] = _f(
         "random",
-        help="Agent loop to run. `random`: uniform random actions, the floor baseline.",
+        help="Agent loop to run. `random`: uniform random actions, the floor baseline; "
+        "`planner`: the CEM planner on a model trained on D_real after each episode.",
+        paper="Sec. IV-A (Fig. 5)",
     )
+    buffer_size: int = _f(1_000_000, help="Capacity of D_real (real transitions).", ge=1)
     total_steps: int = _f(
         10_000, help="Real-env steps of the whole run.", paper="Fig. 7: 145,000", ge=1
     )
@@ -230,8 +233,48 @@ class PlannerConfig:
     )
     prior: Literal["zero", "sac"] = _f(
         "sac",
-        help="Sampling mean: `zero` (plain CEM) or the SAC policy (SAC-adjusted).",
+        help="Sampling mean: `zero` (plain CEM) or the SAC policy (SAC-adjusted). The "
+        "planner-only agent has no SAC policy and needs `zero`.",
         paper="Sec. IV-C",
+    )
+    prior_samples: int = _f(
+        0, help="Extra first-iteration candidates sampled from the SAC policy.", ge=0
+    )
+    momentum: float = _f(
+        0.1,
+        help="Weight of the old mean/std in each refit (0: plain CEM's full refit).",
+        ge=0,
+        le=0.99,
+    )
+    init_std: float = _f(
+        0.5, help="Initial sampling std as a fraction of the action half-range.", gt=0
+    )
+    noise_beta: float = _f(
+        0.0,
+        help="Colored-noise exponent (0: white noise, plain CEM; iCEM: 2-4).",
+        paper="ref. [4] (iCEM)",
+        ge=0,
+    )
+    population_decay: float = _f(
+        1.0, help="Population shrink factor per iteration (1: none; iCEM: 1.25).", ge=1
+    )
+    keep_elites: float = _f(
+        0.0,
+        help="Fraction of elites kept into the next iteration and step (iCEM: 0.3).",
+        ge=0,
+        le=1,
+    )
+    warm_start: bool = _f(True, help="Start each step from the previous plan shifted by one.")
+    result: Literal["mean", "best"] = _f(
+        "mean", help="Executed plan: the final sampling mean, or the best sample seen."
+    )
+    particles: int = _f(1, help="Particles per candidate per ensemble member.", ge=1)
+    all_members: bool = _f(False, help="Evaluate every candidate on all members, not elites.")
+    deterministic: bool = _f(
+        False, help="Plan on the model's mean prediction instead of sampled particles."
+    )
+    dtype: Literal["float32", "bfloat16"] = _f(
+        "float32", help="Precision of the model's network passes during planning."
     )
 
     def _check(self) -> list[tuple[str, str]]:
@@ -346,6 +389,17 @@ class Config:
     switching: SwitchingConfig = _f(factory=SwitchingConfig, help="Fast/slow switching.")
     logging: LoggingConfig = _f(factory=LoggingConfig, help="Run directory and logging.")
     run: RunConfig = _f(factory=RunConfig, help="Seed and device.")
+
+    def _check(self) -> list[tuple[str, str]]:
+        if self.agent.kind == "planner" and self.planner.prior == "sac":
+            return [
+                (
+                    "planner.prior",
+                    "the planner-only agent has no SAC policy to centre on; "
+                    "set planner.prior: zero",
+                )
+            ]
+        return []
 
 
 # ------------------------------------------------------------------------- conversion
@@ -640,8 +694,10 @@ def read_recipe(path: str | Path) -> dict[str, Any]:
 def load_config(path: str | Path, overrides: Sequence[str] = ()) -> Config:
     """Load a recipe, apply dotted overrides and validate.
 
-    The file is validated on its own first, so that an error is blamed on the file or on
-    the one override that caused it.
+    The file is validated on its own first, then with all overrides applied together
+    (so ``model.ensemble_size=3 model.num_elites=2`` is fine in either order). An error
+    is blamed on the file, on the override that set the offending key, or on the
+    overrides as a whole for a cross-key check.
 
     Args:
         path: The recipe YAML file.
@@ -655,13 +711,42 @@ def load_config(path: str | Path, overrides: Sequence[str] = ()) -> Config:
     """
     raw = read_recipe(path)
     cfg = from_dict(raw, source=str(path))
-    for i, text in enumerate(overrides):
+    if not overrides:
+        return cfg
+    for text in overrides:  # malformed overrides first, each by name
         try:
-            applied = apply_overrides(raw, overrides[: i + 1])
+            apply_overrides(raw, [text])
         except ConfigError as exc:
             raise ConfigError(f"{path}: {exc}") from None
-        cfg = from_dict(applied, source=f"{path} (override {text!r})")
-    return cfg
+    try:
+        applied = apply_overrides(raw, overrides)
+    except ConfigError as exc:
+        raise ConfigError(f"{path}: {exc}") from None
+    try:
+        return _build(Config, applied, "")
+    except _Fail as fail:
+        blame = [
+            t
+            for t in overrides
+            if _override_path(t) == fail.path
+            or fail.path.startswith(_override_path(t) + ".")
+            or fail.path.startswith(_override_path(t) + "[")
+            or _override_path(t).startswith(fail.path + ".")
+        ]
+        source = (
+            f"{path} (override {blame[-1]!r})"
+            if blame
+            else f"{path} (with overrides {' '.join(overrides)})"
+        )
+        raise ConfigError(f"{source}: {fail.path}: {fail.message}") from None
+
+
+def _override_path(text: str) -> str:
+    """``env.shifts.0.gravity=5`` -> ``env.shifts[0].gravity`` (the error-path spelling)."""
+    out = ""
+    for part in text.partition("=")[0].strip().split("."):
+        out = f"{out}[{part}]" if part.isdigit() else _join(out, part)
+    return out
 
 
 # -------------------------------------------------------------------------- reference

@@ -8,10 +8,18 @@ from __future__ import annotations
 
 import torch
 
-from fastslow.config import ModelConfig
+from fastslow.config import ModelConfig, PlannerConfig
 from fastslow.models import EnsembleTrainer, GaussianEnsemble, recency_weights
+from fastslow.planners import (
+    ActionFn,
+    CEMOptimizer,
+    ModelReturn,
+    PlannerPolicy,
+    PolicyPrior,
+    ZeroPrior,
+)
 
-__all__ = ["make_model", "make_model_trainer", "make_sample_weights"]
+__all__ = ["make_model", "make_model_trainer", "make_planner", "make_sample_weights"]
 
 
 def make_model(
@@ -69,3 +77,66 @@ def make_sample_weights(
         new_weight=cfg.new_sample_weight,
         half_life=cfg.weight_half_life,
     )
+
+
+def make_planner(
+    cfg: PlannerConfig,
+    model: GaussianEnsemble,
+    low: torch.Tensor,
+    high: torch.Tensor,
+    *,
+    act: ActionFn | None = None,
+    sample: ActionFn | None = None,
+    generator: torch.Generator | None = None,
+) -> PlannerPolicy:
+    """The planner policy of a recipe's ``planner`` section.
+
+    Args:
+        cfg: The ``planner`` section.
+        model: The shared ensemble.
+        low: Lower action bounds.
+        high: Upper action bounds.
+        act: Deterministic SAC policy (tensors), needed when ``cfg.prior == "sac"``.
+        sample: Stochastic SAC policy, for ``cfg.prior_samples``.
+        generator: RNG for the optimizer's samples.
+
+    Examples:
+        >>> model = GaussianEnsemble(3, 1, members=2, elites=2, hidden_size=8)
+        >>> policy = make_planner(PlannerConfig(prior="zero", population=16, elites=4),
+        ...                       model, -torch.ones(1), torch.ones(1))
+        >>> policy.optimizer.population, policy.optimizer.horizon
+        (16, 30)
+    """
+    optimizer = CEMOptimizer(
+        cfg.horizon,
+        low,
+        high,
+        population=cfg.population,
+        elites=cfg.elites,
+        iterations=cfg.iterations,
+        momentum=cfg.momentum,
+        init_std=cfg.init_std,
+        noise_beta=cfg.noise_beta,
+        population_decay=cfg.population_decay,
+        keep_elites=cfg.keep_elites,
+        warm_start=cfg.warm_start,
+        result=cfg.result,
+        generator=generator,
+    )
+    objective = ModelReturn(
+        model,
+        particles=cfg.particles,
+        discount=cfg.discount,
+        all_members=cfg.all_members,
+        deterministic=cfg.deterministic,
+        dtype=torch.bfloat16 if cfg.dtype == "bfloat16" else torch.float32,
+    )
+    if cfg.prior == "sac":
+        if act is None:
+            raise ValueError("make_planner: planner.prior is 'sac' but no SAC policy was given")
+        prior: ZeroPrior | PolicyPrior = PolicyPrior(
+            model, act, cfg.horizon, sample=sample, num_samples=cfg.prior_samples
+        )
+    else:
+        prior = ZeroPrior()
+    return PlannerPolicy(optimizer, objective, prior)

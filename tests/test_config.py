@@ -198,3 +198,29 @@ def test_help_is_useful(capsys: pytest.CaptureFixture[str], argv: list[str], nee
 def test_no_command_prints_help_and_exits_2(capsys: pytest.CaptureFixture[str]) -> None:
     assert main([]) == 2
     assert "COMMAND" in capsys.readouterr().out
+
+
+def test_overrides_are_validated_together(tmp_path: Path) -> None:
+    path = write(tmp_path, "")
+    cfg = load_config(path, ["model.ensemble_size=3", "model.num_elites=2"])
+    assert (cfg.model.ensemble_size, cfg.model.num_elites) == (3, 2)
+    with pytest.raises(
+        ConfigError,
+        match=r"with overrides model\.ensemble_size=3\): "
+        r"model\.num_elites: must be <=",
+    ):
+        load_config(path, ["model.ensemble_size=3"])
+    with pytest.raises(
+        ConfigError,
+        match=r"override 'env\.shifts\.0\.gravity=-1'\): "
+        r"env\.shifts\[0\]\.gravity",
+    ):
+        load_config(
+            write(tmp_path, "env:\n  shifts:\n    - {at_step: 5, gravity: 3}\n"),
+            ["run.seed=1", "env.shifts.0.gravity=-1"],
+        )
+
+
+def test_planner_agent_needs_the_zero_prior(tmp_path: Path) -> None:
+    with pytest.raises(ConfigError, match="planner.prior: the planner-only agent"):
+        load_config(write(tmp_path, "agent: {kind: planner}\n"))

@@ -133,6 +133,7 @@ def test_planner_policy_resets_on_is_init() -> None:
     model = GaussianEnsemble(3, 1, members=2, elites=2, hidden_size=8)
     opt = CEMOptimizer(4, *bounds(1), population=16, elites=4, iterations=1, keep_elites=0.5)
     policy = PlannerPolicy(opt, ModelReturn(model))
+
     def td(init):
         return TensorDict(
             {
@@ -141,6 +142,7 @@ def test_planner_policy_resets_on_is_init() -> None:
             },
             [],
         )
+
     policy(td(True))
     assert opt.warm_mean is not None
     calls = []

@@ -10,11 +10,13 @@ from collections.abc import Callable
 from typing import Any
 
 from fastslow.agents.evaluate import evaluate
+from fastslow.agents.planner_agent import run_planner
 from fastslow.agents.random_agent import run_random
 
-__all__ = ["AGENTS", "evaluate", "run_random"]
+__all__ = ["AGENTS", "evaluate", "run_planner", "run_random"]
 
 #: ``agent.kind`` -> loop.
 AGENTS: dict[str, Callable[..., dict[str, Any]]] = {
     "random": run_random,
+    "planner": run_planner,
 }

@@ -1,7 +1,8 @@
 """``fastslow bench``: the benchmark suite, ours against baselines in the same run.
 
-Groups: ``model`` (batched ensemble vs a per-member loop; FLOP rate vs matmul). The
-planner, SAC, collection and end-to-end groups join as those components land. The
+Groups: ``model`` (batched ensemble vs a per-member loop; FLOP rate vs matmul) and
+``planner`` (ours vs TorchRL's ``CEMPlanner``; iCEM; bfloat16). The SAC, collection and
+end-to-end groups join as those components land. The
 result is written as JSON (``{"machine": …, "results": [{name, unit, ours, baseline,
 baseline_name, ratio}, …]}``) and printed as a table; ``ratio > 1`` means ours is
 better.
@@ -24,8 +25,14 @@ def _model(quick: bool) -> list[Result]:
     return run(quick=quick)
 
 
+def _planner(quick: bool) -> list[Result]:
+    from fastslow.bench.planner import run
+
+    return run(quick=quick)
+
+
 #: Group name -> runner.
-GROUPS: dict[str, Callable[[bool], list[Result]]] = {"model": _model}
+GROUPS: dict[str, Callable[[bool], list[Result]]] = {"model": _model, "planner": _planner}
 
 
 def run_suite(

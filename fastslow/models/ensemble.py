@@ -149,32 +149,61 @@ class GaussianEnsemble(nn.Module):
         return (torch.cat([next_obs - obs, reward], -1) - self.out_mean) / self.out_std
 
     # ------------------------------------------------------------------------ network
-    def forward(self, x: Tensor, members: Tensor | None = None) -> tuple[Tensor, Tensor]:
+    def forward(
+        self, x: Tensor, members: Tensor | None = None, *, mean_only: bool = False
+    ) -> tuple[Tensor, Tensor]:
         """Gaussian parameters in normalised target space.
 
         Args:
             x: ``[M, B, in_dim]`` normalised inputs, one slice per member used.
             members: ``[M]`` member indices; ``None`` means all members.
+            mean_only: Skip the log-variance (deterministic inference); the second
+                output is then an empty tensor.
 
         Returns:
-            ``(mean, logvar)``, each ``[M, B, out_dim]``.
+            ``(mean, logvar)``, each ``[M, B, out_dim]``, in the weights' dtype.
         """
         rows = self.infer_chunk_rows
         if not torch.is_grad_enabled() and x.shape[1] > rows:
             # Inference on many rows: chunk them so the intermediates stay in cache and
             # under the allocator's mmap threshold (see fastslow.perf).
-            parts = [self._forward(x[:, s : s + rows], members) for s in range(0, x.shape[1], rows)]
+            parts = [
+                self._forward(x[:, s : s + rows], members, mean_only)
+                for s in range(0, x.shape[1], rows)
+            ]
             return torch.cat([p[0] for p in parts], 1), torch.cat([p[1] for p in parts], 1)
-        return self._forward(x, members)
+        return self._forward(x, members, mean_only)
 
-    def _forward(self, x: Tensor, members: Tensor | None) -> tuple[Tensor, Tensor]:
+    def _forward(
+        self, x: Tensor, members: Tensor | None, mean_only: bool = False
+    ) -> tuple[Tensor, Tensor]:
+        x = x.to(self.head.weight.dtype)
         inplace = not torch.is_grad_enabled()  # saves an allocation per layer at inference
         for layer in self.layers:
             x = F.silu(layer(x, members), inplace=inplace)
+        if mean_only:
+            out = self.out_dim
+            w, b = self.head.weight[..., :out], self.head.bias[..., :out]
+            if members is not None:
+                w, b = w[members], b[members]
+            return torch.baddbmm(b, x, w), x.new_empty(0)
         mean, raw = self.head(x, members).chunk(2, dim=-1)
         logvar = self.max_logvar - F.softplus(self.max_logvar - raw)
         logvar = self.min_logvar + F.softplus(logvar - self.min_logvar)
         return mean, logvar
+
+    def bfloat16_copy(self) -> GaussianEnsemble:
+        """A copy whose network weights are bfloat16 (normalisers stay float32).
+
+        Predictions of the copy take and return float32; only the matrix products run
+        in bfloat16. Planners use it for cheaper arithmetic.
+        """
+        import copy
+
+        twin = copy.deepcopy(self)
+        for module in [*twin.layers, twin.head]:
+            module.to(torch.bfloat16)
+        return twin
 
     @property
     def elites(self) -> Tensor:
@@ -197,7 +226,7 @@ class GaussianEnsemble(nn.Module):
         self,
         obs: Tensor,
         action: Tensor,
-        members: Tensor,
+        members: Tensor | None,
         *,
         deterministic: bool = False,
         generator: torch.Generator | None = None,
@@ -210,19 +239,20 @@ class GaussianEnsemble(nn.Module):
         Args:
             obs: ``[M, B, obs_dim]``.
             action: ``[M, B, act_dim]``.
-            members: ``[M]`` member indices.
+            members: ``[M]`` member indices; ``None`` means all members in order.
             deterministic: Return the Gaussian mean instead of a sample.
             generator: RNG for the sample.
 
         Returns:
             ``(next_obs [M, B, obs_dim], reward [M, B, 1])``.
         """
-        mean, logvar = self(self.normalize_inputs(obs, action), members)
+        mean, logvar = self(self.normalize_inputs(obs, action), members, mean_only=deterministic)
+        mean = mean.float()
         if not deterministic:
             noise = torch.randn(
                 mean.shape, device=mean.device, dtype=mean.dtype, generator=generator
             )
-            mean = mean + noise * torch.exp(0.5 * logvar)
+            mean = mean + noise * torch.exp(0.5 * logvar.float())
         out = mean * self.out_std + self.out_mean
         return obs + out[..., : self.obs_dim], out[..., self.obs_dim :]
 

@@ -6,8 +6,9 @@ every candidate is evaluated by each of the ``M`` members used (the elites, or a
 members) ``k`` times (TS-inf propagation: a particle stays with its member), and the
 returns are averaged. The loop over the horizon calls the model's tensor-level
 :meth:`~fastslow.models.GaussianEnsemble.step_members` and nothing else, so
-``torch.compile`` can fuse it. A ``bfloat16`` option runs the network passes under
-CPU/CUDA autocast while the state and the returns stay float32.
+``torch.compile`` can fuse it. A ``bfloat16`` option runs the network passes on a
+bfloat16 copy of the weights (refreshed whenever the model's weights change) while the
+state and the returns stay float32.
 """
 
 from __future__ import annotations
@@ -60,6 +61,8 @@ class ModelReturn:
         self.model, self.particles, self.discount = model, particles, discount
         self.all_members, self.deterministic = all_members, deterministic
         self.terminal_value, self.dtype = terminal_value, dtype
+        self._shadow: GaussianEnsemble | None = None
+        self._shadow_version: int | None = None
         self._rollout = (
             torch.compile(self._rollout_impl, dynamic=False) if compile else self._rollout_impl
         )
@@ -71,12 +74,25 @@ class ModelReturn:
             torch.arange(m.members, device=m.elite_idx.device) if self.all_members else m.elite_idx
         )
 
-    def _rollout_impl(self, obs: Tensor, actions: Tensor, members: Tensor) -> Tensor:
+    def network(self) -> GaussianEnsemble:
+        """The ensemble the rollouts run on: the model, or its bfloat16 copy."""
+        if self.dtype == torch.float32:
+            return self.model
+        version = sum(p._version for p in self.model.parameters()) + sum(
+            b._version for b in self.model.buffers()
+        )
+        if self._shadow is None or version != self._shadow_version:
+            self._shadow, self._shadow_version = self.model.bfloat16_copy(), version
+        return self._shadow
+
+    def _rollout_impl(
+        self, model: GaussianEnsemble, obs: Tensor, actions: Tensor, members: Tensor | None
+    ) -> Tensor:
         # obs [M, N, D]; actions [M, N, H, A] -> returns [M, N]
         ret = torch.zeros(obs.shape[:2], device=obs.device)
         scale = 1.0
         for t in range(actions.shape[2]):
-            obs, rew = self.model.step_members(
+            obs, rew = model.step_members(
                 obs, actions[:, :, t], members, deterministic=self.deterministic
             )
             ret = ret + scale * rew.squeeze(-1).float()
@@ -101,9 +117,8 @@ class ModelReturn:
         if k > 1:
             acts = acts.repeat_interleave(k, dim=1)
         start = obs.float().expand(m, p * k, obs.shape[-1])
-        if self.dtype == torch.bfloat16:
-            with torch.autocast(start.device.type, dtype=torch.bfloat16):
-                ret = self._rollout(start, acts, members)
-        else:
-            ret = self._rollout(start, acts, members)
-        return ret.float().reshape(m, p, k).mean((0, 2))
+        net = self.network()
+        if m == net.members and bool((members == torch.arange(m, device=members.device)).all()):
+            members = None  # every member in order: no per-step weight gather
+        ret = self._rollout(net, start, acts, members)
+        return ret.reshape(m, p, k).mean((0, 2))

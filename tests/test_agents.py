@@ -1,0 +1,61 @@
+"""Agents learn: the planner-only agent beats the random floor on a cheap task."""
+
+from pathlib import Path
+
+from fastslow.config import load_config
+from fastslow.experiments import read_metrics, run_experiment
+
+PENDULUM = [
+    "env.name=Pendulum-v1",
+    "env.max_episode_steps=200",
+    "agent.total_steps=1000",
+    "agent.eval_every=1000",
+    "agent.eval_episodes=3",
+    "agent.random_steps=200",
+    "model.max_epochs=30",
+    "model.hidden_size=64",
+    "model.ensemble_size=3",
+    "model.num_elites=2",
+    "planner.population=100",
+    "planner.elites=10",
+    "planner.iterations=3",
+    "planner.horizon=15",
+]
+
+
+def test_planner_agent_beats_random_on_pendulum(root: str, tmp_path: Path) -> None:
+    cfg = load_config(
+        f"{root}/recipes/paper/fig5_planner_reduced.yaml",
+        [*PENDULUM, f"logging.root_dir={tmp_path}", "logging.progress=false"],
+    )
+    result = run_experiment(cfg, recipe="fig5_planner_reduced.yaml")
+    rows = read_metrics(result.run_dir.path)
+    evals = [r["eval/return_mean"] for r in rows if "eval/return_mean" in r]
+    # measured: random actions -1082 +- 214 (10 episodes); this agent -794 after 1,000 steps
+    assert evals[-1] > -950, evals
+    fits = [r for r in rows if "model/holdout_mse" in r]
+    assert len(fits) == 5 and fits[-1]["model/holdout_mse"] < fits[0]["model/holdout_mse"]
+    assert {r["agent/mode"] for r in rows if "agent/mode" in r} == {"random", "slow"}
+
+
+def test_planner_recipe_runs_on_halfcheetah_at_a_tiny_budget(root: str, tmp_path: Path) -> None:
+    cfg = load_config(
+        f"{root}/recipes/paper/fig5_planner.yaml",
+        [
+            "env.max_episode_steps=40",
+            "agent.total_steps=80",
+            "agent.eval_every=80",
+            "agent.eval_episodes=1",
+            "agent.random_steps=40",
+            "model.max_epochs=2",
+            "planner.population=16",
+            "planner.elites=4",
+            "planner.iterations=2",
+            "planner.horizon=5",
+            f"logging.root_dir={tmp_path}",
+            "logging.progress=false",
+        ],
+    )
+    result = run_experiment(cfg, recipe="fig5_planner.yaml")
+    assert result.run_dir.status() == "finished"
+    assert "eval/return_mean" in result.summary
