@@ -222,5 +222,5 @@ def test_overrides_are_validated_together(tmp_path: Path) -> None:
 
 
 def test_planner_agent_needs_the_zero_prior(tmp_path: Path) -> None:
-    with pytest.raises(ConfigError, match="planner.prior: the planner-only agent"):
+    with pytest.raises(ConfigError, match=r"planner\.prior: the planner-only agent"):
         load_config(write(tmp_path, "agent: {kind: planner}\n"))

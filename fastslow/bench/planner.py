@@ -48,7 +48,7 @@ def _data(steps: int, seed: int = 0) -> TensorDict:
         nxt, r, _, _, _ = env.step(a)
         rows.append((obs, a, nxt, [r]))
         obs = nxt if (t + 1) % 250 else env.reset()[0]
-    o, a, n, r = (torch.tensor(np.array(x), dtype=torch.float32) for x in zip(*rows))
+    o, a, n, r = (torch.tensor(np.array(x), dtype=torch.float32) for x in zip(*rows, strict=True))
     return TensorDict(
         {keys.OBSERVATION: o, keys.ACTION: a, keys.NEXT: {keys.OBSERVATION: n, keys.REWARD: r}},
         [steps],
