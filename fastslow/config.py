@@ -276,6 +276,9 @@ class PlannerConfig:
     dtype: Literal["float32", "bfloat16"] = _f(
         "float32", help="Precision of the model's network passes during planning."
     )
+    compile: bool = _f(
+        False, help="torch.compile the planning rollout (about a minute once; faster after)."
+    )
 
     def _check(self) -> list[tuple[str, str]]:
         if self.elites > self.population:

@@ -130,6 +130,7 @@ def make_planner(
         all_members=cfg.all_members,
         deterministic=cfg.deterministic,
         dtype=torch.bfloat16 if cfg.dtype == "bfloat16" else torch.float32,
+        compile=cfg.compile,
     )
     if cfg.prior == "sac":
         if act is None:

@@ -98,12 +98,30 @@ def _torchrl_ms(model: GaussianEnsemble, obs: torch.Tensor, repeat: int) -> floa
 
 
 def _equal_work(
-    label: str, model: GaussianEnsemble, obs: torch.Tensor, repeat: int, peak: float
+    label: str,
+    model: GaussianEnsemble,
+    obs: torch.Tensor,
+    repeat: int,
+    peak: float,
+    compile: bool = False,
 ) -> list[Result]:
-    objective = ModelReturn(model, deterministic=True)
+    objective = ModelReturn(model, deterministic=True, compile=compile)
     opt = _plain(torch.Generator().manual_seed(0))
+    opt.optimize(lambda a: objective(obs, a))  # a compiled loop pays its compile here
     ours = _ms(lambda: opt.optimize(lambda a: objective(obs, a)), repeat)
     theirs = _torchrl_ms(model, obs, repeat)
+    if compile:
+        return [
+            Result(
+                f"planner/cem_fp32_{label}_compiled",
+                "ms/action",
+                ours,
+                theirs,
+                "TorchRL CEMPlanner on ModelEnv (same model, same work)",
+                theirs / ours,
+                "planner.compile=true (compile time not counted)",
+            )
+        ]
     rows = ITERS * POP * H * model.members
     flops = rows * sum(
         2 * lyr.in_features * lyr.out_features for lyr in [*model.layers, model.head]
@@ -148,8 +166,29 @@ def run(quick: bool = False) -> list[Result]:
     paper = _model(1, 2, data, epochs=3 if quick else 20)
     results = _equal_work("paper_model", paper, starts[0], repeat, peak)
     if not quick:
+        results += _equal_work("paper_model", paper, starts[0], repeat, peak, compile=True)
         ensemble = _model(7, 4, data, epochs=10)
         results += _equal_work("ensemble", ensemble, starts[0], repeat, peak)
+        e32 = ModelReturn(ensemble, deterministic=True)
+        e16 = ModelReturn(ensemble, deterministic=True, dtype=torch.bfloat16)
+        o32, o16 = (_plain(torch.Generator().manual_seed(0)) for _ in range(2))
+        ms32 = _ms(lambda: o32.optimize(lambda a: e32(starts[0], a)), repeat)
+        ms16 = _ms(lambda: o16.optimize(lambda a: e16(starts[0], a)), repeat)
+        p32 = o32.optimize(lambda a: e32(starts[0], a)).actions
+        p16 = o16.optimize(lambda a: e16(starts[0], a)).actions
+        v32, v16 = float(e32(starts[0], p32[None])), float(e32(starts[0], p16[None]))
+        gap = abs(v16 - v32) / max(abs(v32), 1e-6)
+        results.append(
+            Result(
+                "planner/bf16_ensemble",
+                "ms/action",
+                ms16,
+                ms32,
+                "our float32 planning (7 x 4x200 ensemble)",
+                ms32 / ms16,
+                f"planned returns differ by {100 * gap:.1f}% (one state)",
+            )
+        )
 
     # iCEM: evaluations to reach plain CEM's planned return (paper model, cold start).
     objective = ModelReturn(paper, deterministic=True)
