@@ -15,6 +15,7 @@ nav:
   - Recipes: recipes.md
   - Environments and dynamics shifts: environments.md
   - Dynamics model: model.md
+  - Planner: planner.md
   - Performance: performance.md
   - Runs and logging: runs.md
   - Glossary: glossary.md
