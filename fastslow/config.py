@@ -148,10 +148,11 @@ class EnvConfig:
 class AgentConfig:
     """Which agent runs and its real-env budget."""
 
-    kind: Literal["random", "planner"] = _f(
+    kind: Literal["random", "planner", "sac"] = _f(
         "random",
         help="Agent loop to run. `random`: uniform random actions, the floor baseline; "
-        "`planner`: the CEM planner on a model trained on D_real after each episode.",
+        "`planner`: the CEM planner on a model trained on D_real after each episode; "
+        "`sac`: SAC, model-based (MBPO) or model-free (sac.model_based).",
         paper="Sec. IV-A (Fig. 5)",
     )
     buffer_size: int = _f(1_000_000, help="Capacity of D_real (real transitions).", ge=1)
@@ -306,10 +307,32 @@ class SACConfig:
     )
     rollouts_per_epoch: int = _f(
         5_000,
-        help="Model transitions written to D_art per epoch.",
+        help="Model transitions written to D_art per epoch (one epoch = one episode).",
         paper="Sec. IV-A: 5,000",
         ge=0,
     )
+    hidden_layers: int = _f(2, help="Hidden layers of actor and critics.", ge=1)
+    alpha_init: float = _f(1.0, help="Initial entropy coefficient (tuned automatically).", gt=0)
+    model_based: bool = _f(
+        True,
+        help="Train on model rollouts (D_art, MBPO); false: model-free SAC on D_real.",
+        paper="Sec. VI: model-based is more sample-efficient",
+    )
+    updates_per_step: int = _f(
+        20, help="SAC updates per real step (MBPO's HalfCheetah: 20; model-free: 1).", ge=1
+    )
+    real_ratio: float = _f(
+        0.0,
+        help="Share of each SAC batch drawn from D_real (paper: D_art only; MBPO 0.05).",
+        paper="Sec. III: D_art exclusively",
+        ge=0,
+        le=1,
+    )
+    art_capacity: int = _f(
+        100_000, help="Capacity of D_art; oldest rollouts are dropped first (FIFO).", ge=1
+    )
+    fused: bool = _f(False, help="Fused Adam kernels for the SAC optimizers.")
+    compile: bool = _f(False, help="torch.compile the SAC loss.")
 
 
 @dataclass

@@ -12,11 +12,13 @@ from typing import Any
 from fastslow.agents.evaluate import evaluate
 from fastslow.agents.planner_agent import run_planner
 from fastslow.agents.random_agent import run_random
+from fastslow.agents.sac_agent import run_sac
 
-__all__ = ["AGENTS", "evaluate", "run_planner", "run_random"]
+__all__ = ["AGENTS", "evaluate", "run_planner", "run_random", "run_sac"]
 
 #: ``agent.kind`` -> loop.
 AGENTS: dict[str, Callable[..., dict[str, Any]]] = {
     "random": run_random,
     "planner": run_planner,
+    "sac": run_sac,
 }

@@ -1,8 +1,9 @@
 """``fastslow bench``: the benchmark suite, ours against baselines in the same run.
 
 Groups: ``model`` (batched ensemble vs a per-member loop; FLOP rate vs matmul) and
-``planner`` (ours vs TorchRL's ``CEMPlanner``; iCEM; bfloat16). The SAC, collection and
-end-to-end groups join as those components land. The
+``planner`` (ours vs TorchRL's ``CEMPlanner``; iCEM; bfloat16) and ``sac`` (our update
+vs TorchRL's reference and a plain-PyTorch one). The collection and end-to-end groups
+join as those components land. The
 result is written as JSON (``{"machine": …, "results": [{name, unit, ours, baseline,
 baseline_name, ratio}, …]}``) and printed as a table; ``ratio > 1`` means ours is
 better.
@@ -31,8 +32,18 @@ def _planner(quick: bool) -> list[Result]:
     return run(quick=quick)
 
 
+def _sac(quick: bool) -> list[Result]:
+    from fastslow.bench.sac import run
+
+    return run(quick=quick)
+
+
 #: Group name -> runner.
-GROUPS: dict[str, Callable[[bool], list[Result]]] = {"model": _model, "planner": _planner}
+GROUPS: dict[str, Callable[[bool], list[Result]]] = {
+    "model": _model,
+    "planner": _planner,
+    "sac": _sac,
+}
 
 
 def run_suite(
