@@ -148,11 +148,12 @@ class EnvConfig:
 class AgentConfig:
     """Which agent runs and its real-env budget."""
 
-    kind: Literal["random", "planner", "sac"] = _f(
+    kind: Literal["random", "planner", "sac", "fast_slow"] = _f(
         "random",
         help="Agent loop to run. `random`: uniform random actions, the floor baseline; "
         "`planner`: the CEM planner on a model trained on D_real after each episode; "
-        "`sac`: SAC, model-based (MBPO) or model-free (sac.model_based).",
+        "`sac`: SAC, model-based (MBPO) or model-free (sac.model_based); `fast_slow`: "
+        "Algorithm 1, SAC while stable, the planner after a detected change.",
         paper="Sec. IV-A (Fig. 5)",
     )
     buffer_size: int = _f(1_000_000, help="Capacity of D_real (real transitions).", ge=1)
@@ -356,6 +357,28 @@ class SwitchingConfig:
         paper="Sec. IV-B/IV-D: 2,500",
         ge=0,
     )
+    switch_back: list[Literal["budget", "return"]] = _f(
+        factory=lambda: ["budget"],
+        help="Criteria for returning to fast: `budget` (planner_steps taken), `return` "
+        "(planner eval return >= return_fraction x the pre-change return).",
+        paper="Sec. III / IV-D",
+    )
+    combine: Literal["any", "all"] = _f(
+        "any", help="Switch back when any (or all) of the switch_back criteria hold."
+    )
+    return_fraction: float = _f(
+        0.9,
+        help="Share of the pre-change eval return the planner must reach (`return`).",
+        gt=0,
+        le=2,
+    )
+
+    def _check(self) -> list[tuple[str, str]]:
+        if not self.switch_back:
+            return [("switch_back", "name at least one criterion: budget, return")]
+        if len(set(self.switch_back)) != len(self.switch_back):
+            return [("switch_back", f"criteria repeat: {self.switch_back}")]
+        return []
 
 
 @dataclass

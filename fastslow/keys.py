@@ -35,6 +35,10 @@ IS_INIT: Final = "is_init"  #: InitTracker: True on the first step of an episode
 DYNAMICS: Final = "dynamics"  #: DynamicsShift: sub-TensorDict of physical parameters.
 MEMBER: Final = "member"  #: Ensemble member that predicts a particle (fixed_member mode).
 PLANNER: Final = "planner"  #: PlannerPolicy: sub-TensorDict of planning diagnostics.
+MODE: Final = "mode"  #: FastSlowPolicy: which system acted, an index into MODES.
+MODES: Final = ("fast", "slow")  #: Names of the systems, by MODE index.
+CHANGE: Final = "change"  #: Change detectors: True on the step a change is detected.
+CHANGE_SCORE: Final = "change_score"  #: Change detectors: the detection statistic.
 COLLECTED_AT: Final = "collected_at"  #: Global real step at which a transition was taken.
 
 

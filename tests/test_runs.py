@@ -55,7 +55,9 @@ def test_quickstart_runs_end_to_end_through_the_gravity_change(root: str, tmp_pa
 def test_same_seed_same_metrics(root: str, tmp_path: Path) -> None:
     a = run_quickstart(root, tmp_path / "a", "run.seed=5")
     b = run_quickstart(root, tmp_path / "b", "run.seed=5")
-    strip = lambda rows: [{k: v for k, v in r.items() if k != "time"} for r in rows]  # noqa: E731
+    strip = lambda rows: [  # noqa: E731
+        {k: v for k, v in r.items() if k != "time" and not k.startswith("time/")} for r in rows
+    ]
     assert strip(read_metrics(a)) == strip(read_metrics(b))
 
 

@@ -2,6 +2,9 @@
 
 from __future__ import annotations
 
+import time
+from collections.abc import Iterator
+from contextlib import contextmanager
 from dataclasses import dataclass
 from typing import Any
 
@@ -17,7 +20,7 @@ from fastslow.envs import DynamicsShift, make_env
 from fastslow.experiments.context import RunContext
 from fastslow.seeding import EVAL_SEED_OFFSET
 
-__all__ = ["RealEnvs", "extend_real", "last_change", "make_real_buffer"]
+__all__ = ["EpisodeLog", "RealEnvs", "extend_real", "last_change", "make_real_buffer"]
 
 #: The keys of a real transition that D_real keeps.
 TRANSITION_KEYS = (
@@ -53,7 +56,9 @@ class RealEnvs:
         space = self.env.action_spec.space
         return space.low.float(), space.high.float()
 
-    def evaluate(self, ctx: RunContext, policy: Any, step: int) -> dict[str, float]:
+    def evaluate(
+        self, ctx: RunContext, policy: Any, step: int, extra: dict[str, Any] | None = None
+    ) -> dict[str, Any]:
         """Evaluate under the training env's current physics and log ``eval/…``."""
         self.eval_shift.set_values(self.shift.values)
         out = evaluate(
@@ -62,7 +67,8 @@ class RealEnvs:
             episodes=ctx.cfg.agent.eval_episodes,
             max_steps=ctx.cfg.env.max_episode_steps,
         )
-        metrics = {f"eval/{k}": v for k, v in out.items()}
+        metrics: dict[str, Any] = {f"eval/{k}": v for k, v in out.items()}
+        metrics.update(extra or {})
         metrics.update({f"eval/{k}": v for k, v in self.eval_shift.values.items()})
         ctx.logger.log(step, metrics)
         return metrics
@@ -86,3 +92,74 @@ def last_change(cfg: EnvConfig, step: int) -> int | None:
     """Global step of the last scheduled shift at or before ``step`` (oracle knowledge)."""
     done = [s.at_step for s in cfg.shifts if s.at_step <= step and s.at_step > 0]
     return max(done) if done else None
+
+
+class EpisodeLog:
+    """Per-batch bookkeeping of an agent loop: metrics, timings, evaluations, progress.
+
+    The loops call :meth:`start` with each collector batch, wrap their work in
+    :meth:`timed`, and end with :meth:`finish`, which evaluates when due and writes one
+    metrics line. Timings are cumulative seconds under ``time/…``: the profile of where a
+    run's hours go.
+    """
+
+    def __init__(self, ctx: RunContext, envs: RealEnvs) -> None:
+        self.ctx, self.envs = ctx, envs
+        self.timing: dict[str, float] = {"time/collect_s": 0.0, "time/eval_s": 0.0}
+        self.next_eval = 0
+        self.last_eval: dict[str, Any] = {}
+        self._tick = time.perf_counter()
+
+    @contextmanager
+    def timed(self, name: str) -> Iterator[None]:
+        """Add the time spent in the block to ``time/<name>_s``."""
+        start = time.perf_counter()
+        try:
+            yield
+        finally:
+            key = f"time/{name}_s"
+            self.timing[key] = self.timing.get(key, 0.0) + time.perf_counter() - start
+
+    def start(self, batch: TensorDictBase, mode: str) -> dict[str, Any]:
+        """Book the collection time and the batch's training-episode returns."""
+        self.timing["time/collect_s"] += time.perf_counter() - self._tick
+        metrics: dict[str, Any] = {"agent/mode": mode}
+        done = batch[keys.NEXT, keys.DONE].squeeze(-1)
+        if done.any():
+            metrics["train/episode_return"] = float(
+                batch[keys.NEXT, keys.EPISODE_RETURN][done].mean()
+            )
+        return metrics
+
+    def finish(
+        self,
+        step: int,
+        steps: int,
+        metrics: dict[str, Any],
+        *,
+        eval_policy: Any,
+        eval_extra: dict[str, Any] | None = None,
+    ) -> dict[str, Any] | None:
+        """Evaluate if due, write the metrics line, advance the progress bar.
+
+        Returns:
+            The evaluation's metrics if one ran, else ``None``.
+        """
+        cfg = self.ctx.cfg
+        metrics.update({f"env/{k}": v for k, v in self.envs.shift.values.items()})
+        ran = None
+        if step >= self.next_eval or step >= cfg.agent.total_steps:
+            with self.timed("eval"):
+                ran = self.envs.evaluate(self.ctx, eval_policy, step, extra=eval_extra)
+            self.last_eval = ran
+            while self.next_eval <= step:
+                self.next_eval += cfg.agent.eval_every
+        self.ctx.logger.log(step, {**metrics, **self.timing})
+        self.ctx.progress.advance(
+            steps,
+            eval=self.last_eval.get("eval/return_mean"),
+            mode=metrics["agent/mode"],
+            g=self.envs.shift.values.get("gravity"),
+        )
+        self._tick = time.perf_counter()
+        return ran

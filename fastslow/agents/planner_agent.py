@@ -8,14 +8,13 @@ act at random so that the first fit has data.
 
 from __future__ import annotations
 
-import time
 from typing import Any
 
 import torch
 from torchrl.collectors import Collector
 
 from fastslow import keys
-from fastslow.agents.common import RealEnvs, extend_real, last_change, make_real_buffer
+from fastslow.agents.common import EpisodeLog, RealEnvs, extend_real, last_change, make_real_buffer
 from fastslow.experiments.context import RunContext
 from fastslow.factory import make_model, make_model_trainer, make_planner, make_sample_weights
 from fastslow.planners import PlannerPolicy
@@ -46,60 +45,32 @@ def run_planner(ctx: RunContext) -> dict[str, Any]:
         cfg.planner, model, low, high, generator=torch.Generator().manual_seed(seed + 2)
     )
     d_real = make_real_buffer(cfg)
-    episode = cfg.env.max_episode_steps
-
-    # -- Algorithm: act with the planner, add to D_real, refit the model, repeat. -----
     collector = Collector(
         envs.env,
         planner,
-        frames_per_batch=min(episode, cfg.agent.total_steps),
+        frames_per_batch=min(cfg.env.max_episode_steps, cfg.agent.total_steps),
         total_frames=cfg.agent.total_steps,
         init_random_frames=cfg.agent.random_steps,
     )
-    step, next_eval, fitted = 0, 0, False
-    last_eval: dict[str, Any] = {}
-    timing = {"time/collect_s": 0.0, "time/model_fit_s": 0.0, "time/eval_s": 0.0}
-    tick = time.perf_counter()
+    log = EpisodeLog(ctx, envs)
+    step, fitted = 0, False
     try:
         for batch in collector:
-            timing["time/collect_s"] += time.perf_counter() - tick
+            # Act with the planner (random during burn-in); add the tuples to D_real.
             extend_real(d_real, batch, step)
             step += batch.numel()
-            metrics: dict[str, Any] = {"agent/mode": "slow" if fitted else "random"}
-            done = batch[keys.NEXT, keys.DONE].squeeze(-1)
-            if done.any():
-                metrics["train/episode_return"] = float(
-                    batch[keys.NEXT, keys.EPISODE_RETURN][done].mean()
-                )
+            metrics = log.start(batch, "slow" if fitted else "random")
             if PlannerPolicy.RETURN in batch.keys(True):
                 metrics["planner/return"] = float(batch[PlannerPolicy.RETURN].mean())
-
-            # Retrain M on D_real (new samples weighted by model.weighting).
-            tick = time.perf_counter()
-            data = d_real[:]
-            weights = make_sample_weights(
-                cfg.model, data[keys.COLLECTED_AT], last_change(cfg.env, step)
-            )
-            fit = trainer.fit(data, weights, generator=fit_rng)
+            # Retrain M on D_real (samples since a change weighted by model.weighting).
+            with log.timed("model_fit"):
+                data = d_real[:]
+                weights = make_sample_weights(
+                    cfg.model, data[keys.COLLECTED_AT], last_change(cfg.env, step)
+                )
+                metrics.update(trainer.fit(data, weights, generator=fit_rng).metrics())
             fitted = True
-            timing["time/model_fit_s"] += time.perf_counter() - tick
-            metrics.update(fit.metrics())
-            metrics.update({f"env/{k}": v for k, v in envs.shift.values.items()})
-
-            tick = time.perf_counter()
-            if step >= next_eval or step >= cfg.agent.total_steps:
-                last_eval = envs.evaluate(ctx, eval_planner, step)
-                while next_eval <= step:
-                    next_eval += cfg.agent.eval_every
-            timing["time/eval_s"] += time.perf_counter() - tick
-            ctx.logger.log(step, {**metrics, **timing})
-            ctx.progress.advance(
-                batch.numel(),
-                eval=last_eval.get("eval/return_mean"),
-                mode=metrics["agent/mode"],
-                g=envs.shift.values.get("gravity"),
-            )
-            tick = time.perf_counter()
+            log.finish(step, batch.numel(), metrics, eval_policy=eval_planner)
     finally:
         collector.shutdown()
-    return last_eval
+    return log.last_eval

@@ -1,0 +1,126 @@
+"""The fast system's learning machinery, shared by the SAC and fast-slow agents.
+
+One object holds SAC (TorchRL's modules and our update), ``D_real``, and — when
+model-based — the dynamics model, its trainer and ``D_art``. Its methods are the steps
+of MBPO that the agent loops call by name: :meth:`add_real`, :meth:`fit_model`,
+:meth:`rollout`, :meth:`train_sac`.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import torch
+from tensordict import TensorDictBase
+from torchrl.data import LazyTensorStorage, TensorDictReplayBuffer
+
+from fastslow import keys
+from fastslow.agents.common import extend_real, make_real_buffer
+from fastslow.config import Config
+from fastslow.factory import make_model, make_model_trainer, make_sample_weights
+from fastslow.sac import SACUpdate, branch_rollouts, done_fn_for, make_sac
+
+__all__ = ["MBPOLearner"]
+
+SAC_KEYS = (
+    keys.OBSERVATION,
+    keys.ACTION,
+    (keys.NEXT, keys.OBSERVATION),
+    (keys.NEXT, keys.REWARD),
+    (keys.NEXT, keys.DONE),
+    (keys.NEXT, keys.TERMINATED),
+)
+
+
+class MBPOLearner:
+    """SAC plus (optionally) the model and ``D_art``, built from a recipe.
+
+    Args:
+        cfg: The resolved config.
+        obs_dim: Observation size.
+        low: Lower action bounds.
+        high: Upper action bounds.
+        model_based: Build the model and ``D_art`` (the fast-slow agent always does: the
+            planner needs the model).
+    """
+
+    def __init__(
+        self, cfg: Config, obs_dim: int, low: torch.Tensor, high: torch.Tensor, *, model_based: bool
+    ) -> None:
+        self.cfg = cfg
+        self.rng = torch.Generator().manual_seed(cfg.run.seed)
+        self.sac = make_sac(
+            obs_dim,
+            low,
+            high,
+            hidden_size=cfg.sac.hidden_size,
+            hidden_layers=cfg.sac.hidden_layers,
+            gamma=cfg.sac.gamma,
+            tau=cfg.sac.tau,
+            alpha_init=cfg.sac.alpha_init,
+        )
+        self.update = SACUpdate(
+            self.sac,
+            learning_rate=cfg.sac.learning_rate,
+            fused=cfg.sac.fused,
+            compile=cfg.sac.compile,
+        )
+        self.d_real = make_real_buffer(cfg)
+        self.model_based = model_based
+        self.rolled = False
+        if model_based:
+            self.model = make_model(cfg.model, obs_dim, low.numel())
+            self.trainer = make_model_trainer(cfg.model, self.model)
+            self.done_fn = done_fn_for(cfg.env.name)
+            self.d_art = TensorDictReplayBuffer(storage=LazyTensorStorage(cfg.sac.art_capacity))
+
+    def add_real(self, batch: TensorDictBase, first_step: int) -> None:
+        """Real transitions into ``D_real``."""
+        extend_real(self.d_real, batch, first_step)
+
+    def fit_model(self, change_step: int | None) -> dict[str, float]:
+        """Retrain the model on ``D_real``; samples since ``change_step`` weighted by recipe."""
+        data = self.d_real[:]
+        weights = make_sample_weights(self.cfg.model, data[keys.COLLECTED_AT], change_step)
+        fit = self.trainer.fit(data, weights, generator=self.rng)
+        return {**fit.metrics(), "model/upweighted_samples": float((weights > 1).sum())}
+
+    def rollout(self) -> dict[str, float]:
+        """Branch rollouts from real start states into ``D_art``."""
+        cfg = self.cfg.sac
+        count = cfg.rollouts_per_epoch if self.rolled else cfg.rollouts_initial
+        starts = max(1, count // cfg.rollout_length)
+        idx = torch.randint(len(self.d_real), (starts,), generator=self.rng)
+        start_obs = self.d_real[idx][keys.OBSERVATION]
+        art = branch_rollouts(
+            self.model,
+            self.sac.sample,
+            start_obs,
+            cfg.rollout_length,
+            done_fn=self.done_fn,
+            mode=self.cfg.model.propagation,
+            generator=self.rng,
+        )
+        self.d_art.extend(art)
+        self.rolled = True
+        return {
+            "mbpo/rollout_transitions": float(art.shape[0]),
+            "mbpo/rollout_reward": float(art[keys.NEXT, keys.REWARD].mean()),
+        }
+
+    def _batch(self) -> TensorDictBase:
+        bs = self.cfg.sac.batch_size
+        if not self.model_based:
+            return self.d_real.sample(bs).select(*SAC_KEYS)
+        n_real = round(bs * self.cfg.sac.real_ratio)
+        parts = [self.d_art.sample(bs - n_real).select(*SAC_KEYS)]
+        if n_real:
+            parts.append(self.d_real.sample(n_real).select(*SAC_KEYS))
+        return torch.cat(parts) if len(parts) > 1 else parts[0]
+
+    def train_sac(self, updates: int) -> dict[str, Any]:
+        """``updates`` SAC updates on ``D_art`` (model-based) or ``D_real``."""
+        metrics: dict[str, Any] = {}
+        for _ in range(updates):
+            metrics = self.update(self._batch())
+        return metrics

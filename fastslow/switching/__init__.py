@@ -1,0 +1,7 @@
+"""Switching between the systems: change detectors, switch-back criteria, the policy."""
+
+from fastslow.switching.criteria import SlowPhase, should_switch_back
+from fastslow.switching.detectors import OracleDetector
+from fastslow.switching.policy import FastSlowPolicy
+
+__all__ = ["FastSlowPolicy", "OracleDetector", "SlowPhase", "should_switch_back"]

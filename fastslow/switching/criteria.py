@@ -1,0 +1,82 @@
+"""Switch-back criteria: when the slow system hands back to the fast one.
+
+Each criterion sees the agent's :class:`SlowPhase` record and says whether it holds;
+:func:`should_switch_back` combines them with ``any`` or ``all``.
+
+- ``budget``: the planner has acted ``planner_steps`` real steps since the change (the
+  paper's Fig. 7 protocol: 10,000);
+- ``return``: the planner's latest eval return reached ``return_fraction`` of the last
+  eval return before the change (paper Sec. III: "once the Planner reaches a sufficient
+  reward level").
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+__all__ = ["SlowPhase", "should_switch_back"]
+
+
+@dataclass
+class SlowPhase:
+    """What the agent knows about the current slow phase.
+
+    Attributes:
+        change_step: Global step at which the change was detected.
+        step: Global step now.
+        pre_change_return: Last eval return in fast mode before the change (``None``
+            if there was no evaluation yet).
+        planner_return: Latest eval return of the planner in this phase (``None``
+            before the first).
+    """
+
+    change_step: int
+    step: int
+    pre_change_return: float | None = None
+    planner_return: float | None = None
+
+    @property
+    def planner_steps(self) -> int:
+        """Real steps taken since the change."""
+        return self.step - self.change_step
+
+
+def _return_recovered(phase: SlowPhase, fraction: float) -> bool:
+    if phase.pre_change_return is None or phase.planner_return is None:
+        return False
+    ref = phase.pre_change_return
+    # returns can be negative: "a fraction of" means within (1 - fraction) of |ref| below it
+    return phase.planner_return >= ref - (1 - fraction) * abs(ref)
+
+
+def should_switch_back(
+    phase: SlowPhase,
+    criteria: Sequence[str],
+    *,
+    combine: str = "any",
+    planner_steps: int = 10_000,
+    return_fraction: float = 0.9,
+) -> bool:
+    """Whether the slow phase is over.
+
+    Examples:
+        >>> phase = SlowPhase(change_step=1000, step=3500, pre_change_return=100.0,
+        ...                   planner_return=95.0)
+        >>> should_switch_back(phase, ["budget"], planner_steps=2500)
+        True
+        >>> should_switch_back(phase, ["budget", "return"], combine="all",
+        ...                    planner_steps=5000)
+        False
+    """
+    checks = []
+    for name in criteria:
+        if name == "budget":
+            checks.append(phase.planner_steps >= planner_steps)
+        elif name == "return":
+            checks.append(_return_recovered(phase, return_fraction))
+        else:
+            raise ValueError(
+                f"should_switch_back: unknown criterion {name!r}; expected 'budget' or 'return'"
+            )
+    return all(checks) if combine == "all" else any(checks)

@@ -1,0 +1,91 @@
+"""Change detectors: TensorDict transforms on the real env's output.
+
+A detector writes ``change`` (True on the step a change is detected) and
+``change_score`` (its statistic) into every TensorDict the env emits. TorchRL has no
+change detection; these are ours.
+
+- :class:`OracleDetector` is the paper's own setting (Sec. IV-D): the agent is told when
+  the dynamics change. It watches the ``("dynamics", <param>)`` entries that
+  :class:`~fastslow.envs.DynamicsShift` writes and flags the step at which any of them
+  takes a new value; the score is the largest relative change.
+"""
+
+from __future__ import annotations
+
+import torch
+from tensordict import TensorDictBase
+from torchrl.data import Composite, Unbounded
+from torchrl.data.tensor_specs import Categorical
+from torchrl.envs import Transform
+
+from fastslow import keys
+
+__all__ = ["OracleDetector"]
+
+
+class OracleDetector(Transform):
+    """Flags the step at which the scheduled physical parameters change.
+
+    Place it after :class:`~fastslow.envs.DynamicsShift` in a ``TransformedEnv``.
+
+    Examples:
+        >>> from torchrl.envs import GymEnv, TransformedEnv, Compose
+        >>> from fastslow.envs import DynamicsShift, Shift
+        >>> env = TransformedEnv(GymEnv("Pendulum-v1"), Compose(
+        ...     DynamicsShift([Shift(3, {"gravity": 5.0})]), OracleDetector()))
+        >>> td = env.rollout(5)
+        >>> td["next", "change"].squeeze(-1).tolist()
+        [False, False, True, False, False]
+    """
+
+    def __init__(self) -> None:
+        super().__init__(in_keys=[keys.DYNAMICS], out_keys=[keys.CHANGE, keys.CHANGE_SCORE])
+        self._last: dict[str, float] | None = None
+        self.changes = 0
+
+    def _values(self, td: TensorDictBase) -> dict[str, float]:
+        dyn = td.get(keys.DYNAMICS, None)
+        if dyn is None:
+            raise KeyError(
+                "OracleDetector: the TensorDict has no 'dynamics' entry; put a "
+                "DynamicsShift transform before it"
+            )
+        return {k: float(v.reshape(-1)[0]) for k, v in dyn.items()}
+
+    def _write(self, td: TensorDictBase, flag: bool, score: float) -> TensorDictBase:
+        td.set(
+            keys.CHANGE, torch.full((*td.batch_size, 1), flag, dtype=torch.bool, device=td.device)
+        )
+        td.set(
+            keys.CHANGE_SCORE,
+            torch.full((*td.batch_size, 1), score, dtype=torch.float32, device=td.device),
+        )
+        return td
+
+    def _detect(self, td: TensorDictBase) -> TensorDictBase:
+        now = self._values(td)
+        last, self._last = self._last, now
+        if last is None:
+            return self._write(td, False, 0.0)
+        score = max(abs(now[k] - last[k]) / max(abs(last[k]), 1e-8) for k in now)
+        if score > 0:
+            self.changes += 1
+        return self._write(td, score > 0, score)
+
+    def _reset(
+        self, tensordict: TensorDictBase, tensordict_reset: TensorDictBase
+    ) -> TensorDictBase:
+        return self._detect(tensordict_reset)
+
+    def _step(self, tensordict: TensorDictBase, next_tensordict: TensorDictBase) -> TensorDictBase:
+        return self._detect(next_tensordict)
+
+    def transform_observation_spec(self, observation_spec: Composite) -> Composite:
+        """Declare ``change`` (bool) and ``change_score`` (float), shape ``[1]``."""
+        device = observation_spec.device
+        observation_spec[keys.CHANGE] = Categorical(2, shape=(1,), dtype=torch.bool, device=device)
+        observation_spec[keys.CHANGE_SCORE] = Unbounded(shape=(1,), device=device)
+        return observation_spec
+
+    def forward(self, tensordict: TensorDictBase) -> TensorDictBase:  # noqa: D102
+        return tensordict
