@@ -174,6 +174,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     print(f"run finished: {result.run_dir.path}")
     if summary:
         print(f"  {summary}")
+    curve = result.run_dir.path / "curve.png"
+    if curve.exists():
+        print(f"  learning curve: {curve}")
     return 0
 
 

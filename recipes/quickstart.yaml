@@ -1,20 +1,50 @@
-# Quickstart: the random-action floor baseline on HalfCheetah through a gravity change.
+# Quickstart: the fast-slow agent (the paper's Algorithm 1) on HalfCheetah through a
+# gravity change, sized to finish in a few minutes on a 2-core CPU.
 #
 #   fastslow run recipes/quickstart.yaml
 #
-# The learning agents (model-based SAC, the CEM planner, the fast-slow agent) replace
-# this agent as they land; the random baseline stays as the floor of every plot.
+# What happens: 1,000 random steps (burn-in) -> MBPO SAC learns and acts (fast) ->
+# at step 3,500 gravity jumps from 9.81 to 15 m/s^2; the oracle detector flags it and
+# the SAC-adjusted planner acts (slow) while the model refits on the new samples
+# (weighted 5x) -> SAC training resumes 500 steps after the change -> after 1,500
+# planner steps the agent switches back to SAC. The run directory gets curve.png: eval
+# return over steps, the slow phase shaded, gravity on the right axis.
+#
+# This is a demonstration of the machinery at a tiny budget, not a tuned result: the
+# paper pretrains for 125,000 steps (recipes/paper/fig7_combined.yaml).
 env:
   name: HalfCheetah-v5
   max_episode_steps: 250          # the paper's episode length (Sec. IV-A)
   shifts:
-    - at_step: 5000               # halfway through the run ...
-      gravity: 15.0               # ... gravity jumps from 9.81 to 15 m/s^2
+    - at_step: 3500
+      gravity: 15.0
 agent:
-  kind: random
-  total_steps: 10000
-  eval_every: 2500                # the paper evaluates every 2,500 real steps
-  eval_episodes: 10               # ... over 10 episodes (Sec. IV-D)
+  kind: fast_slow
+  total_steps: 6000
+  eval_every: 500
+  eval_episodes: 2
+  random_steps: 1000
+model:
+  max_epochs: 20
+sac:
+  updates_per_step: 1
+  rollout_length: 10              # the paper's branch length
+  rollouts_initial: 2000
+  rollouts_per_epoch: 1000
+planner:
+  prior: sac                      # the SAC-adjusted planner (Sec. IV-C)
+  horizon: 10
+  population: 64
+  elites: 8
+  iterations: 3
+  noise_beta: 2.0
+  population_decay: 1.25
+  keep_elites: 0.3
+switching:
+  detector: oracle                # the paper's setting: the agent is told of the change
+  planner_steps: 1500
+  sac_burn_in: 500
+  switch_back: [budget]
 logging:
   root_dir: runs
 run:

@@ -17,8 +17,20 @@ from fastslow.experiments import RunDir, read_metrics
 TINY = [
     "agent.total_steps=1000",
     "agent.eval_every=500",
-    "agent.eval_episodes=2",
+    "agent.eval_episodes=1",
     "env.shifts.0.at_step=500",
+    "agent.random_steps=250",
+    "model.max_epochs=2",
+    "model.hidden_size=32",
+    "sac.hidden_size=32",
+    "sac.rollouts_initial=200",
+    "sac.rollouts_per_epoch=100",
+    "planner.population=16",
+    "planner.elites=4",
+    "planner.horizon=4",
+    "planner.iterations=2",
+    "switching.planner_steps=250",
+    "switching.sac_burn_in=0",
 ]
 
 
@@ -38,18 +50,23 @@ def run_quickstart(root: str, tmp_path: Path, *extra: str) -> Path:
 
 def test_quickstart_runs_end_to_end_through_the_gravity_change(root: str, tmp_path: Path) -> None:
     run = run_quickstart(root, tmp_path)
-    assert {p.name for p in run.iterdir()} == {"config.yaml", "metrics.jsonl", "run.json"}
+    assert {p.name for p in run.iterdir()} == {
+        "config.yaml",
+        "metrics.jsonl",
+        "run.json",
+        "curve.png",
+    }
     status = json.loads((run / "run.json").read_text())
     assert status["status"] == "finished" and status["steps"] == 1000
     assert load_config(run / "config.yaml").agent.total_steps == 1000  # resolved config
     rows = read_metrics(run)
     evals = [r for r in rows if "eval/return_mean" in r]
-    assert [r["step"] for r in evals] == [0, 500, 1000]
+    assert [r["step"] for r in evals] == [250, 500, 1000]
     assert [r["eval/gravity"] for r in evals] == pytest.approx([9.81, 15.0, 15.0])
+    modes = [(r["step"], r["agent/mode"]) for r in rows if "agent/mode" in r]
+    assert modes == [(250, "random"), (500, "fast"), (750, "slow"), (1000, "fast")]
     train = [r for r in rows if "env/gravity" in r]
     assert {round(r["env/gravity"], 2) for r in train} == {9.81, 15.0}
-    assert all(r["agent/mode"] == "random" for r in train)
-    assert all(r["eval/return_mean"] < 0 for r in evals)  # random actions never run forward
 
 
 def test_same_seed_same_metrics(root: str, tmp_path: Path) -> None:
@@ -64,7 +81,7 @@ def test_same_seed_same_metrics(root: str, tmp_path: Path) -> None:
 def test_existing_run_dir_is_never_overwritten(
     root: str, tmp_path: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:
-    run = run_quickstart(root, tmp_path, "logging.run_name=mine")
+    run = run_quickstart(root, tmp_path, "logging.run_name=mine", "agent.kind=random")
     before = (run / "metrics.jsonl").read_bytes()
     args = [
         "run",
@@ -80,7 +97,7 @@ def test_existing_run_dir_is_never_overwritten(
 
 
 def test_wandb_offline_run_is_written(root: str, tmp_path: Path) -> None:
-    run = run_quickstart(root, tmp_path, "logging.wandb.enabled=true")
+    run = run_quickstart(root, tmp_path, "logging.wandb.enabled=true", "agent.kind=random")
     status = json.loads((run / "run.json").read_text())
     assert status["wandb_mode"] == "offline"
     offline = list((run / "wandb").glob(f"offline-run-*-{status['wandb_id']}"))
@@ -96,7 +113,11 @@ def test_wandb_online_without_server_falls_back_offline_fast(
     start = time.monotonic()
     with pytest.warns(UserWarning, match="logging offline instead"):
         run = run_quickstart(
-            root, tmp_path, "logging.wandb.enabled=true", "logging.wandb.mode=online"
+            root,
+            tmp_path,
+            "logging.wandb.enabled=true",
+            "logging.wandb.mode=online",
+            "agent.kind=random",
         )
     assert time.monotonic() - start < 60
     assert json.loads((run / "run.json").read_text())["wandb_mode"] == "offline"
@@ -110,6 +131,7 @@ def test_ctrl_c_leaves_a_readable_run_dir(root: str, tmp_path: Path) -> None:
         "run",
         f"{root}/recipes/quickstart.yaml",
         "agent.total_steps=1000000",
+        "agent.kind=random",
         "agent.eval_every=500",
         "agent.eval_episodes=1",
         f"logging.root_dir={tmp_path}",

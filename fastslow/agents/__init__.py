@@ -10,15 +10,17 @@ from collections.abc import Callable
 from typing import Any
 
 from fastslow.agents.evaluate import evaluate
+from fastslow.agents.fast_slow import run_fast_slow
 from fastslow.agents.planner_agent import run_planner
 from fastslow.agents.random_agent import run_random
 from fastslow.agents.sac_agent import run_sac
 
-__all__ = ["AGENTS", "evaluate", "run_planner", "run_random", "run_sac"]
+__all__ = ["AGENTS", "evaluate", "run_fast_slow", "run_planner", "run_random", "run_sac"]
 
 #: ``agent.kind`` -> loop.
 AGENTS: dict[str, Callable[..., dict[str, Any]]] = {
     "random": run_random,
     "planner": run_planner,
     "sac": run_sac,
+    "fast_slow": run_fast_slow,
 }

@@ -57,6 +57,13 @@ class Progress:
             self._bar.set_postfix(self._postfix, refresh=False)
             self._bar.update(steps)
 
+    def write(self, message: str) -> None:
+        """Print a line above the bar (or to stderr without one)."""
+        if self._bar is not None:
+            self._bar.write(message, file=sys.stderr)
+        else:
+            print(message, file=sys.stderr)
+
     def close(self) -> None:
         """Close the bar."""
         if self._bar is not None:

@@ -93,4 +93,10 @@ def run_experiment(
         bar.close()
         logger.close()
         run_dir.finish(status, steps=bar.n, summary=summary)
+    try:
+        from fastslow.experiments.plots import plot_run
+
+        plot_run(run_dir.path)
+    except Exception as exc:  # a plot must never cost the run
+        warnings.warn(f"could not plot {run_dir.path}: {exc}", stacklevel=2)
     return RunResult(run_dir=run_dir, summary=summary)

@@ -1,0 +1,157 @@
+"""The fast-slow agent: the paper's Algorithm 1.
+
+While the dynamics are stable the agent thinks fast: MBPO SAC (model fit, branch
+rollouts into ``D_art``, SAC updates) acting on the real env. When the change detector
+fires it thinks slow: the SAC-adjusted planner acts on the same model, every real
+transition goes into ``D_real``, the model is refitted after every episode with the
+samples since the change weighted higher, SAC training resumes after
+``switching.sac_burn_in`` steps, and the agent switches back to SAC once the
+switch-back criteria hold. A later change starts a new slow phase.
+
+The loop decides at episode boundaries (one collector batch is one episode), so a change
+detected mid-episode takes effect from the next episode.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import torch
+from torchrl.collectors import Collector
+
+from fastslow import keys
+from fastslow.agents.common import EpisodeLog, RealEnvs
+from fastslow.agents.mbpo_learner import MBPOLearner
+from fastslow.experiments.context import RunContext
+from fastslow.factory import make_planner
+from fastslow.switching import FastSlowPolicy, OracleDetector, SlowPhase, should_switch_back
+
+__all__ = ["run_fast_slow"]
+
+
+def run_fast_slow(ctx: RunContext) -> dict[str, Any]:
+    """Run Algorithm 1 for ``agent.total_steps`` real steps.
+
+    Args:
+        ctx: The run's config, directory, logger and progress bar.
+
+    Returns:
+        Summary metrics of the run (the last evaluation).
+    """
+    cfg, seed, sw = ctx.cfg, ctx.cfg.run.seed, ctx.cfg.switching
+    envs = RealEnvs.make(cfg)
+    envs.env.append_transform(OracleDetector())
+    low, high = envs.bounds
+    obs_dim = envs.env.observation_spec[keys.OBSERVATION].shape[-1]
+
+    # Initialize the dynamics model M, D_art and D_real; SAC is the fast system, the
+    # SAC-adjusted planner on the same M the slow one.
+    learner = MBPOLearner(cfg, obs_dim, low, high, model_based=True)
+    sac = learner.sac
+
+    def planner(offset: int) -> Any:
+        return make_planner(
+            cfg.planner,
+            learner.model,
+            low,
+            high,
+            act=sac.act,
+            sample=sac.sample,
+            generator=torch.Generator().manual_seed(seed + offset),
+        )
+
+    policy = FastSlowPolicy(sac.actor, planner(1), mode="fast")
+    eval_slow = planner(2)
+    collector = Collector(
+        envs.env,
+        policy,
+        frames_per_batch=min(cfg.env.max_episode_steps, cfg.agent.total_steps),
+        total_frames=cfg.agent.total_steps,
+        init_random_frames=cfg.agent.random_steps,
+    )
+    log = EpisodeLog(ctx, envs)
+    step = 0
+    change_step: int | None = None  # the last detected change
+    phase: SlowPhase | None = None  # the current slow phase
+    fast_return: float | None = None  # the last fast-mode eval return
+    try:
+        for batch in collector:
+            first = step
+            learner.add_real(batch, first)  # every real tuple goes into D_real
+            step += batch.numel()
+            acted = policy.mode if step > cfg.agent.random_steps else "random"
+            metrics = log.start(batch, acted)
+            flags = batch[keys.NEXT, keys.CHANGE].reshape(-1)
+            detected = bool(flags.any())
+            if detected:  # the step after the first flagged transition
+                change_step = first + int(flags.nonzero()[0]) + 1
+                metrics["switch/change_detected_at"] = change_step
+
+            if policy.mode == "fast":
+                # -- Thinking fast: retrain M, rollouts into D_art, train SAC. ---------
+                if step >= cfg.agent.random_steps:
+                    with log.timed("model_fit"):
+                        metrics.update(learner.fit_model(change_step))
+                    with log.timed("rollout"):
+                        metrics.update(learner.rollout())
+                    with log.timed("sac_update"):
+                        metrics.update(learner.train_sac(cfg.sac.updates_per_step * batch.numel()))
+                if detected:  # change in dynamics detected: think slow from now on
+                    policy.mode = "slow"
+                    phase = SlowPhase(
+                        change_step=change_step, step=step, pre_change_return=fast_return
+                    )
+                    ctx.progress.write(
+                        f"step {step}: change detected at {change_step}; "
+                        "switching to slow (planner)"
+                    )
+            else:
+                # -- Thinking slow: the planner acted; retrain M, new samples weighted. -
+                assert phase is not None and change_step is not None
+                if detected:  # another change: a new slow phase
+                    phase = SlowPhase(
+                        change_step=change_step,
+                        step=step,
+                        pre_change_return=phase.pre_change_return,
+                    )
+                phase.step = step
+                with log.timed("model_fit"):
+                    metrics.update(learner.fit_model(change_step))
+                if step - change_step >= sw.sac_burn_in:  # SAC training resumes
+                    with log.timed("rollout"):
+                        metrics.update(learner.rollout())
+                    with log.timed("sac_update"):
+                        metrics.update(learner.train_sac(cfg.sac.updates_per_step * batch.numel()))
+
+            evaluated = log.finish(
+                step,
+                batch.numel(),
+                metrics,
+                eval_policy=sac.actor if policy.mode == "fast" else eval_slow,
+                eval_extra={"eval/mode": policy.mode},
+            )
+            if evaluated is not None:
+                if policy.mode == "fast":
+                    fast_return = evaluated["eval/return_mean"]
+                elif phase is not None:
+                    phase.planner_return = evaluated["eval/return_mean"]
+            if (
+                policy.mode == "slow"
+                and phase is not None
+                and should_switch_back(
+                    phase,
+                    sw.switch_back,
+                    combine=sw.combine,
+                    planner_steps=sw.planner_steps,
+                    return_fraction=sw.return_fraction,
+                )
+            ):  # sufficient performance reached: back to fast
+                policy.mode = "fast"
+                ctx.logger.log(step, {"switch/back_to_fast_at": step})
+                ctx.progress.write(
+                    f"step {step}: switch-back criteria hold; switching to fast (SAC)"
+                )
+                phase = None
+    finally:
+        collector.shutdown()
+    return log.last_eval

@@ -1,0 +1,123 @@
+"""The fast-slow agent switches to slow after a change and back, and the logs show it."""
+
+from pathlib import Path
+
+import torch
+from tensordict import TensorDict
+from tensordict.nn import TensorDictModule
+from torchrl.collectors import Collector
+from torchrl.envs import Compose, GymEnv, InitTracker, TransformedEnv
+
+from fastslow import keys
+from fastslow.config import load_config
+from fastslow.envs import DynamicsShift, Shift
+from fastslow.experiments import read_metrics, run_experiment
+from fastslow.switching import FastSlowPolicy, OracleDetector, SlowPhase, should_switch_back
+
+CHEAP = [
+    "env.name=Pendulum-v1",
+    "env.max_episode_steps=200",
+    "env.shifts=[{at_step: 800, gravity: 14.0}]",
+    "agent.total_steps=1600",
+    "agent.eval_every=400",
+    "agent.eval_episodes=1",
+    "agent.random_steps=400",
+    "model.max_epochs=5",
+    "model.hidden_size=32",
+    "model.ensemble_size=3",
+    "model.num_elites=2",
+    "sac.hidden_size=32",
+    "sac.updates_per_step=1",
+    "sac.rollout_length=3",
+    "sac.rollouts_initial=300",
+    "sac.rollouts_per_epoch=150",
+    "planner.population=16",
+    "planner.elites=4",
+    "planner.iterations=2",
+    "planner.horizon=4",
+    "switching.planner_steps=600",
+    "switching.sac_burn_in=400",
+]
+
+
+def test_switches_to_slow_after_the_change_and_back(root: str, tmp_path: Path) -> None:
+    cfg = load_config(
+        f"{root}/recipes/quickstart.yaml",
+        [*CHEAP, f"logging.root_dir={tmp_path}", "logging.progress=false"],
+    )
+    result = run_experiment(cfg, recipe="quickstart.yaml")
+    rows = read_metrics(result.run_dir.path)
+    batches = [r for r in rows if "agent/mode" in r]
+    modes = [(r["step"], r["agent/mode"]) for r in batches]
+    # batches end at 200, 400, ...; the change at 800 is seen in the batch ending at 800
+    assert modes == [
+        (200, "random"),
+        (400, "random"),
+        (600, "fast"),
+        (800, "fast"),
+        (1000, "slow"),
+        (1200, "slow"),
+        (1400, "slow"),
+        (1600, "fast"),
+    ]
+    assert [r["switch/change_detected_at"] for r in rows if "switch/change_detected_at" in r] == [
+        800
+    ]
+    assert [r["switch/back_to_fast_at"] for r in rows if "switch/back_to_fast_at" in r] == [1400]
+    # the weighting of new samples reaches the model trainer: none before the change,
+    # every sample collected since the change after it
+    up = {
+        r["step"]: r["model/upweighted_samples"] for r in batches if "model/upweighted_samples" in r
+    }
+    assert up[600] == 0 and up[800] == 0
+    assert up[1000] == 200 and up[1200] == 400 and up[1600] == 800
+    # SAC training pauses after the change and resumes after the burn-in (400 steps)
+    sac_rows = [r["step"] for r in batches if "sac/loss_qvalue" in r]
+    assert sac_rows == [400, 600, 800, 1200, 1400, 1600]
+    evals = [r for r in rows if "eval/mode" in r]
+    assert {r["eval/mode"] for r in evals if 800 < r["step"] <= 1400} == {"slow"}
+    assert (result.run_dir.path / "curve.png").stat().st_size > 5000
+
+
+def test_oracle_detector_and_policy_compose_in_a_collector() -> None:
+    env = TransformedEnv(
+        GymEnv("Pendulum-v1"),
+        Compose(InitTracker(), DynamicsShift([Shift(30, {"gravity": 4.0})]), OracleDetector()),
+    )
+    fast = TensorDictModule(lambda o: o[..., :1] * 0, [keys.OBSERVATION], [keys.ACTION])
+    slow = TensorDictModule(lambda o: o[..., :1] * 0 + 0.5, [keys.OBSERVATION], [keys.ACTION])
+    policy = FastSlowPolicy(fast, slow)
+    collector = Collector(env, policy, frames_per_batch=20, total_frames=60)
+    batches = []
+    for batch in collector:
+        batches.append(batch)
+        if batch[keys.NEXT, keys.CHANGE].any():
+            policy.mode = "slow"
+    collector.shutdown()
+    flags = torch.cat([b[keys.NEXT, keys.CHANGE] for b in batches]).flatten()
+    assert flags.nonzero().flatten().tolist() == [29]  # transition 29 leads into step 30
+    assert batches[2][keys.MODE].unique().tolist() == [1]  # slow acted after the switch
+    assert torch.all(batches[2][keys.ACTION] == 0.5)
+    assert batches[0][keys.MODE].unique().tolist() == [0]
+
+
+def test_switch_back_criteria_combine() -> None:
+    phase = SlowPhase(change_step=0, step=600, pre_change_return=-100.0, planner_return=-105.0)
+    assert should_switch_back(phase, ["return"], return_fraction=0.9)  # -105 >= -110
+    assert not should_switch_back(phase, ["return"], return_fraction=0.99)
+    assert not should_switch_back(phase, ["budget"], planner_steps=1000)
+    assert should_switch_back(phase, ["budget", "return"], planner_steps=1000)
+    assert not should_switch_back(phase, ["budget", "return"], combine="all", planner_steps=1000)
+    assert not should_switch_back(SlowPhase(0, 10), ["return"])  # no evals yet
+
+
+def test_policy_rejects_unknown_mode() -> None:
+    fast = TensorDictModule(lambda o: o, [keys.OBSERVATION], [keys.ACTION])
+    policy = FastSlowPolicy(fast, fast)
+    try:
+        policy.mode = "medium"
+    except ValueError as exc:
+        assert "fast" in str(exc)
+    else:
+        raise AssertionError("expected ValueError")
+    assert policy(TensorDict({keys.OBSERVATION: torch.zeros(2)}, []))[keys.MODE].item() == 0
