@@ -16,6 +16,8 @@ nav:
   - Environments and dynamics shifts: environments.md
   - Dynamics model: model.md
   - Planner: planner.md
+  - Model-based SAC: sac.md
+  - Fast–slow agent: fast_slow.md
   - Performance: performance.md
   - Runs and logging: runs.md
   - Glossary: glossary.md

@@ -271,3 +271,16 @@ def test_error_by_source_finds_bias_and_plots(tmp_path) -> None:
     assert out["random"]["rmse"][:2].mean() > 5 * out["policy"]["rmse"][:2].mean()
     path = plot_model_error(out, tmp_path / "fig8.png")
     assert path.stat().st_size > 1000
+
+
+def test_trainer_fits_from_a_torchrl_replay_buffer() -> None:
+    from torchrl.data import LazyTensorStorage, TensorDictReplayBuffer
+
+    d_real = TensorDictReplayBuffer(storage=LazyTensorStorage(5000))
+    d_real.extend(linear(2000))
+    model, _ = fit(linear(10), epochs=1)  # a model to refit
+    result = EnsembleTrainer(model, max_epochs=30).fit(d_real, generator=gen())
+    test = linear(500, seed=7)
+    nxt, _ = model.predict(test[keys.OBSERVATION], test[keys.ACTION], mode="mean")
+    assert (nxt - test[keys.NEXT, keys.OBSERVATION]).pow(2).mean().sqrt() < 0.05
+    assert result.epochs >= 1

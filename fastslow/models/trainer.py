@@ -22,6 +22,7 @@ from dataclasses import dataclass, field
 import torch
 from tensordict import TensorDictBase
 from torch import Tensor
+from torchrl.data import ReplayBuffer
 
 from fastslow import keys
 from fastslow.models.ensemble import GaussianEnsemble
@@ -33,12 +34,19 @@ def transitions(data: TensorDictBase) -> tuple[Tensor, Tensor, Tensor, Tensor]:
     """``(observation, action, next observation, reward)`` of a batch of transitions.
 
     Args:
-        data: A TensorDict (e.g. the contents of ``D_real``) with ``observation``,
-            ``action``, ``("next", "observation")`` and ``("next", "reward")``.
+        data: A TensorDict with ``observation``, ``action``, ``("next", "observation")``
+            and ``("next", "reward")``, or a TorchRL replay buffer (``D_real``) holding
+            such transitions.
 
     Returns:
         Four tensors flattened to ``[N, ...]``.
     """
+    from torchrl.data import ReplayBuffer
+
+    if isinstance(data, ReplayBuffer):
+        if len(data) == 0:
+            raise ValueError("transitions: the replay buffer is empty")
+        data = data[:]
     missing = [
         k
         for k in (
@@ -199,7 +207,7 @@ class EnsembleTrainer:
     # --------------------------------------------------------------------------- fit
     def fit(
         self,
-        data: TensorDictBase,
+        data: TensorDictBase | ReplayBuffer,
         weights: Tensor | None = None,
         *,
         generator: torch.Generator | None = None,
@@ -207,7 +215,8 @@ class EnsembleTrainer:
         """Fit the ensemble on a batch of real transitions.
 
         Args:
-            data: Transitions (see :func:`transitions`), e.g. ``D_real[:]``.
+            data: Transitions (see :func:`transitions`): a TensorDict or ``D_real``
+                itself (a TorchRL replay buffer).
             weights: ``[N]`` non-negative per-sample weights; ``None`` for uniform.
             generator: RNG for the split, bootstrap and shuffles (a CPU generator).
 
