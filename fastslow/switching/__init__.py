@@ -2,6 +2,14 @@
 
 from fastslow.switching.criteria import SlowPhase, should_switch_back
 from fastslow.switching.detectors import OracleDetector
+from fastslow.switching.learned import ModelErrorDetector, surprise
 from fastslow.switching.policy import FastSlowPolicy
 
-__all__ = ["FastSlowPolicy", "OracleDetector", "SlowPhase", "should_switch_back"]
+__all__ = [
+    "FastSlowPolicy",
+    "ModelErrorDetector",
+    "OracleDetector",
+    "SlowPhase",
+    "should_switch_back",
+    "surprise",
+]

@@ -1,0 +1,176 @@
+"""A learned change detector: CUSUM on the model's standardised one-step error.
+
+Beyond the paper, which names change detection as open (Sec. VI). For every real
+transition the detector asks the dynamics model how surprising it was:
+
+``z_t = log mean_d ((s'_d - mu_d)^2 / var_d)``
+
+with the elites' mean prediction ``mu`` and total (aleatoric + epistemic) variance
+``var``. While the world is stable ``z_t`` fluctuates around a level the detector
+calibrates on its first ``calibration_steps`` transitions after each (re)calibration
+(mean ``m`` and std ``s``). Page's one-sided CUSUM accumulates the standardised excess,
+
+``S_t = max(0, S_{t-1} + (z_t - m) / s - drift)``,
+
+and raises a change when ``S_t > h``; then it resets and recalibrates (the agent refits
+the model on the new data). ``drift`` is the smallest shift, in calibration standard
+deviations, worth detecting. Surprise values are autocorrelated within an episode, so a
+textbook threshold alarms falsely; ``h`` is calibrated on the stationary stretch
+itself: ``margin`` times the largest excursion the calibration data produced.
+"""
+
+from __future__ import annotations
+
+import math
+
+import torch
+from tensordict import TensorDictBase
+from torchrl.data import Composite, Unbounded
+from torchrl.data.tensor_specs import Categorical
+from torchrl.envs import Transform
+
+from fastslow import keys
+from fastslow.models import GaussianEnsemble
+
+__all__ = ["ModelErrorDetector", "surprise"]
+
+
+@torch.no_grad()
+def surprise(
+    model: GaussianEnsemble,
+    obs: torch.Tensor,
+    action: torch.Tensor,
+    next_obs: torch.Tensor,
+    reward: torch.Tensor,
+) -> torch.Tensor:
+    """``z = log mean_d(err_d^2 / var_d)`` per transition, ``[N]``.
+
+    Examples:
+        >>> m = GaussianEnsemble(2, 1, members=2, elites=2, hidden_size=8)
+        >>> surprise(m, torch.zeros(3, 2), torch.zeros(3, 1), torch.zeros(3, 2),
+        ...          torch.zeros(3, 1)).shape
+        torch.Size([3])
+    """
+    k = model.num_elites
+    x = model.normalize_inputs(obs, action)
+    mean, logvar = model(x.expand(k, *x.shape), model.elite_idx)
+    mean = mean.float() * model.out_std + model.out_mean
+    var = torch.exp(logvar.float()) * model.out_std**2
+    pred = mean.mean(0)
+    total = var.mean(0) + mean.var(0, unbiased=False)
+    real = torch.cat([next_obs - obs, reward], -1)
+    return torch.log(((real - pred) ** 2 / total.clamp_min(1e-12)).mean(-1) + 1e-12)
+
+
+class ModelErrorDetector(Transform):
+    """Flags a change when the model's one-step surprise drifts up (CUSUM).
+
+    Writes ``change`` and ``change_score`` (the CUSUM statistic) like
+    :class:`~fastslow.switching.OracleDetector`. Until ``model`` is set, and during
+    calibration, it never alarms.
+
+    Args:
+        model: The dynamics model (may be set later through :attr:`model`).
+        calibration_steps: Transitions used to calibrate the stationary level.
+        drift: CUSUM drift ``k`` in calibration standard deviations.
+        min_threshold: Lower bound of the CUSUM threshold ``h``.
+        margin: ``h`` is ``margin`` times the largest CUSUM excursion of the
+            calibration stretch (or ``min_threshold`` if larger).
+
+    Examples:
+        >>> det = ModelErrorDetector(calibration_steps=3)
+        >>> [det.update(z) for z in (0.0, 0.1, -0.1, 0.0, 0.05, 9.0)]
+        [False, False, False, False, False, True]
+    """
+
+    def __init__(
+        self,
+        model: GaussianEnsemble | None = None,
+        *,
+        calibration_steps: int = 2000,
+        drift: float = 0.25,
+        min_threshold: float = 8.0,
+        margin: float = 1.2,
+    ) -> None:
+        super().__init__(
+            in_keys=[keys.OBSERVATION, keys.ACTION], out_keys=[keys.CHANGE, keys.CHANGE_SCORE]
+        )
+        self.model = model
+        self.calibration_steps, self.drift = calibration_steps, drift
+        self.min_threshold, self.margin = min_threshold, margin
+        self.threshold = min_threshold
+        self.recalibrate()
+        self.alarms: list[int] = []
+        self.seen = 0
+
+    def recalibrate(self) -> None:
+        """Forget the stationary level (e.g. after the model was refitted)."""
+        self._cal: list[float] = []
+        self._mean = 0.0
+        self._std = 1.0
+        self.statistic = 0.0
+
+    @property
+    def calibrated(self) -> bool:
+        """Whether the stationary level is known."""
+        return len(self._cal) >= self.calibration_steps
+
+    def update(self, z: float) -> bool:
+        """Feed one surprise value; True if it raises a change."""
+        self.seen += 1
+        if not self.calibrated:
+            self._cal.append(z)
+            if self.calibrated:
+                t = torch.tensor(self._cal, dtype=torch.float64)
+                self._mean, self._std = float(t.mean()), max(float(t.std()), 1e-6)
+                # threshold from the stationary data: the largest CUSUM excursion the
+                # calibration stretch itself produced, times a margin
+                stat, worst = 0.0, 0.0
+                for z_cal in self._cal:
+                    stat = max(0.0, stat + (z_cal - self._mean) / self._std - self.drift)
+                    worst = max(worst, stat)
+                self.threshold = max(self.min_threshold, self.margin * worst)
+            return False
+        self.statistic = max(0.0, self.statistic + (z - self._mean) / self._std - self.drift)
+        if self.statistic > self.threshold:
+            self.alarms.append(self.seen)
+            self.recalibrate()
+            return True
+        return False
+
+    def _write(self, td: TensorDictBase, flag: bool) -> TensorDictBase:
+        td.set(
+            keys.CHANGE, torch.full((*td.batch_size, 1), flag, dtype=torch.bool, device=td.device)
+        )
+        td.set(
+            keys.CHANGE_SCORE,
+            torch.full((*td.batch_size, 1), self.statistic, dtype=torch.float32, device=td.device),
+        )
+        return td
+
+    def _reset(
+        self, tensordict: TensorDictBase, tensordict_reset: TensorDictBase
+    ) -> TensorDictBase:
+        return self._write(tensordict_reset, False)
+
+    def _step(self, tensordict: TensorDictBase, next_tensordict: TensorDictBase) -> TensorDictBase:
+        flag = False
+        if self.model is not None:
+            obs = tensordict.get(keys.OBSERVATION).reshape(1, -1).float()
+            act = tensordict.get(keys.ACTION).reshape(1, -1).float()
+            nxt = next_tensordict.get(keys.OBSERVATION).reshape(1, -1).float()
+            rew = next_tensordict.get(keys.REWARD).reshape(1, -1).float()
+            z = float(surprise(self.model, obs, act, nxt, rew)[0])
+            if math.isfinite(z):
+                flag = self.update(z)
+        return self._write(next_tensordict, flag)
+
+    def transform_observation_spec(self, observation_spec: Composite) -> Composite:
+        """Declare ``change`` (bool) and ``change_score`` (float), shape ``[1]``."""
+        device = observation_spec.device
+        observation_spec[keys.CHANGE] = Categorical(2, shape=(1,), dtype=torch.bool, device=device)
+        observation_spec[keys.CHANGE_SCORE] = Unbounded(shape=(1,), device=device)
+        return observation_spec
+
+    def forward(self, tensordict: TensorDictBase) -> TensorDictBase:  # noqa: D102
+        return tensordict
