@@ -357,10 +357,11 @@ class SwitchingConfig:
         paper="Sec. IV-B/IV-D: 2,500",
         ge=0,
     )
-    switch_back: list[Literal["budget", "return"]] = _f(
+    switch_back: list[Literal["budget", "return", "model_error"]] = _f(
         factory=lambda: ["budget"],
         help="Criteria for returning to fast: `budget` (planner_steps taken), `return` "
-        "(planner eval return >= return_fraction x the pre-change return).",
+        "(planner eval return >= return_fraction x the pre-change return), `model_error` "
+        "(one-step model error within error_tolerance of its pre-change level).",
         paper="Sec. III / IV-D",
     )
     combine: Literal["any", "all"] = _f(
@@ -372,10 +373,15 @@ class SwitchingConfig:
         gt=0,
         le=2,
     )
+    error_tolerance: float = _f(
+        0.2,
+        help="Relative excess over the pre-change model error still accepted (`model_error`).",
+        ge=0,
+    )
 
     def _check(self) -> list[tuple[str, str]]:
         if not self.switch_back:
-            return [("switch_back", "name at least one criterion: budget, return")]
+            return [("switch_back", "name at least one criterion: budget, return, model_error")]
         if len(set(self.switch_back)) != len(self.switch_back):
             return [("switch_back", f"criteria repeat: {self.switch_back}")]
         return []

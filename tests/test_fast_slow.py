@@ -121,3 +121,26 @@ def test_policy_rejects_unknown_mode() -> None:
     else:
         raise AssertionError("expected ValueError")
     assert policy(TensorDict({keys.OBSERVATION: torch.zeros(2)}, []))[keys.MODE].item() == 0
+
+
+def test_model_error_criterion(root: str, tmp_path: Path) -> None:
+    phase = SlowPhase(0, 500, pre_change_error=0.1, model_error=0.11)
+    assert should_switch_back(phase, ["model_error"], error_tolerance=0.2)
+    assert not should_switch_back(phase, ["model_error"], error_tolerance=0.05)
+    assert not should_switch_back(SlowPhase(0, 500, model_error=0.1), ["model_error"])
+    # in the agent: the model's error on each new episode is logged, and a huge
+    # tolerance switches back after the first slow episode
+    cfg = load_config(
+        f"{root}/recipes/quickstart.yaml",
+        [
+            *CHEAP,
+            "switching.switch_back=[model_error]",
+            "switching.error_tolerance=1000",
+            "agent.total_steps=1200",
+            f"logging.root_dir={tmp_path}",
+            "logging.progress=false",
+        ],
+    )
+    rows = read_metrics(run_experiment(cfg, recipe="q.yaml").run_dir.path)
+    assert [r["switch/back_to_fast_at"] for r in rows if "switch/back_to_fast_at" in r] == [1000]
+    assert all(r["model/episode_error"] > 0 for r in rows if "model/episode_error" in r)

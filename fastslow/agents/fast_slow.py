@@ -29,6 +29,10 @@ from fastslow.switching import FastSlowPolicy, OracleDetector, SlowPhase, should
 __all__ = ["run_fast_slow"]
 
 
+def _mean(values: list[float]) -> float | None:
+    return sum(values) / len(values) if values else None
+
+
 def run_fast_slow(ctx: RunContext) -> dict[str, Any]:
     """Run Algorithm 1 for ``agent.total_steps`` real steps.
 
@@ -74,6 +78,7 @@ def run_fast_slow(ctx: RunContext) -> dict[str, Any]:
     change_step: int | None = None  # the last detected change
     phase: SlowPhase | None = None  # the current slow phase
     fast_return: float | None = None  # the last fast-mode eval return
+    fast_errors: list[float] = []  # the model's error on the last fast episodes
     try:
         for batch in collector:
             first = step
@@ -81,6 +86,9 @@ def run_fast_slow(ctx: RunContext) -> dict[str, Any]:
             step += batch.numel()
             acted = policy.mode if step > cfg.agent.random_steps else "random"
             metrics = log.start(batch, acted)
+            error = learner.episode_error(batch)  # how well M knew this episode
+            if error is not None:
+                metrics["model/episode_error"] = error
             flags = batch[keys.NEXT, keys.CHANGE].reshape(-1)
             detected = bool(flags.any())
             if detected:  # the step after the first flagged transition
@@ -99,12 +107,17 @@ def run_fast_slow(ctx: RunContext) -> dict[str, Any]:
                 if detected:  # change in dynamics detected: think slow from now on
                     policy.mode = "slow"
                     phase = SlowPhase(
-                        change_step=change_step, step=step, pre_change_return=fast_return
+                        change_step=change_step,
+                        step=step,
+                        pre_change_return=fast_return,
+                        pre_change_error=_mean(fast_errors),
                     )
                     ctx.progress.write(
                         f"step {step}: change detected at {change_step}; "
                         "switching to slow (planner)"
                     )
+                elif error is not None:
+                    fast_errors = [*fast_errors[-3:], error]  # the pre-change error level
             else:
                 # -- Thinking slow: the planner acted; retrain M, new samples weighted. -
                 assert phase is not None and change_step is not None
@@ -113,8 +126,9 @@ def run_fast_slow(ctx: RunContext) -> dict[str, Any]:
                         change_step=change_step,
                         step=step,
                         pre_change_return=phase.pre_change_return,
+                        pre_change_error=phase.pre_change_error,
                     )
-                phase.step = step
+                phase.step, phase.model_error = step, error
                 with log.timed("model_fit"):
                     metrics.update(learner.fit_model(change_step))
                 if step - change_step >= sw.sac_burn_in:  # SAC training resumes
@@ -144,6 +158,7 @@ def run_fast_slow(ctx: RunContext) -> dict[str, Any]:
                     combine=sw.combine,
                     planner_steps=sw.planner_steps,
                     return_fraction=sw.return_fraction,
+                    error_tolerance=sw.error_tolerance,
                 )
             ):  # sufficient performance reached: back to fast
                 policy.mode = "fast"

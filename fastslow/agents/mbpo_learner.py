@@ -68,6 +68,7 @@ class MBPOLearner:
         self.d_real = make_real_buffer(cfg)
         self.model_based = model_based
         self.rolled = False
+        self.fitted = False
         if model_based:
             self.model = make_model(cfg.model, obs_dim, low.numel())
             self.trainer = make_model_trainer(cfg.model, self.model)
@@ -78,11 +79,29 @@ class MBPOLearner:
         """Real transitions into ``D_real``."""
         extend_real(self.d_real, batch, first_step)
 
+    @torch.no_grad()
+    def episode_error(self, batch: TensorDictBase) -> float | None:
+        """One-step error of the current model on a batch of real transitions.
+
+        The mean squared error of the elites' mean prediction in normalised target units
+        (``None`` before the first fit). Called before the model is refitted on the
+        batch, it says how well the model knew these transitions.
+        """
+        if not self.fitted:
+            return None
+        from fastslow.models import transitions
+
+        obs, act, nxt, rew = transitions(batch)
+        pred, pred_rew = self.model.predict(obs, act, mode="mean")
+        err = self.model.targets(obs, pred, pred_rew) - self.model.targets(obs, nxt, rew)
+        return float(err.pow(2).mean())
+
     def fit_model(self, change_step: int | None) -> dict[str, float]:
         """Retrain the model on ``D_real``; samples since ``change_step`` weighted by recipe."""
         data = self.d_real[:]
         weights = make_sample_weights(self.cfg.model, data[keys.COLLECTED_AT], change_step)
         fit = self.trainer.fit(data, weights, generator=self.rng)
+        self.fitted = True
         return {**fit.metrics(), "model/upweighted_samples": float((weights > 1).sum())}
 
     def rollout(self) -> dict[str, float]:

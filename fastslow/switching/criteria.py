@@ -7,7 +7,9 @@ Each criterion sees the agent's :class:`SlowPhase` record and says whether it ho
   paper's Fig. 7 protocol: 10,000);
 - ``return``: the planner's latest eval return reached ``return_fraction`` of the last
   eval return before the change (paper Sec. III: "once the Planner reaches a sufficient
-  reward level").
+  reward level");
+- ``model_error``: the model's one-step error on the latest episode (before it was
+  refitted on it) is back within ``error_tolerance`` of its pre-change level.
 """
 
 from __future__ import annotations
@@ -29,12 +31,17 @@ class SlowPhase:
             if there was no evaluation yet).
         planner_return: Latest eval return of the planner in this phase (``None``
             before the first).
+        pre_change_error: The model's one-step error on real episodes before the
+            change (``None`` if unknown).
+        model_error: Its one-step error on the latest episode of this phase.
     """
 
     change_step: int
     step: int
     pre_change_return: float | None = None
     planner_return: float | None = None
+    pre_change_error: float | None = None
+    model_error: float | None = None
 
     @property
     def planner_steps(self) -> int:
@@ -57,6 +64,7 @@ def should_switch_back(
     combine: str = "any",
     planner_steps: int = 10_000,
     return_fraction: float = 0.9,
+    error_tolerance: float = 0.2,
 ) -> bool:
     """Whether the slow phase is over.
 
@@ -75,8 +83,15 @@ def should_switch_back(
             checks.append(phase.planner_steps >= planner_steps)
         elif name == "return":
             checks.append(_return_recovered(phase, return_fraction))
+        elif name == "model_error":
+            checks.append(
+                phase.pre_change_error is not None
+                and phase.model_error is not None
+                and phase.model_error <= (1 + error_tolerance) * phase.pre_change_error
+            )
         else:
             raise ValueError(
-                f"should_switch_back: unknown criterion {name!r}; expected 'budget' or 'return'"
+                f"should_switch_back: unknown criterion {name!r}; expected 'budget', "
+                "'return' or 'model_error'"
             )
     return all(checks) if combine == "all" else any(checks)
