@@ -18,6 +18,7 @@ nav:
   - Planner: planner.md
   - Model-based SAC: sac.md
   - Fast–slow agent: fast_slow.md
+  - 'Tutorial: compose it yourself': tutorial.md
   - Performance: performance.md
   - Runs and logging: runs.md
   - Glossary: glossary.md
