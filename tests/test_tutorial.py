@@ -14,7 +14,7 @@ def test_tutorial_code_runs_and_switches() -> None:
     scope: dict = {}
     out = io.StringIO()
     with contextlib.redirect_stdout(out):
-        exec(compile(code, "docs/tutorial.md", "exec"), scope)  # noqa: S102
+        exec(compile(code, "docs/tutorial.md", "exec"), scope)
     assert scope["modes"] == ["fast", "fast", "fast", "slow", "slow", "fast", "fast"]
     assert str(scope["modes"]) in out.getvalue()
     assert str(scope["modes"]) in text  # the page shows what the code prints
