@@ -1,7 +1,12 @@
 """The shared dynamics model: probabilistic ensemble, weighted trainer, model env."""
 
 from fastslow.models.diagnostics import model_error_by_source, plot_model_error
-from fastslow.models.ensemble import EnsembleLinear, GaussianEnsemble, Propagation
+from fastslow.models.ensemble import (
+    EnsembleLinear,
+    FoldedMeanModel,
+    GaussianEnsemble,
+    Propagation,
+)
 from fastslow.models.model_env import ModelEnv
 from fastslow.models.module import DynamicsModule
 from fastslow.models.trainer import EnsembleTrainer, FitResult, transitions
@@ -12,6 +17,7 @@ __all__ = [
     "EnsembleLinear",
     "EnsembleTrainer",
     "FitResult",
+    "FoldedMeanModel",
     "GaussianEnsemble",
     "ModelEnv",
     "Propagation",

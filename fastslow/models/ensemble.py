@@ -21,7 +21,7 @@ import torch
 import torch.nn.functional as F
 from torch import Tensor, nn
 
-__all__ = ["EnsembleLinear", "GaussianEnsemble", "Propagation"]
+__all__ = ["EnsembleLinear", "FoldedMeanModel", "GaussianEnsemble", "Propagation"]
 
 #: How a rollout picks the member that predicts each particle's next step:
 #: ``random_member`` a random elite per particle and step (TS-1), ``fixed_member`` one
@@ -348,3 +348,59 @@ class GaussianEnsemble(nn.Module):
         out_next, out_rew = torch.empty_like(nxt), torch.empty_like(rew)
         out_next[order], out_rew[order] = nxt, rew
         return out_next, out_rew
+
+
+class FoldedMeanModel:
+    """The ensemble's deterministic mean prediction with its normalisers folded in.
+
+    Input standardisation is folded into the first layer and target de-standardisation
+    into the mean half of the head, so one planning step is ``cat``, the matmuls, SiLU
+    and one add: four fewer elementwise passes per step than
+    :meth:`GaussianEnsemble.step_members`, which matters where a step is a few hundred
+    microseconds (the paper's single 2x200 model). It is a snapshot: rebuild it after
+    the model changes (:class:`~fastslow.planners.ModelReturn` does, by weight version).
+
+    Args:
+        model: The ensemble.
+        dtype: Dtype of the folded weights (``torch.float32`` or ``torch.bfloat16``);
+            inputs and outputs stay float32.
+
+    Examples:
+        >>> m = GaussianEnsemble(3, 1, members=2, elites=2, hidden_size=8)
+        >>> obs, act = torch.randn(2, 5, 3), torch.randn(2, 5, 1)
+        >>> a = m.step_members(obs, act, None, deterministic=True)[0]
+        >>> b = FoldedMeanModel(m).step_members(obs, act, None)[0]
+        >>> bool(torch.allclose(a, b, atol=1e-5))
+        True
+    """
+
+    @torch.no_grad()
+    def __init__(self, model: GaussianEnsemble, dtype: torch.dtype = torch.float32) -> None:
+        self.obs_dim, self.members = model.obs_dim, model.members
+        first = model.layers[0]
+        scale = (1.0 / model.in_std)[None, :, None]
+        w1 = first.weight * scale
+        b1 = first.bias - torch.matmul((model.in_mean / model.in_std)[None, None, :], first.weight)
+        self.weights = [w1] + [lyr.weight.clone() for lyr in model.layers[1:]]
+        self.biases = [b1] + [lyr.bias.clone() for lyr in model.layers[1:]]
+        out = model.out_dim
+        self.head_w = (model.head.weight[..., :out] * model.out_std).contiguous()
+        self.head_b = model.head.bias[..., :out] * model.out_std + model.out_mean
+        self.dtype = dtype
+        self.weights = [w.to(dtype).contiguous() for w in self.weights]
+        self.biases = [b.to(dtype).contiguous() for b in self.biases]
+        self.head_w, self.head_b = self.head_w.to(dtype), self.head_b.to(dtype)
+
+    @torch.no_grad()
+    def step_members(
+        self, obs: Tensor, action: Tensor, members: Tensor | None, deterministic: bool = True
+    ) -> tuple[Tensor, Tensor]:
+        """Mean next observation and reward; same contract as the ensemble's method."""
+        if not deterministic:
+            raise ValueError("FoldedMeanModel predicts means only; use the ensemble to sample")
+        x = torch.cat([obs, action], -1).to(self.dtype)
+        pick = (lambda t: t) if members is None else (lambda t: t[members])
+        for w, b in zip(self.weights, self.biases, strict=True):
+            x = F.silu(torch.baddbmm(pick(b), x, pick(w)), inplace=True)
+        out = torch.baddbmm(pick(self.head_b), x, pick(self.head_w)).float()
+        return obs + out[..., : self.obs_dim], out[..., self.obs_dim :]

@@ -18,7 +18,7 @@ from collections.abc import Callable
 import torch
 from torch import Tensor
 
-from fastslow.models import GaussianEnsemble
+from fastslow.models import FoldedMeanModel, GaussianEnsemble
 
 __all__ = ["ModelReturn"]
 
@@ -61,7 +61,7 @@ class ModelReturn:
         self.model, self.particles, self.discount = model, particles, discount
         self.all_members, self.deterministic = all_members, deterministic
         self.terminal_value, self.dtype = terminal_value, dtype
-        self._shadow: GaussianEnsemble | None = None
+        self._shadow: GaussianEnsemble | FoldedMeanModel | None = None
         self._shadow_version: int | None = None
         self._rollout = (
             torch.compile(self._rollout_impl, dynamic=False) if compile else self._rollout_impl
@@ -74,19 +74,34 @@ class ModelReturn:
             torch.arange(m.members, device=m.elite_idx.device) if self.all_members else m.elite_idx
         )
 
-    def network(self) -> GaussianEnsemble:
-        """The ensemble the rollouts run on: the model, or its bfloat16 copy."""
-        if self.dtype == torch.float32:
+    def network(self) -> GaussianEnsemble | FoldedMeanModel:
+        """What the rollouts run on.
+
+        Deterministic planning runs on a :class:`~fastslow.models.FoldedMeanModel`
+        snapshot (normalisers folded into the weights, in ``dtype``); sampled planning
+        on the ensemble itself, or its bfloat16 copy. Snapshots are rebuilt whenever the
+        model's weights or buffers change.
+        """
+        if self.dtype == torch.float32 and not self.deterministic:
             return self.model
         version = sum(p._version for p in self.model.parameters()) + sum(
             b._version for b in self.model.buffers()
         )
         if self._shadow is None or version != self._shadow_version:
-            self._shadow, self._shadow_version = self.model.bfloat16_copy(), version
+            self._shadow = (
+                FoldedMeanModel(self.model, self.dtype)
+                if self.deterministic
+                else self.model.bfloat16_copy()
+            )
+            self._shadow_version = version
         return self._shadow
 
     def _rollout_impl(
-        self, model: GaussianEnsemble, obs: Tensor, actions: Tensor, members: Tensor | None
+        self,
+        model: GaussianEnsemble | FoldedMeanModel,
+        obs: Tensor,
+        actions: Tensor,
+        members: Tensor | None,
     ) -> Tensor:
         # obs [M, N, D]; actions [M, N, H, A] -> returns [M, N]
         ret = torch.zeros(obs.shape[:2], device=obs.device)
@@ -95,7 +110,7 @@ class ModelReturn:
             obs, rew = model.step_members(
                 obs, actions[:, :, t], members, deterministic=self.deterministic
             )
-            ret = ret + scale * rew.squeeze(-1).float()
+            ret.add_(rew.squeeze(-1), alpha=scale)
             scale *= self.discount
         if self.terminal_value is not None:
             ret = ret + scale * self.terminal_value(obs.reshape(-1, obs.shape[-1])).reshape(
