@@ -74,7 +74,18 @@ def per_second(work: float, fn: Callable[[], object], **kw: int) -> float:
     return work / seconds(fn, **kw)
 
 
-def matmul_gflops(n: int = 2048, dtype: torch.dtype = torch.float32, repeat: int = 5) -> float:
-    """The machine's dense matmul rate in GFLOP/s: the ceiling for model-heavy loops."""
+def matmul_gflops(n: int = 2048, dtype: torch.dtype = torch.float32, repeat: int = 7) -> float:
+    """The machine's dense matmul rate in GFLOP/s: the ceiling for model-heavy loops.
+
+    The best of ``repeat`` timings: a ceiling, so the least-disturbed run counts.
+    """
     a, b = torch.randn(n, n, dtype=dtype), torch.randn(n, n, dtype=dtype)
-    return 2 * n**3 / seconds(lambda: a @ b, repeat=repeat) / 1e9
+    a @ b
+    best = min(_once(lambda: a @ b) for _ in range(repeat))
+    return 2 * n**3 / best / 1e9
+
+
+def _once(fn: Callable[[], object]) -> float:
+    start = time.perf_counter()
+    fn()
+    return time.perf_counter() - start
