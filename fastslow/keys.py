@@ -52,3 +52,14 @@ def dynamics(param: str) -> tuple[str, str]:
         The nested key ``("dynamics", param)``.
     """
     return (DYNAMICS, param)
+
+
+#: The entries of one transition that replay buffers keep and SAC and the model read.
+TRANSITION: Final = (
+    OBSERVATION,
+    ACTION,
+    (NEXT, OBSERVATION),
+    (NEXT, REWARD),
+    (NEXT, DONE),
+    (NEXT, TERMINATED),
+)

@@ -22,16 +22,8 @@ from fastslow.seeding import EVAL_SEED_OFFSET
 
 __all__ = ["EpisodeLog", "RealEnvs", "extend_real", "last_change", "make_real_buffer"]
 
-#: The keys of a real transition that D_real keeps.
-TRANSITION_KEYS = (
-    keys.OBSERVATION,
-    keys.ACTION,
-    (keys.NEXT, keys.OBSERVATION),
-    (keys.NEXT, keys.REWARD),
-    (keys.NEXT, keys.DONE),
-    (keys.NEXT, keys.TERMINATED),
-    keys.COLLECTED_AT,
-)
+#: The keys of a real transition that D_real keeps: a transition and when it was taken.
+TRANSITION_KEYS = (*keys.TRANSITION, keys.COLLECTED_AT)
 
 
 @dataclass

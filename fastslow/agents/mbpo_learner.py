@@ -22,14 +22,7 @@ from fastslow.sac import SACUpdate, branch_rollouts, done_fn_for, make_sac
 
 __all__ = ["MBPOLearner"]
 
-SAC_KEYS = (
-    keys.OBSERVATION,
-    keys.ACTION,
-    (keys.NEXT, keys.OBSERVATION),
-    (keys.NEXT, keys.REWARD),
-    (keys.NEXT, keys.DONE),
-    (keys.NEXT, keys.TERMINATED),
-)
+SAC_KEYS = keys.TRANSITION
 
 
 class MBPOLearner:

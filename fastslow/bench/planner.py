@@ -18,14 +18,12 @@ no warm start, so that configuration's planned return stands for TorchRL's quali
 
 from __future__ import annotations
 
-import time
-
 import torch
 from tensordict import TensorDict
 from torchrl.modules.planners import CEMPlanner
 
 from fastslow import keys
-from fastslow.bench.common import Result, matmul_gflops
+from fastslow.bench.common import Result, matmul_gflops, seconds
 from fastslow.models import EnsembleTrainer, GaussianEnsemble, ModelEnv
 from fastslow.planners import CEMOptimizer, ModelReturn
 
@@ -63,13 +61,8 @@ def _model(members: int, layers: int, data: TensorDict, epochs: int) -> Gaussian
 
 
 def _ms(fn, repeat: int) -> float:
-    fn()
-    times = []
-    for _ in range(repeat):
-        start = time.perf_counter()
-        fn()
-        times.append(time.perf_counter() - start)
-    return 1000 * sorted(times)[len(times) // 2]
+    """Median milliseconds of ``fn`` after one warm-up call."""
+    return 1000 * seconds(fn, repeat=repeat, warmup=1)
 
 
 def _plain(generator: torch.Generator, population: int = POP, **kw) -> CEMOptimizer:

@@ -20,10 +20,37 @@ from torchrl.envs import Transform
 
 from fastslow import keys
 
-__all__ = ["OracleDetector"]
+__all__ = ["DetectorTransform", "OracleDetector"]
 
 
-class OracleDetector(Transform):
+class DetectorTransform(Transform):
+    """Base of the change detectors: writes ``change`` and ``change_score``, declares them.
+
+    Subclasses call :meth:`_write` from their ``_reset`` and ``_step`` hooks.
+    """
+
+    def _write(self, td: TensorDictBase, flag: bool, score: float) -> TensorDictBase:
+        td.set(
+            keys.CHANGE, torch.full((*td.batch_size, 1), flag, dtype=torch.bool, device=td.device)
+        )
+        td.set(
+            keys.CHANGE_SCORE,
+            torch.full((*td.batch_size, 1), score, dtype=torch.float32, device=td.device),
+        )
+        return td
+
+    def transform_observation_spec(self, observation_spec: Composite) -> Composite:
+        """Declare ``change`` (bool) and ``change_score`` (float), shape ``[1]``."""
+        device = observation_spec.device
+        observation_spec[keys.CHANGE] = Categorical(2, shape=(1,), dtype=torch.bool, device=device)
+        observation_spec[keys.CHANGE_SCORE] = Unbounded(shape=(1,), device=device)
+        return observation_spec
+
+    def forward(self, tensordict: TensorDictBase) -> TensorDictBase:  # noqa: D102
+        return tensordict
+
+
+class OracleDetector(DetectorTransform):
     """Flags the step at which the scheduled physical parameters change.
 
     Place it after :class:`~fastslow.envs.DynamicsShift` in a ``TransformedEnv``.
@@ -52,16 +79,6 @@ class OracleDetector(Transform):
             )
         return {k: float(v.reshape(-1)[0]) for k, v in dyn.items()}
 
-    def _write(self, td: TensorDictBase, flag: bool, score: float) -> TensorDictBase:
-        td.set(
-            keys.CHANGE, torch.full((*td.batch_size, 1), flag, dtype=torch.bool, device=td.device)
-        )
-        td.set(
-            keys.CHANGE_SCORE,
-            torch.full((*td.batch_size, 1), score, dtype=torch.float32, device=td.device),
-        )
-        return td
-
     def _detect(self, td: TensorDictBase) -> TensorDictBase:
         now = self._values(td)
         last, self._last = self._last, now
@@ -79,13 +96,3 @@ class OracleDetector(Transform):
 
     def _step(self, tensordict: TensorDictBase, next_tensordict: TensorDictBase) -> TensorDictBase:
         return self._detect(next_tensordict)
-
-    def transform_observation_spec(self, observation_spec: Composite) -> Composite:
-        """Declare ``change`` (bool) and ``change_score`` (float), shape ``[1]``."""
-        device = observation_spec.device
-        observation_spec[keys.CHANGE] = Categorical(2, shape=(1,), dtype=torch.bool, device=device)
-        observation_spec[keys.CHANGE_SCORE] = Unbounded(shape=(1,), device=device)
-        return observation_spec
-
-    def forward(self, tensordict: TensorDictBase) -> TensorDictBase:  # noqa: D102
-        return tensordict

@@ -25,12 +25,10 @@ import math
 
 import torch
 from tensordict import TensorDictBase
-from torchrl.data import Composite, Unbounded
-from torchrl.data.tensor_specs import Categorical
-from torchrl.envs import Transform
 
 from fastslow import keys
 from fastslow.models import GaussianEnsemble
+from fastslow.switching.detectors import DetectorTransform
 
 __all__ = ["ModelErrorDetector", "surprise"]
 
@@ -62,7 +60,7 @@ def surprise(
     return torch.log(((real - pred) ** 2 / total.clamp_min(1e-12)).mean(-1) + 1e-12)
 
 
-class ModelErrorDetector(Transform):
+class ModelErrorDetector(DetectorTransform):
     """Flags a change when the model's one-step surprise drifts up (CUSUM).
 
     Writes ``change`` and ``change_score`` (the CUSUM statistic) like
@@ -138,20 +136,10 @@ class ModelErrorDetector(Transform):
             return True
         return False
 
-    def _write(self, td: TensorDictBase, flag: bool) -> TensorDictBase:
-        td.set(
-            keys.CHANGE, torch.full((*td.batch_size, 1), flag, dtype=torch.bool, device=td.device)
-        )
-        td.set(
-            keys.CHANGE_SCORE,
-            torch.full((*td.batch_size, 1), self.statistic, dtype=torch.float32, device=td.device),
-        )
-        return td
-
     def _reset(
         self, tensordict: TensorDictBase, tensordict_reset: TensorDictBase
     ) -> TensorDictBase:
-        return self._write(tensordict_reset, False)
+        return self._write(tensordict_reset, False, self.statistic)
 
     def _step(self, tensordict: TensorDictBase, next_tensordict: TensorDictBase) -> TensorDictBase:
         flag = False
@@ -163,14 +151,4 @@ class ModelErrorDetector(Transform):
             z = float(surprise(self.model, obs, act, nxt, rew)[0])
             if math.isfinite(z):
                 flag = self.update(z)
-        return self._write(next_tensordict, flag)
-
-    def transform_observation_spec(self, observation_spec: Composite) -> Composite:
-        """Declare ``change`` (bool) and ``change_score`` (float), shape ``[1]``."""
-        device = observation_spec.device
-        observation_spec[keys.CHANGE] = Categorical(2, shape=(1,), dtype=torch.bool, device=device)
-        observation_spec[keys.CHANGE_SCORE] = Unbounded(shape=(1,), device=device)
-        return observation_spec
-
-    def forward(self, tensordict: TensorDictBase) -> TensorDictBase:  # noqa: D102
-        return tensordict
+        return self._write(next_tensordict, flag, self.statistic)
