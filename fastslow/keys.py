@@ -31,6 +31,10 @@ STEP_COUNT: Final = "step_count"  #: StepCounter: steps since the episode starte
 EPISODE_RETURN: Final = "episode_reward"  #: RewardSum: return accumulated so far.
 IS_INIT: Final = "is_init"  #: InitTracker: True on the first step of an episode.
 
+# --- the SAC actor's distribution parameters (TorchRL's ProbabilisticActor) --------
+LOC: Final = "loc"
+SCALE: Final = "scale"
+
 # --- written by fastslow ------------------------------------------------------------
 DYNAMICS: Final = "dynamics"  #: DynamicsShift: sub-TensorDict of physical parameters.
 MEMBER: Final = "member"  #: Ensemble member that predicts a particle (fixed_member mode).

@@ -104,8 +104,8 @@ def make_sac(
         NormalParamExtractor(scale_mapping="biased_softplus_1.0", scale_lb=1e-4),
     )
     actor = ProbabilisticActor(
-        TensorDictModule(actor_net, in_keys=[keys.OBSERVATION], out_keys=["loc", "scale"]),
-        in_keys=["loc", "scale"],
+        TensorDictModule(actor_net, in_keys=[keys.OBSERVATION], out_keys=[keys.LOC, keys.SCALE]),
+        in_keys=[keys.LOC, keys.SCALE],
         spec=spec,
         distribution_class=TanhNormal,
         distribution_kwargs={"low": spec.space.low, "high": spec.space.high, "tanh_loc": False},
