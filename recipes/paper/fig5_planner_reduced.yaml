@@ -1,4 +1,4 @@
-# Fig. 5 planner curve at a scale a 2-core CPU finishes in about 15 minutes per seed:
+# Fig. 5 planner curve at a scale sized for a 2-core CPU (wall clock: see docs/planner.md):
 #   fastslow run recipes/paper/fig5_planner_reduced.yaml run.seed=0
 # Same agent as fig5_planner.yaml; 10,000 real steps instead of 125,000, iCEM with a
 # population of 100 (iCEM reaches plain CEM's planned return with far fewer samples;
