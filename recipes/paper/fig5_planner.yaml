@@ -1,7 +1,6 @@
 # Fig. 5, the slow system alone: the CEM planner acting on HalfCheetah under standard
 # gravity, its model trained on D_real after every 250-step episode (paper Sec. IV-A).
-# FULL SCALE (the paper's budget; not run here: at the ~0.2 s per action this
-# planner needs on the 2-core CPU it is days of compute):
+# FULL SCALE (the paper's budget; not run here: far too slow for a 2-core CPU):
 #   fastslow run recipes/paper/fig5_planner.yaml run.seed=0   # seeds 0..2
 # Reduced scale for a small CPU: recipes/paper/fig5_planner_reduced.yaml
 #
