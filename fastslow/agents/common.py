@@ -10,6 +10,7 @@ from typing import Any
 
 import torch
 from tensordict import TensorDictBase
+from torchrl.collectors import Collector
 from torchrl.data import LazyTensorStorage, TensorDictReplayBuffer
 from torchrl.envs import TransformedEnv
 
@@ -41,6 +42,22 @@ class RealEnvs:
         env = make_env(cfg.env, seed=cfg.run.seed)
         eval_env = make_env(cfg.env, seed=cfg.run.seed + EVAL_SEED_OFFSET, schedule=False)
         return cls(env, eval_env, env.transform[-1], eval_env.transform[-1])
+
+    def collector(self, cfg: Config, policy: Any, *, burn_in: bool = True) -> Collector:
+        """A TorchRL collector on the training env: one episode per batch.
+
+        Args:
+            cfg: The resolved config.
+            policy: The acting policy.
+            burn_in: Act at random for the first ``agent.random_steps`` steps.
+        """
+        return Collector(
+            self.env,
+            policy,
+            frames_per_batch=min(cfg.env.max_episode_steps, cfg.agent.total_steps),
+            total_frames=cfg.agent.total_steps,
+            init_random_frames=cfg.agent.random_steps if burn_in else None,
+        )
 
     @property
     def bounds(self) -> tuple[torch.Tensor, torch.Tensor]:

@@ -17,7 +17,6 @@ from __future__ import annotations
 from typing import Any
 
 import torch
-from torchrl.collectors import Collector
 
 from fastslow import keys
 from fastslow.agents.common import EpisodeLog, RealEnvs
@@ -66,13 +65,7 @@ def run_fast_slow(ctx: RunContext) -> dict[str, Any]:
 
     policy = FastSlowPolicy(sac.actor, planner(1), mode="fast")
     eval_slow = planner(2)
-    collector = Collector(
-        envs.env,
-        policy,
-        frames_per_batch=min(cfg.env.max_episode_steps, cfg.agent.total_steps),
-        total_frames=cfg.agent.total_steps,
-        init_random_frames=cfg.agent.random_steps,
-    )
+    collector = envs.collector(cfg, policy)
     log = EpisodeLog(ctx, envs)
     step = 0
     change_step: int | None = None  # the last detected change

@@ -11,7 +11,6 @@ from __future__ import annotations
 from typing import Any
 
 import torch
-from torchrl.collectors import Collector
 
 from fastslow import keys
 from fastslow.agents.common import EpisodeLog, RealEnvs, extend_real, last_change, make_real_buffer
@@ -45,13 +44,7 @@ def run_planner(ctx: RunContext) -> dict[str, Any]:
         cfg.planner, model, low, high, generator=torch.Generator().manual_seed(seed + 2)
     )
     d_real = make_real_buffer(cfg)
-    collector = Collector(
-        envs.env,
-        planner,
-        frames_per_batch=min(cfg.env.max_episode_steps, cfg.agent.total_steps),
-        total_frames=cfg.agent.total_steps,
-        init_random_frames=cfg.agent.random_steps,
-    )
+    collector = envs.collector(cfg, planner)
     log = EpisodeLog(ctx, envs)
     step, fitted = 0, False
     try:

@@ -10,7 +10,6 @@ from __future__ import annotations
 
 from typing import Any
 
-from torchrl.collectors import Collector
 from torchrl.envs.utils import RandomPolicy
 
 from fastslow.agents.common import EpisodeLog, RealEnvs
@@ -34,12 +33,7 @@ def run_random(ctx: RunContext) -> dict[str, Any]:
     log = EpisodeLog(ctx, envs)
     log.last_eval = envs.evaluate(ctx, policy, 0)
     log.next_eval = cfg.agent.eval_every
-    collector = Collector(
-        envs.env,
-        policy,
-        frames_per_batch=min(cfg.env.max_episode_steps, cfg.agent.total_steps),
-        total_frames=cfg.agent.total_steps,
-    )
+    collector = envs.collector(cfg, policy, burn_in=False)
     step = 0
     try:
         for batch in collector:

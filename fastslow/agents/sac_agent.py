@@ -18,8 +18,6 @@ from __future__ import annotations
 
 from typing import Any
 
-from torchrl.collectors import Collector
-
 from fastslow import keys
 from fastslow.agents.common import EpisodeLog, RealEnvs, last_change
 from fastslow.agents.mbpo_learner import MBPOLearner
@@ -42,13 +40,7 @@ def run_sac(ctx: RunContext) -> dict[str, Any]:
     low, high = envs.bounds
     obs_dim = envs.env.observation_spec[keys.OBSERVATION].shape[-1]
     learner = MBPOLearner(cfg, obs_dim, low, high, model_based=cfg.sac.model_based)
-    collector = Collector(
-        envs.env,
-        learner.sac.actor,
-        frames_per_batch=min(cfg.env.max_episode_steps, cfg.agent.total_steps),
-        total_frames=cfg.agent.total_steps,
-        init_random_frames=cfg.agent.random_steps,
-    )
+    collector = envs.collector(cfg, learner.sac.actor)
     log = EpisodeLog(ctx, envs)
     step = 0
     try:
