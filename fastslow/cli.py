@@ -1,7 +1,8 @@
 """The ``fastslow`` command line: run recipes, print resolved configs and the key reference.
 
-Exit status: 0 on success, 2 on a bad recipe or override (a one-line message, no
-traceback), 130 when stopped with Ctrl-C (the run directory stays readable).
+Exit status: 0 on success, 1 when a run stops on a non-finite loss, 2 on a bad recipe,
+override or run directory (a one-line message, no traceback), 130 when stopped with
+Ctrl-C (after a final checkpoint; the run directory stays readable and resumable).
 """
 
 from __future__ import annotations
@@ -20,6 +21,8 @@ examples:
   fastslow run recipes/quickstart.yaml
   fastslow run recipes/quickstart.yaml run.seed=3 agent.total_steps=2000
   fastslow run recipes/quickstart.yaml 'env.shifts=[{at_step: 1000, gravity: 5.0}]'
+  fastslow run --resume runs/quickstart-s0-20261212-101500-000
+  fastslow run --resume runs/quickstart-s0-20261212-101500-000 agent.total_steps=20000
   fastslow config recipes/quickstart.yaml logging.wandb.enabled=true
   fastslow reference > keys.md
 
@@ -44,13 +47,19 @@ def _parser() -> argparse.ArgumentParser:
         help="run a recipe and write a run directory",
         description="Load RECIPE, apply overrides, validate, and run its agent. Writes "
         "<logging.root_dir>/<run name>/ with config.yaml (the resolved recipe), "
-        "metrics.jsonl and run.json; with logging.wandb.enabled=true also a W&B run "
-        "(offline unless logging.wandb.mode=online).",
+        "metrics.jsonl, run.json and checkpoints/ (every checkpoint.every steps and at "
+        "the end); with logging.wandb.enabled=true also a W&B run (offline unless "
+        "logging.wandb.mode=online). With --resume RUN_DIR instead of RECIPE, continue "
+        "that run from its last good checkpoint (only agent.total_steps may be "
+        "overridden). Ctrl-C finishes the episode, saves a checkpoint and stops.",
         epilog=EPILOG,
         formatter_class=argparse.RawDescriptionHelpFormatter,
     )
-    run.add_argument("recipe", metavar="RECIPE", help="recipe YAML file")
+    run.add_argument("recipe", metavar="RECIPE", nargs="?", help="recipe YAML file")
     run.add_argument("overrides", nargs="*", metavar="KEY=VALUE", help="dotted overrides")
+    run.add_argument(
+        "--resume", metavar="RUN_DIR", help="continue this run from its last good checkpoint"
+    )
     run.add_argument("--no-progress", action="store_true", help="hide the progress bar")
 
     config = sub.add_parser(
@@ -142,31 +151,53 @@ def main(argv: Sequence[str] | None = None) -> int:
         print(format_table(report))
         print(f"wrote {args.out}")
         return 0
-    try:
-        cfg = load_config(args.recipe, args.overrides)
-    except ConfigError as exc:
-        return _fail(str(exc))
+    resume = getattr(args, "resume", None)
+    if resume is not None and args.recipe is not None:
+        if "=" not in args.recipe:
+            parser.error("give either RECIPE or --resume RUN_DIR, not both")
+        args.overrides = [args.recipe, *args.overrides]  # `--resume DIR key=value`
+    elif args.recipe is None and resume is None:
+        parser.error("the following arguments are required: RECIPE (or --resume RUN_DIR)")
+    cfg = None
+    if resume is None:
+        try:
+            cfg = load_config(args.recipe, args.overrides)
+        except ConfigError as exc:
+            return _fail(str(exc))
     if args.command == "config":
         sys.stdout.write(to_yaml(cfg))
         return 0
 
-    from fastslow.experiments.runner import run_experiment
+    from fastslow.experiments.runner import (
+        NonFiniteLossError,
+        RunError,
+        resume_experiment,
+        run_experiment,
+    )
     from fastslow.perf import tune_malloc
 
     tune_malloc()
 
     warnings.filterwarnings("ignore", message=".*compiler attribute 'settotalmass'.*")
+    progress = False if args.no_progress else None
     try:
-        result = run_experiment(
-            cfg,
-            recipe=args.recipe,
-            overrides=list(args.overrides),
-            progress=False if args.no_progress else None,
-        )
-    except FileExistsError as exc:
+        if cfg is None:
+            result = resume_experiment(resume, overrides=list(args.overrides), progress=progress)
+        else:
+            result = run_experiment(
+                cfg, recipe=args.recipe, overrides=list(args.overrides), progress=progress
+            )
+    except (FileExistsError, ConfigError) as exc:
         return _fail(str(exc))
+    except RunError as exc:
+        print(f"fastslow: error: {exc}", file=sys.stderr)
+        return 1 if isinstance(exc, NonFiniteLossError) else 2
     except KeyboardInterrupt:
-        print("fastslow: interrupted; the run directory keeps what was written", file=sys.stderr)
+        print(
+            "fastslow: interrupted; the run directory keeps what was written "
+            "(continue it with `fastslow run --resume RUN_DIR`)",
+            file=sys.stderr,
+        )
         return 130
     summary = ", ".join(
         f"{k}={v:.4g}" if isinstance(v, float) else f"{k}={v}" for k, v in result.summary.items()

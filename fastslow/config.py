@@ -1,9 +1,9 @@
 """Typed recipes: YAML files that map onto dataclasses, with dotted overrides.
 
 A recipe has one section per part of the system (``env``, ``agent``, ``model``,
-``planner``, ``sac``, ``switching``, ``logging``, ``run``). Every key has a type, a
-default, a one-line meaning and, where the paper fixes it, the paper's value and
-section. Loading is strict: unknown keys (with the closest valid key suggested), wrong
+``planner``, ``sac``, ``switching``, ``logging``, ``run``, ``checkpoint``). Every key has
+a type, a default, a one-line meaning and, where the paper fixes it, the paper's value
+and section. Loading is strict: unknown keys (with the closest valid key suggested), wrong
 types and impossible values raise :class:`ConfigError` naming the file and the key.
 
 Why not Hydra/OmegaConf: the recipes are small and flat, and we want each error to name
@@ -33,6 +33,7 @@ import yaml
 
 __all__ = [
     "AgentConfig",
+    "CheckpointConfig",
     "Config",
     "ConfigError",
     "EnvConfig",
@@ -433,6 +434,28 @@ class RunConfig:
 
 
 @dataclass
+class CheckpointConfig:
+    """When a run saves its whole state, and what a non-finite loss does."""
+
+    every: int = _f(
+        10_000,
+        help="Save a checkpoint every this many real steps (at the end of the episode "
+        "that crosses the mark) and at the end; 0 saves only at the end.",
+        ge=0,
+    )
+    keep: int = _f(
+        2, help="Checkpoints kept; older ones are deleted once a new one is whole.", ge=1
+    )
+    on_nan: Literal["stop", "rollback"] = _f(
+        "stop",
+        help="A non-finite model or SAC loss: `stop` the run with a message naming the "
+        "component and step, or `rollback` to the last good checkpoint and go on with "
+        "re-seeded randomness.",
+    )
+    max_rollbacks: int = _f(3, help="Rollbacks allowed before the run stops anyway.", ge=0)
+
+
+@dataclass
 class Config:
     """A whole recipe: one field per section."""
 
@@ -444,6 +467,9 @@ class Config:
     switching: SwitchingConfig = _f(factory=SwitchingConfig, help="Fast/slow switching.")
     logging: LoggingConfig = _f(factory=LoggingConfig, help="Run directory and logging.")
     run: RunConfig = _f(factory=RunConfig, help="Seed and device.")
+    checkpoint: CheckpointConfig = _f(
+        factory=CheckpointConfig, help="Checkpoints, resume and non-finite losses."
+    )
 
     def _check(self) -> list[tuple[str, str]]:
         if self.agent.kind == "planner" and self.planner.prior == "sac":

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import copy
 import time
 from collections.abc import Iterator
 from contextlib import contextmanager
@@ -21,10 +22,17 @@ from fastslow.envs import DynamicsShift, make_env
 from fastslow.experiments.context import RunContext
 from fastslow.seeding import EVAL_SEED_OFFSET
 
-__all__ = ["EpisodeLog", "RealEnvs", "extend_real", "last_change", "make_real_buffer"]
+__all__ = ["EpisodeLog", "RealEnvs", "Steps", "extend_real", "last_change", "make_real_buffer"]
 
 #: The keys of a real transition that D_real keeps: a transition and when it was taken.
 TRANSITION_KEYS = (*keys.TRANSITION, keys.COLLECTED_AT)
+
+
+@dataclass
+class Steps:
+    """The real-step counter of an agent loop (a checkpointed part)."""
+
+    step: int = 0
 
 
 @dataclass
@@ -58,6 +66,26 @@ class RealEnvs:
             total_frames=cfg.agent.total_steps,
             init_random_frames=cfg.agent.random_steps if burn_in else None,
         )
+
+    def state_dict(self) -> dict[str, Any]:
+        """Both envs' transform state and reset RNGs (for checkpoints).
+
+        The training env's reset RNG is kept as it was just before its last reset, so
+        that a collector built on the restored env starts that same episode again.
+        """
+        gym_eval = self.eval_shift.simulator
+        return {
+            "env": self.env.transform.state_dict(),
+            "eval_env": self.eval_env.transform.state_dict(),
+            "eval_rng": copy.deepcopy(gym_eval.np_random.bit_generator.state),
+        }
+
+    def load_state_dict(self, state: dict[str, Any]) -> None:
+        """Restore :meth:`state_dict` (before a collector is built on the env)."""
+        self.env.transform.load_state_dict(state["env"])
+        self.eval_env.transform.load_state_dict(state["eval_env"])
+        self.shift.rewind_reset_rng()
+        self.eval_shift.simulator.np_random.bit_generator.state = copy.deepcopy(state["eval_rng"])
 
     @property
     def bounds(self) -> tuple[torch.Tensor, torch.Tensor]:
@@ -117,6 +145,21 @@ class EpisodeLog:
         self.timing: dict[str, float] = {"time/collect_s": 0.0, "time/eval_s": 0.0}
         self.next_eval = 0
         self.last_eval: dict[str, Any] = {}
+        self._tick = time.perf_counter()
+
+    def state_dict(self) -> dict[str, Any]:
+        """Timings and the evaluation schedule (for checkpoints)."""
+        return {
+            "timing": dict(self.timing),
+            "next_eval": self.next_eval,
+            "last_eval": dict(self.last_eval),
+        }
+
+    def load_state_dict(self, state: dict[str, Any]) -> None:
+        """Restore :meth:`state_dict`."""
+        self.timing = dict(state["timing"])
+        self.next_eval = state["next_eval"]
+        self.last_eval = dict(state["last_eval"])
         self._tick = time.perf_counter()
 
     @contextmanager

@@ -14,6 +14,7 @@ detected mid-episode takes effect from the next episode.
 
 from __future__ import annotations
 
+from dataclasses import dataclass, field
 from typing import Any
 
 import torch
@@ -30,6 +31,18 @@ __all__ = ["run_fast_slow"]
 
 def _mean(values: list[float]) -> float | None:
     return sum(values) / len(values) if values else None
+
+
+@dataclass
+class _Loop:
+    """What Algorithm 1 carries from episode to episode (checkpointed)."""
+
+    step: int = 0
+    mode: str = "fast"
+    change_step: int | None = None  # the last detected change
+    phase: SlowPhase | None = None  # the current slow phase
+    fast_return: float | None = None  # the last fast-mode eval return
+    fast_errors: list[float] = field(default_factory=list)  # model error, last fast episodes
 
 
 def run_fast_slow(ctx: RunContext) -> dict[str, Any]:
@@ -65,18 +78,23 @@ def run_fast_slow(ctx: RunContext) -> dict[str, Any]:
 
     policy = FastSlowPolicy(sac.actor, planner(1), mode="fast")
     eval_slow = planner(2)
-    collector = envs.collector(cfg, policy)
-    log = EpisodeLog(ctx, envs)
-    step = 0
-    change_step: int | None = None  # the last detected change
-    phase: SlowPhase | None = None  # the current slow phase
-    fast_return: float | None = None  # the last fast-mode eval return
-    fast_errors: list[float] = []  # the model's error on the last fast episodes
+    log, s = EpisodeLog(ctx, envs), _Loop()
+    parts = {
+        "envs": envs,
+        "log": log,
+        "learner": learner,
+        "planner": policy.slow.optimizer,
+        "eval_planner": eval_slow.optimizer,
+        "loop": s,
+    }
+    collector = ctx.checkpoints.start(parts, lambda: envs.collector(cfg, policy))
+    policy.mode = s.mode  # fast, or where a resumed run left off
     try:
         for batch in collector:
-            first = step
+            first = s.step
             learner.add_real(batch, first)  # every real tuple goes into D_real
-            step += batch.numel()
+            s.step += batch.numel()
+            step = s.step
             acted = policy.mode if step > cfg.agent.random_steps else "random"
             metrics = log.start(batch, acted)
             error = learner.episode_error(batch)  # how well M knew this episode
@@ -85,46 +103,46 @@ def run_fast_slow(ctx: RunContext) -> dict[str, Any]:
             flags = batch[keys.NEXT, keys.CHANGE].reshape(-1)
             detected = bool(flags.any())
             if detected:  # the step after the first flagged transition
-                change_step = first + int(flags.nonzero()[0]) + 1
-                metrics["switch/change_detected_at"] = change_step
+                s.change_step = first + int(flags.nonzero()[0]) + 1
+                metrics["switch/change_detected_at"] = s.change_step
 
             if policy.mode == "fast":
                 # -- Thinking fast: retrain M, rollouts into D_art, train SAC. ---------
                 if step >= cfg.agent.random_steps:
                     with log.timed("model_fit"):
-                        metrics.update(learner.fit_model(change_step))
+                        metrics.update(learner.fit_model(s.change_step))
                     with log.timed("rollout"):
                         metrics.update(learner.rollout())
                     with log.timed("sac_update"):
                         metrics.update(learner.train_sac(cfg.sac.updates_per_step * batch.numel()))
                 if detected:  # change in dynamics detected: think slow from now on
                     policy.mode = "slow"
-                    phase = SlowPhase(
-                        change_step=change_step,
+                    s.phase = SlowPhase(
+                        change_step=s.change_step,
                         step=step,
-                        pre_change_return=fast_return,
-                        pre_change_error=_mean(fast_errors),
+                        pre_change_return=s.fast_return,
+                        pre_change_error=_mean(s.fast_errors),
                     )
                     ctx.progress.write(
-                        f"step {step}: change detected at {change_step}; "
+                        f"step {step}: change detected at {s.change_step}; "
                         "switching to slow (planner)"
                     )
                 elif error is not None:
-                    fast_errors = [*fast_errors[-3:], error]  # the pre-change error level
+                    s.fast_errors = [*s.fast_errors[-3:], error]  # the pre-change error level
             else:
                 # -- Thinking slow: the planner acted; retrain M, new samples weighted. -
-                assert phase is not None and change_step is not None
+                assert s.phase is not None and s.change_step is not None
                 if detected:  # another change: a new slow phase
-                    phase = SlowPhase(
-                        change_step=change_step,
+                    s.phase = SlowPhase(
+                        change_step=s.change_step,
                         step=step,
-                        pre_change_return=phase.pre_change_return,
-                        pre_change_error=phase.pre_change_error,
+                        pre_change_return=s.phase.pre_change_return,
+                        pre_change_error=s.phase.pre_change_error,
                     )
-                phase.step, phase.model_error = step, error
+                s.phase.step, s.phase.model_error = step, error
                 with log.timed("model_fit"):
-                    metrics.update(learner.fit_model(change_step))
-                if step - change_step >= sw.sac_burn_in:  # SAC training resumes
+                    metrics.update(learner.fit_model(s.change_step))
+                if step - s.change_step >= sw.sac_burn_in:  # SAC training resumes
                     with log.timed("rollout"):
                         metrics.update(learner.rollout())
                     with log.timed("sac_update"):
@@ -139,14 +157,14 @@ def run_fast_slow(ctx: RunContext) -> dict[str, Any]:
             )
             if evaluated is not None:
                 if policy.mode == "fast":
-                    fast_return = evaluated["eval/return_mean"]
-                elif phase is not None:
-                    phase.planner_return = evaluated["eval/return_mean"]
+                    s.fast_return = evaluated["eval/return_mean"]
+                elif s.phase is not None:
+                    s.phase.planner_return = evaluated["eval/return_mean"]
             if (
                 policy.mode == "slow"
-                and phase is not None
+                and s.phase is not None
                 and should_switch_back(
-                    phase,
+                    s.phase,
                     sw.switch_back,
                     combine=sw.combine,
                     planner_steps=sw.planner_steps,
@@ -159,7 +177,9 @@ def run_fast_slow(ctx: RunContext) -> dict[str, Any]:
                 ctx.progress.write(
                     f"step {step}: switch-back criteria hold; switching to fast (SAC)"
                 )
-                phase = None
+                s.phase = None
+            s.mode = policy.mode
+            ctx.checkpoints.after_batch(step, batch, parts, collector)
     finally:
         collector.shutdown()
     return log.last_eval

@@ -68,6 +68,44 @@ class MBPOLearner:
             self.done_fn = done_fn_for(cfg.env.name)
             self.d_art = TensorDictReplayBuffer(storage=LazyTensorStorage(cfg.sac.art_capacity))
 
+    def state_dict(self) -> dict[str, Any]:
+        """Everything the learner has learned and drawn (for checkpoints).
+
+        SAC's loss module (actor and twin critics, their targets, the entropy
+        coefficient), the three optimizers, the update count, ``D_real``, the RNG and,
+        when model-based, the model, its optimizer and ``D_art``.
+        """
+        state: dict[str, Any] = {
+            "sac_loss": self.sac.loss.state_dict(),
+            "sac_optimizers": {k: o.state_dict() for k, o in self.update.optimizers().items()},
+            "sac_updates": self.update.count,
+            "d_real": self.d_real.state_dict(),
+            "rng": self.rng.get_state(),
+            "rolled": self.rolled,
+            "fitted": self.fitted,
+        }
+        if self.model_based:
+            state.update(
+                model=self.model.state_dict(),
+                trainer=self.trainer.state_dict(),
+                d_art=self.d_art.state_dict(),
+            )
+        return state
+
+    def load_state_dict(self, state: dict[str, Any]) -> None:
+        """Restore :meth:`state_dict` into a learner built from the same recipe."""
+        self.sac.loss.load_state_dict(state["sac_loss"])
+        for name, opt in self.update.optimizers().items():
+            opt.load_state_dict(state["sac_optimizers"][name])
+        self.update.count = state["sac_updates"]
+        self.d_real.load_state_dict(state["d_real"])
+        self.rng.set_state(state["rng"])
+        self.rolled, self.fitted = state["rolled"], state["fitted"]
+        if self.model_based:
+            self.model.load_state_dict(state["model"])
+            self.trainer.load_state_dict(state["trainer"])
+            self.d_art.load_state_dict(state["d_art"])
+
     def add_real(self, batch: TensorDictBase, first_step: int) -> None:
         """Real transitions into ``D_real``."""
         extend_real(self.d_real, batch, first_step)

@@ -8,6 +8,7 @@ act at random so that the first fit has data.
 
 from __future__ import annotations
 
+from dataclasses import dataclass
 from typing import Any
 
 import torch
@@ -19,6 +20,12 @@ from fastslow.factory import make_model, make_model_trainer, make_planner, make_
 from fastslow.planners import PlannerPolicy
 
 __all__ = ["run_planner"]
+
+
+@dataclass
+class _Loop:
+    step: int = 0
+    fitted: bool = False
 
 
 def run_planner(ctx: RunContext) -> dict[str, Any]:
@@ -44,15 +51,26 @@ def run_planner(ctx: RunContext) -> dict[str, Any]:
         cfg.planner, model, low, high, generator=torch.Generator().manual_seed(seed + 2)
     )
     d_real = make_real_buffer(cfg)
-    collector = envs.collector(cfg, planner)
-    log = EpisodeLog(ctx, envs)
-    step, fitted = 0, False
+    log, loop = EpisodeLog(ctx, envs), _Loop()
+    parts = {
+        "envs": envs,
+        "log": log,
+        "loop": loop,
+        "model": model,
+        "trainer": trainer,
+        "fit_rng": fit_rng,
+        "planner": planner.optimizer,
+        "eval_planner": eval_planner.optimizer,
+        "d_real": d_real,
+    }
+    collector = ctx.checkpoints.start(parts, lambda: envs.collector(cfg, planner))
     try:
         for batch in collector:
             # Act with the planner (random during burn-in); add the tuples to D_real.
-            extend_real(d_real, batch, step)
-            step += batch.numel()
-            metrics = log.start(batch, "slow" if fitted else "random")
+            extend_real(d_real, batch, loop.step)
+            loop.step += batch.numel()
+            step = loop.step
+            metrics = log.start(batch, "slow" if loop.fitted else "random")
             if PlannerPolicy.RETURN in batch.keys(True):
                 metrics["planner/return"] = float(batch[PlannerPolicy.RETURN].mean())
             # Retrain M on D_real (samples since a change weighted by model.weighting).
@@ -62,8 +80,9 @@ def run_planner(ctx: RunContext) -> dict[str, Any]:
                     cfg.model, data[keys.COLLECTED_AT], last_change(cfg.env, step)
                 )
                 metrics.update(trainer.fit(data, weights, generator=fit_rng).metrics())
-            fitted = True
+            loop.fitted = True
             log.finish(step, batch.numel(), metrics, eval_policy=eval_planner)
+            ctx.checkpoints.after_batch(step, batch, parts, collector)
     finally:
         collector.shutdown()
     return log.last_eval

@@ -12,7 +12,7 @@ from typing import Any
 
 from torchrl.envs.utils import RandomPolicy
 
-from fastslow.agents.common import EpisodeLog, RealEnvs
+from fastslow.agents.common import EpisodeLog, RealEnvs, Steps
 from fastslow.experiments.context import RunContext
 
 __all__ = ["run_random"]
@@ -30,15 +30,17 @@ def run_random(ctx: RunContext) -> dict[str, Any]:
     cfg = ctx.cfg
     envs = RealEnvs.make(cfg)
     policy = RandomPolicy(envs.env.action_spec)
-    log = EpisodeLog(ctx, envs)
-    log.last_eval = envs.evaluate(ctx, policy, 0)
-    log.next_eval = cfg.agent.eval_every
-    collector = envs.collector(cfg, policy, burn_in=False)
-    step = 0
+    log, loop = EpisodeLog(ctx, envs), Steps()
+    parts = {"envs": envs, "log": log, "loop": loop}
+    if not ctx.checkpoints.resuming:
+        log.last_eval = envs.evaluate(ctx, policy, 0)
+        log.next_eval = cfg.agent.eval_every
+    collector = ctx.checkpoints.start(parts, lambda: envs.collector(cfg, policy, burn_in=False))
     try:
         for batch in collector:
-            step += batch.numel()
-            log.finish(step, batch.numel(), log.start(batch, "random"), eval_policy=policy)
+            loop.step += batch.numel()
+            log.finish(loop.step, batch.numel(), log.start(batch, "random"), eval_policy=policy)
+            ctx.checkpoints.after_batch(loop.step, batch, parts, collector)
     finally:
         collector.shutdown()
     return log.last_eval

@@ -19,7 +19,7 @@ from __future__ import annotations
 from typing import Any
 
 from fastslow import keys
-from fastslow.agents.common import EpisodeLog, RealEnvs, last_change
+from fastslow.agents.common import EpisodeLog, RealEnvs, Steps, last_change
 from fastslow.agents.mbpo_learner import MBPOLearner
 from fastslow.experiments.context import RunContext
 
@@ -40,14 +40,15 @@ def run_sac(ctx: RunContext) -> dict[str, Any]:
     low, high = envs.bounds
     obs_dim = envs.env.observation_spec[keys.OBSERVATION].shape[-1]
     learner = MBPOLearner(cfg, obs_dim, low, high, model_based=cfg.sac.model_based)
-    collector = envs.collector(cfg, learner.sac.actor)
-    log = EpisodeLog(ctx, envs)
-    step = 0
+    log, loop = EpisodeLog(ctx, envs), Steps()
+    parts = {"envs": envs, "log": log, "learner": learner, "loop": loop}
+    collector = ctx.checkpoints.start(parts, lambda: envs.collector(cfg, learner.sac.actor))
     try:
         for batch in collector:
             # 1. real transitions into D_real
-            learner.add_real(batch, step)
-            step += batch.numel()
+            learner.add_real(batch, loop.step)
+            loop.step += batch.numel()
+            step = loop.step
             mode = "fast" if step > cfg.agent.random_steps else "random"
             metrics = log.start(batch, mode)
             if step >= cfg.agent.random_steps:
@@ -59,6 +60,7 @@ def run_sac(ctx: RunContext) -> dict[str, Any]:
                 with log.timed("sac_update"):  # 4. SAC updates
                     metrics.update(learner.train_sac(cfg.sac.updates_per_step * batch.numel()))
             log.finish(step, batch.numel(), metrics, eval_policy=learner.sac.actor)
+            ctx.checkpoints.after_batch(step, batch, parts, collector)
     finally:
         collector.shutdown()
     return log.last_eval

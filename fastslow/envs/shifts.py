@@ -17,6 +17,7 @@ scale ship here; a further parameter is one more subclass added to :data:`PARAME
 
 from __future__ import annotations
 
+import copy
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from typing import Any, ClassVar
@@ -231,6 +232,7 @@ class DynamicsShift(Transform):
         self._boundaries = frozenset(steps)
         self._nominal: dict[str, float] | None = None
         self._manual: dict[str, float] = {}
+        self._reset_rng: dict[str, Any] | None = None
         self.register_buffer("_global_step", torch.zeros((), dtype=torch.int64))
 
     # ----------------------------------------------------------------- simulator access
@@ -264,6 +266,11 @@ class DynamicsShift(Transform):
             self.params[name].write(env, value)
 
     # -------------------------------------------------------------------- public API
+    @property
+    def simulator(self) -> Any:
+        """The unwrapped gymnasium env whose physics this transform edits."""
+        return self._gym_env()
+
     @property
     def global_step(self) -> int:
         """Real steps taken through this env since it was created (or restored)."""
@@ -309,6 +316,27 @@ class DynamicsShift(Transform):
         self._bind()
         self._set_params(self.scheduled_values(int(step)))
 
+    @property
+    def reset_rng_state(self) -> dict[str, Any] | None:
+        """The gymnasium env's reset-RNG state just before its last reset.
+
+        A checkpoint keeps it so that a resumed env, given this state back, starts the
+        same episode (the same initial state) that the original env started then.
+        """
+        return copy.deepcopy(self._reset_rng)
+
+    def rewind_reset_rng(self) -> None:
+        """Put the env's reset RNG back to :attr:`reset_rng_state` (a no-op if none)."""
+        if self._reset_rng is not None:
+            self._gym_env().np_random.bit_generator.state = copy.deepcopy(self._reset_rng)
+
+    def get_extra_state(self) -> dict[str, Any]:  # noqa: D102 (nn.Module state hook)
+        return {"manual": dict(self._manual), "reset_rng": copy.deepcopy(self._reset_rng)}
+
+    def set_extra_state(self, state: dict[str, Any]) -> None:  # noqa: D102
+        self._manual = dict(state["manual"])
+        self._reset_rng = copy.deepcopy(state["reset_rng"])
+
     def _load_from_state_dict(
         self, state_dict: Any, prefix: str, *args: Any, **kwargs: Any
     ) -> None:
@@ -327,6 +355,11 @@ class DynamicsShift(Transform):
                 ),
             )
         return td
+
+    def _reset_env_preprocess(self, tensordict: TensorDictBase | None) -> Any:
+        rng = self._gym_env().np_random
+        self._reset_rng = copy.deepcopy(rng.bit_generator.state)
+        return super()._reset_env_preprocess(tensordict)
 
     def _reset(
         self, tensordict: TensorDictBase, tensordict_reset: TensorDictBase

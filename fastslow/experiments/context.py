@@ -1,4 +1,4 @@
-"""What an agent loop gets from the runner: config, run directory, logger, progress."""
+"""What an agent loop gets from the runner: config, run dir, logger, progress, checkpoints."""
 
 from __future__ import annotations
 
@@ -7,6 +7,7 @@ from dataclasses import dataclass
 import torch
 
 from fastslow.config import Config
+from fastslow.experiments.checkpointer import Checkpointer
 from fastslow.experiments.progress import Progress
 from fastslow.experiments.rundir import MetricsLogger, RunDir
 
@@ -22,12 +23,14 @@ class RunContext:
         run_dir: The run's directory.
         logger: Metrics file (and W&B).
         progress: The progress bar.
+        checkpoints: Saves the loop's state on schedule and restores it on resume.
     """
 
     cfg: Config
     run_dir: RunDir
     logger: MetricsLogger
     progress: Progress
+    checkpoints: Checkpointer
 
     @property
     def device(self) -> torch.device:

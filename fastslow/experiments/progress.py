@@ -57,6 +57,13 @@ class Progress:
             self._bar.set_postfix(self._postfix, refresh=False)
             self._bar.update(steps)
 
+    def rewind(self, n: int) -> None:
+        """Set the count back to ``n`` steps (a rollback to a checkpoint)."""
+        self.n = n
+        if self._bar is not None:
+            self._bar.n = n
+            self._bar.refresh()
+
     def write(self, message: str) -> None:
         """Print a line above the bar (or to stderr without one)."""
         if self._bar is not None:

@@ -7,6 +7,10 @@ Layout of one run::
       run.json         status (running | finished | interrupted | failed), recipe, overrides,
                        seed, versions, start/end times, W&B run id
       metrics.jsonl    one JSON object per line: {"step": ..., "time": ..., "<group>/<name>": ...}
+      checkpoints/     ckpt-<step>.pt: the run's whole state (see fastslow.experiments.checkpoint)
+      metrics.discarded.jsonl
+                       lines a killed run wrote after its last checkpoint (set aside on resume)
+      curve.png        the learning curve, written when the run ends
       wandb/           the W&B run, when logging.wandb.enabled
 
 The metrics file is ours, not TorchRL's ``CSVLogger``: that one writes one file per
@@ -29,7 +33,7 @@ from typing import Any
 
 from fastslow.config import Config, WandbConfig, to_dict, to_yaml
 
-__all__ = ["MetricsLogger", "RunDir", "read_metrics"]
+__all__ = ["MetricsLogger", "RunDir", "cut_metrics", "read_metrics"]
 
 
 def _atomic_write(path: Path, text: str) -> None:
@@ -162,6 +166,8 @@ class MetricsLogger:
         config: The resolved config, attached to the W&B run.
         name: The W&B run name.
         group: The W&B group (e.g. the recipe name).
+        resume_id: The W&B run id of the run being resumed (it continues that W&B run).
+        elapsed: Seconds already run (a resumed run's clock goes on from there).
 
     Examples:
         >>> import tempfile
@@ -181,15 +187,22 @@ class MetricsLogger:
         config: Config | None = None,
         name: str | None = None,
         group: str | None = None,
+        resume_id: str | None = None,
+        elapsed: float = 0.0,
     ) -> None:
         self.run_dir = run_dir
         self._fh = open(run_dir.metrics_path, "a", encoding="utf-8")  # noqa: SIM115
-        self._t0 = time.monotonic()
+        self._t0 = time.monotonic() - elapsed
         self.wandb = None
         self.wandb_id: str | None = None
         if wandb is not None and wandb.enabled:
             self.wandb, mode = _make_wandb(
-                run_dir, wandb, config=config, name=name, group=wandb.group or group
+                run_dir,
+                wandb,
+                config=config,
+                name=name,
+                group=wandb.group or group,
+                resume_id=resume_id,
             )
             self.wandb_id = self.wandb.experiment.id
             run_dir.update_status(wandb_id=self.wandb_id, wandb_mode=mode)
@@ -210,6 +223,21 @@ class MetricsLogger:
             }
             if numbers:
                 self.wandb.log_metrics(numbers, step=int(step))
+
+    @property
+    def elapsed(self) -> float:
+        """Seconds since the run started (across resumes)."""
+        return time.monotonic() - self._t0
+
+    def tell(self) -> int:
+        """Bytes written to ``metrics.jsonl`` so far (a checkpoint records it)."""
+        self._fh.flush()
+        return self._fh.tell()
+
+    def rewind(self, nbytes: int) -> None:
+        """Cut the metrics file back to ``nbytes`` (see :func:`cut_metrics`)."""
+        self._fh.flush()
+        cut_metrics(self.run_dir, nbytes)
 
     def close(self) -> None:
         """Flush and close the file; finish the W&B run."""
@@ -253,7 +281,13 @@ def _netrc_has_wandb() -> bool:
 
 
 def _make_wandb(
-    run_dir: RunDir, cfg: WandbConfig, *, config: Config | None, name: str | None, group: str | None
+    run_dir: RunDir,
+    cfg: WandbConfig,
+    *,
+    config: Config | None,
+    name: str | None,
+    group: str | None,
+    resume_id: str | None = None,
 ) -> tuple[Any, str]:
     from torchrl.record.loggers import WandbLogger
 
@@ -268,6 +302,7 @@ def _make_wandb(
             )
             mode = "offline"
     os.environ.setdefault("WANDB_SILENT", "true")
+    resume: dict[str, Any] = {"id": resume_id, "resume": "allow"} if resume_id else {}
     logger = WandbLogger(
         exp_name=name or run_dir.path.name,
         offline=mode == "offline",
@@ -280,8 +315,38 @@ def _make_wandb(
         mode=mode,
         log_env_packages=False,
         settings={"init_timeout": 30, "console": "off"},
+        **resume,
     )
     return logger, mode
+
+
+def cut_metrics(run_dir: RunDir, nbytes: int) -> int:
+    """Cut ``metrics.jsonl`` back to its first ``nbytes`` bytes (a checkpoint's length).
+
+    What a killed run wrote after its last checkpoint is not lost: it is appended to
+    ``metrics.discarded.jsonl`` next to it, and the resumed run writes those steps anew.
+
+    Returns:
+        The number of bytes moved aside.
+    """
+    path = run_dir.metrics_path
+    data = path.read_bytes() if path.exists() else b""
+    if len(data) < nbytes:
+        raise ValueError(
+            f"{path} holds {len(data)} bytes but the checkpoint recorded {nbytes}; "
+            "the metrics file was shortened after the checkpoint was written"
+        )
+    tail = data[nbytes:]
+    if tail:
+        with open(run_dir.path / "metrics.discarded.jsonl", "ab") as fh:
+            fh.write(tail)
+            fh.flush()
+            os.fsync(fh.fileno())
+        with open(path, "r+b") as fh:
+            fh.truncate(nbytes)
+            fh.flush()
+            os.fsync(fh.fileno())
+    return len(tail)
 
 
 def read_metrics(path: str | Path) -> list[dict[str, Any]]:

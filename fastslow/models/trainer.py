@@ -18,6 +18,7 @@ TorchRL has no ensemble trainer; this one is ours. It follows PETS/MBPO/mbrl-lib
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from typing import Any
 
 import torch
 from tensordict import TensorDictBase
@@ -161,6 +162,14 @@ class EnsembleTrainer:
             lr=learning_rate,
         )
 
+    def state_dict(self) -> dict[str, Any]:
+        """The optimizer's state (the model has its own ``state_dict``)."""
+        return {"optimizer": self.optimizer.state_dict()}
+
+    def load_state_dict(self, state: dict[str, Any]) -> None:
+        """Restore :meth:`state_dict`."""
+        self.optimizer.load_state_dict(state["optimizer"])
+
     # -------------------------------------------------------------------------- loss
     def _nll(self, mean: Tensor, logvar: Tensor, target: Tensor) -> Tensor:
         """Per-sample Gaussian NLL (up to a constant), ``[M, B]``."""
@@ -276,9 +285,9 @@ class EnsembleTrainer:
                 idx = order[:, start : start + bs]
                 loss, nll, mse = self.loss(x_tr[idx], y_tr[idx], w_tr[idx])
                 if not torch.isfinite(loss):
-                    raise ValueError(
+                    raise FloatingPointError(
                         f"EnsembleTrainer.fit: non-finite model loss at epoch "
-                        f"{epochs}, minibatch {n_batches}"
+                        f"{epochs}, minibatch {n_batches}; no step taken"
                     )
                 self.optimizer.zero_grad(set_to_none=True)
                 loss.backward()

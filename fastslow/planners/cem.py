@@ -183,6 +183,24 @@ class CEMOptimizer:
         self._mean = None
         self._kept = None
 
+    def state_dict(self) -> dict[str, Tensor | None]:
+        """The RNG state, warm-start mean and kept elites (for checkpoints)."""
+        return {
+            "generator": None if self.generator is None else self.generator.get_state(),
+            "mean": self._mean,
+            "kept": self._kept,
+        }
+
+    def load_state_dict(self, state: dict[str, Tensor | None]) -> None:
+        """Restore :meth:`state_dict`."""
+        if state["generator"] is not None:
+            if self.generator is None:
+                raise ValueError(
+                    "CEMOptimizer.load_state_dict: the state has an RNG; this optimizer has none"
+                )
+            self.generator.set_state(state["generator"])
+        self._mean, self._kept = state["mean"], state["kept"]
+
     @property
     def warm_mean(self) -> Tensor | None:
         """The mean the next step will start from (``None`` after a reset)."""

@@ -12,6 +12,8 @@ change detection; these are ours.
 
 from __future__ import annotations
 
+from typing import Any
+
 import torch
 from tensordict import TensorDictBase
 from torchrl.data import Composite, Unbounded
@@ -69,6 +71,12 @@ class OracleDetector(DetectorTransform):
         super().__init__(in_keys=[keys.DYNAMICS], out_keys=[keys.CHANGE, keys.CHANGE_SCORE])
         self._last: dict[str, float] | None = None
         self.changes = 0
+
+    def get_extra_state(self) -> dict[str, Any]:  # noqa: D102 (nn.Module state hook)
+        return {"last": self._last, "changes": self.changes}
+
+    def set_extra_state(self, state: dict[str, Any]) -> None:  # noqa: D102
+        self._last, self.changes = state["last"], state["changes"]
 
     def _values(self, td: TensorDictBase) -> dict[str, float]:
         dyn = td.get(keys.DYNAMICS, None)
