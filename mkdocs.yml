@@ -21,6 +21,7 @@ nav:
   - 'Tutorial: compose it yourself': tutorial.md
   - Performance: performance.md
   - Runs and logging: runs.md
+  - Reliability: reliability.md
   - Glossary: glossary.md
   - API reference: api.md
 plugins:

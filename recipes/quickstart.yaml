@@ -47,5 +47,7 @@ switching:
   switch_back: [budget]
 logging:
   root_dir: runs
+checkpoint:
+  every: 1000                     # resume a killed run: fastslow run --resume runs/<run dir>
 run:
   seed: 0

@@ -174,7 +174,17 @@ def test_cli_config_prints_resolved_yaml(capsys: pytest.CaptureFixture[str], roo
     assert main(["config", f"{root}/recipes/quickstart.yaml", "run.seed=7"]) == 0
     data = yaml.safe_load(capsys.readouterr().out)
     assert data["run"]["seed"] == 7
-    assert set(data) == {"env", "agent", "model", "planner", "sac", "switching", "logging", "run"}
+    assert set(data) == {
+        "env",
+        "agent",
+        "model",
+        "planner",
+        "sac",
+        "switching",
+        "logging",
+        "run",
+        "checkpoint",
+    }
     assert data["model"]["hidden_size"] == 200  # defaults are filled in
 
 

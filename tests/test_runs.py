@@ -13,6 +13,7 @@ import pytest
 from fastslow.cli import main
 from fastslow.config import load_config
 from fastslow.experiments import RunDir, read_metrics
+from fastslow.experiments.checkpoint import CheckpointStore
 
 TINY = [
     "agent.total_steps=1000",
@@ -55,9 +56,11 @@ def test_quickstart_runs_end_to_end_through_the_gravity_change(root: str, tmp_pa
         "metrics.jsonl",
         "run.json",
         "curve.png",
+        "checkpoints",
     }
     status = json.loads((run / "run.json").read_text())
     assert status["status"] == "finished" and status["steps"] == 1000
+    assert status["checkpoint_step"] == 1000  # the end of the run is always saved
     assert load_config(run / "config.yaml").agent.total_steps == 1000  # resolved config
     rows = read_metrics(run)
     evals = [r for r in rows if "eval/return_mean" in r]
@@ -123,7 +126,7 @@ def test_wandb_online_without_server_falls_back_offline_fast(
     assert json.loads((run / "run.json").read_text())["wandb_mode"] == "offline"
 
 
-def test_ctrl_c_leaves_a_readable_run_dir(root: str, tmp_path: Path) -> None:
+def test_ctrl_c_saves_a_final_checkpoint_and_a_readable_run_dir(root: str, tmp_path: Path) -> None:
     cmd = [
         sys.executable,
         "-m",
@@ -162,3 +165,7 @@ def test_ctrl_c_leaves_a_readable_run_dir(root: str, tmp_path: Path) -> None:
     assert rd.status() == "interrupted"
     rows = read_metrics(rd.path)
     assert len(rows) >= 4 and rows[0]["step"] == 0
+    # Ctrl-C let the episode finish and saved a checkpoint of the last logged step.
+    assert "saving a checkpoint" in err
+    saved = CheckpointStore(rd.path / "checkpoints").load_latest()
+    assert saved["step"] == rows[-1]["step"] == rd.read_status()["checkpoint_step"]

@@ -21,6 +21,7 @@ from fastslow.config import Config, EnvConfig
 from fastslow.envs import DynamicsShift, make_env
 from fastslow.experiments.context import RunContext
 from fastslow.seeding import EVAL_SEED_OFFSET
+from fastslow.validation import check_tensor
 
 __all__ = ["EpisodeLog", "RealEnvs", "Steps", "extend_real", "last_change", "make_real_buffer"]
 
@@ -119,6 +120,8 @@ def make_real_buffer(cfg: Config) -> TensorDictReplayBuffer:
 def extend_real(buffer: TensorDictReplayBuffer, batch: TensorDictBase, first_step: int) -> None:
     """Add a collector batch to ``D_real``, stamping each transition's global step."""
     flat = batch.reshape(-1)
+    for key in (keys.OBSERVATION, (keys.NEXT, keys.OBSERVATION), (keys.NEXT, keys.REWARD)):
+        check_tensor("D_real", key, flat.get(key, None))
     flat.set(
         keys.COLLECTED_AT, torch.arange(first_step, first_step + flat.shape[0], dtype=torch.int64)
     )

@@ -17,6 +17,7 @@ from torchrl.data import LazyTensorStorage, TensorDictReplayBuffer
 from fastslow import keys
 from fastslow.agents.common import extend_real, make_real_buffer
 from fastslow.config import Config
+from fastslow.experiments.checkpoint import buffer_state, load_buffer_state
 from fastslow.factory import make_model, make_model_trainer, make_sample_weights
 from fastslow.sac import SACUpdate, branch_rollouts, done_fn_for, make_sac
 
@@ -79,7 +80,7 @@ class MBPOLearner:
             "sac_loss": self.sac.loss.state_dict(),
             "sac_optimizers": {k: o.state_dict() for k, o in self.update.optimizers().items()},
             "sac_updates": self.update.count,
-            "d_real": self.d_real.state_dict(),
+            "d_real": buffer_state(self.d_real),
             "rng": self.rng.get_state(),
             "rolled": self.rolled,
             "fitted": self.fitted,
@@ -88,7 +89,7 @@ class MBPOLearner:
             state.update(
                 model=self.model.state_dict(),
                 trainer=self.trainer.state_dict(),
-                d_art=self.d_art.state_dict(),
+                d_art=buffer_state(self.d_art),
             )
         return state
 
@@ -98,13 +99,13 @@ class MBPOLearner:
         for name, opt in self.update.optimizers().items():
             opt.load_state_dict(state["sac_optimizers"][name])
         self.update.count = state["sac_updates"]
-        self.d_real.load_state_dict(state["d_real"])
+        load_buffer_state(self.d_real, state["d_real"])
         self.rng.set_state(state["rng"])
         self.rolled, self.fitted = state["rolled"], state["fitted"]
         if self.model_based:
             self.model.load_state_dict(state["model"])
             self.trainer.load_state_dict(state["trainer"])
-            self.d_art.load_state_dict(state["d_art"])
+            load_buffer_state(self.d_art, state["d_art"])
 
     def add_real(self, batch: TensorDictBase, first_step: int) -> None:
         """Real transitions into ``D_real``."""

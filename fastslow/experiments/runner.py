@@ -251,7 +251,7 @@ def _execute(
                     status = "finished"
                     break
                 except FloatingPointError as exc:
-                    where = f"{exc} (in the episode after real step {bar.n})"
+                    where = f"{exc} (after real step {bar.n}, the last one logged)"
                     if (
                         cfg.checkpoint.on_nan != "rollback"
                         or rollbacks >= cfg.checkpoint.max_rollbacks

@@ -10,6 +10,7 @@ from tensordict.nn import TensorDictModuleBase
 
 from fastslow import keys
 from fastslow.models.ensemble import GaussianEnsemble, Propagation
+from fastslow.validation import check_tensor
 
 __all__ = ["DynamicsModule"]
 
@@ -57,13 +58,20 @@ class DynamicsModule(TensorDictModuleBase):
 
     def forward(self, tensordict: TensorDictBase) -> TensorDictBase:
         """Predict for every row of the TensorDict (any batch shape)."""
-        obs, act = tensordict.get(keys.OBSERVATION), tensordict.get(keys.ACTION)
         m = self.model
-        if obs.shape[-1] != m.obs_dim or act.shape[-1] != m.act_dim:
+        obs = check_tensor(
+            "DynamicsModule",
+            keys.OBSERVATION,
+            tensordict.get(keys.OBSERVATION, None),
+            last_dim=m.obs_dim,
+        )
+        act = check_tensor(
+            "DynamicsModule", keys.ACTION, tensordict.get(keys.ACTION, None), last_dim=m.act_dim
+        )
+        if obs.shape[:-1] != act.shape[:-1]:
             raise ValueError(
-                f"DynamicsModule: expected observation [..., {m.obs_dim}] and "
-                f"action [..., {m.act_dim}], got {tuple(obs.shape)} and "
-                f"{tuple(act.shape)}"
+                f"DynamicsModule: {keys.OBSERVATION!r} {tuple(obs.shape)} and "
+                f"{keys.ACTION!r} {tuple(act.shape)} must share their leading dimensions"
             )
         batch = obs.shape[:-1]
         members = None

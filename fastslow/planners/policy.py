@@ -10,6 +10,7 @@ from fastslow import keys
 from fastslow.planners.cem import CEMOptimizer
 from fastslow.planners.objective import ModelReturn
 from fastslow.planners.priors import PolicyPrior, ZeroPrior
+from fastslow.validation import check_tensor
 
 __all__ = ["PlannerPolicy"]
 
@@ -62,8 +63,6 @@ class PlannerPolicy(TensorDictModuleBase):
 
     def plan_one(self, obs: torch.Tensor, is_init: bool) -> tuple[torch.Tensor, list[float]]:
         """Plan from one observation; returns the action and the diagnostics."""
-        if not torch.isfinite(obs).all():
-            raise ValueError(f"PlannerPolicy: non-finite {keys.OBSERVATION!r}: {obs.tolist()}")
         if is_init:
             self.optimizer.reset()
         plan = self.optimizer.optimize(
@@ -75,12 +74,12 @@ class PlannerPolicy(TensorDictModuleBase):
 
     def forward(self, tensordict: TensorDictBase) -> TensorDictBase:
         """Plan an action for every row of the TensorDict."""
-        obs = tensordict.get(keys.OBSERVATION)
-        if obs.shape[-1] != self.objective.model.obs_dim:
-            raise ValueError(
-                f"PlannerPolicy: {keys.OBSERVATION!r} must end in "
-                f"{self.objective.model.obs_dim}, got {tuple(obs.shape)}"
-            )
+        obs = check_tensor(
+            "PlannerPolicy",
+            keys.OBSERVATION,
+            tensordict.get(keys.OBSERVATION, None),
+            last_dim=self.objective.model.obs_dim,
+        )
         init = tensordict.get(keys.IS_INIT, None)
         batch = obs.shape[:-1]
         flat_obs = obs.reshape(-1, obs.shape[-1])

@@ -7,6 +7,7 @@ from tensordict import TensorDictBase
 from tensordict.nn import TensorDictModuleBase
 
 from fastslow import keys
+from fastslow.validation import check_tensor
 
 __all__ = ["FastSlowPolicy"]
 
@@ -58,6 +59,7 @@ class FastSlowPolicy(TensorDictModuleBase):
 
     def forward(self, tensordict: TensorDictBase) -> TensorDictBase:
         """Act with the current system and record which one it was."""
+        check_tensor("FastSlowPolicy", keys.OBSERVATION, tensordict.get(keys.OBSERVATION, None))
         system = self.fast if self._mode == 0 else self.slow
         tensordict = system(tensordict)
         tensordict.set(
