@@ -80,7 +80,13 @@ def _parser() -> argparse.ArgumentParser:
         "directory and print a table. ratio > 1 means ours is better.",
     )
     bench.add_argument("--quick", action="store_true", help="a smaller version, for CI")
-    bench.add_argument("--only", nargs="+", metavar="GROUP", help="groups to run (default all)")
+    bench.add_argument(
+        "--only",
+        nargs="+",
+        metavar="GROUP",
+        help="groups to run: model planner sac collect e2e (the default set) and e2e_paper "
+        "(every reduced paper recipe end to end: hours)",
+    )
     bench.add_argument("--out", default="fastslow-bench.json", help="JSON report path")
 
     ref = sub.add_parser(

@@ -11,6 +11,7 @@ from typing import Any
 
 import torch
 from tensordict import TensorDictBase
+from tensordict.nn import TensorDictModuleBase
 from torchrl.collectors import Collector
 from torchrl.data import LazyTensorStorage, TensorDictReplayBuffer
 from torchrl.envs import TransformedEnv
@@ -134,6 +135,21 @@ def last_change(cfg: EnvConfig, step: int) -> int | None:
     return max(done) if done else None
 
 
+class _TimedPolicy(TensorDictModuleBase):
+    """A policy whose forward time goes to its :class:`EpisodeLog` (``time/act_s``)."""
+
+    def __init__(self, policy: TensorDictModuleBase, log: EpisodeLog) -> None:
+        super().__init__()
+        self.policy, self._log = policy, log
+        self.in_keys, self.out_keys = list(policy.in_keys), list(policy.out_keys)
+
+    def forward(self, tensordict: TensorDictBase) -> TensorDictBase:
+        start = time.perf_counter()
+        out = self.policy(tensordict)
+        self._log.timing["time/act_s"] += time.perf_counter() - start
+        return out
+
+
 class EpisodeLog:
     """Per-batch bookkeeping of an agent loop: metrics, timings, evaluations, progress.
 
@@ -145,7 +161,12 @@ class EpisodeLog:
 
     def __init__(self, ctx: RunContext, envs: RealEnvs) -> None:
         self.ctx, self.envs = ctx, envs
-        self.timing: dict[str, float] = {"time/collect_s": 0.0, "time/eval_s": 0.0}
+        self.timing: dict[str, float] = {
+            "time/collect_s": 0.0,
+            "time/act_s": 0.0,
+            "time/eval_s": 0.0,
+            "time/log_s": 0.0,
+        }
         self.next_eval = 0
         self.last_eval: dict[str, Any] = {}
         self._tick = time.perf_counter()
@@ -164,6 +185,14 @@ class EpisodeLog:
         self.next_eval = state["next_eval"]
         self.last_eval = dict(state["last_eval"])
         self._tick = time.perf_counter()
+
+    def timed_policy(self, policy: TensorDictModuleBase) -> TensorDictModuleBase:
+        """``policy`` for the collector, its forward time added to ``time/act_s``.
+
+        ``time/collect_s`` holds acting and env stepping together; this separates the
+        acting (the SAC actor, or planning) from the simulator.
+        """
+        return _TimedPolicy(policy, self)
 
     @contextmanager
     def timed(self, name: str) -> Iterator[None]:
@@ -209,12 +238,13 @@ class EpisodeLog:
             self.last_eval = ran
             while self.next_eval <= step:
                 self.next_eval += cfg.agent.eval_every
-        self.ctx.logger.log(step, {**metrics, **self.timing})
-        self.ctx.progress.advance(
-            steps,
-            eval=self.last_eval.get("eval/return_mean"),
-            mode=metrics["agent/mode"],
-            g=self.envs.shift.values.get("gravity"),
-        )
+        with self.timed("log"):
+            self.ctx.logger.log(step, {**metrics, **self.timing})
+            self.ctx.progress.advance(
+                steps,
+                eval=self.last_eval.get("eval/return_mean"),
+                mode=metrics["agent/mode"],
+                g=self.envs.shift.values.get("gravity"),
+            )
         self._tick = time.perf_counter()
         return ran

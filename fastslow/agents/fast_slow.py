@@ -87,7 +87,7 @@ def run_fast_slow(ctx: RunContext) -> dict[str, Any]:
         "eval_planner": eval_slow.optimizer,
         "loop": s,
     }
-    collector = ctx.checkpoints.start(parts, lambda: envs.collector(cfg, policy))
+    collector = ctx.checkpoints.start(parts, lambda: envs.collector(cfg, log.timed_policy(policy)))
     policy.mode = s.mode  # fast, or where a resumed run left off
     try:
         for batch in collector:

@@ -63,7 +63,7 @@ def run_planner(ctx: RunContext) -> dict[str, Any]:
         "eval_planner": eval_planner.optimizer,
         "d_real": d_real,
     }
-    collector = ctx.checkpoints.start(parts, lambda: envs.collector(cfg, planner))
+    collector = ctx.checkpoints.start(parts, lambda: envs.collector(cfg, log.timed_policy(planner)))
     try:
         for batch in collector:
             # Act with the planner (random during burn-in); add the tuples to D_real.

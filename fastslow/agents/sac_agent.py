@@ -42,7 +42,9 @@ def run_sac(ctx: RunContext) -> dict[str, Any]:
     learner = MBPOLearner(cfg, obs_dim, low, high, model_based=cfg.sac.model_based)
     log, loop = EpisodeLog(ctx, envs), Steps()
     parts = {"envs": envs, "log": log, "learner": learner, "loop": loop}
-    collector = ctx.checkpoints.start(parts, lambda: envs.collector(cfg, learner.sac.actor))
+    collector = ctx.checkpoints.start(
+        parts, lambda: envs.collector(cfg, log.timed_policy(learner.sac.actor))
+    )
     try:
         for batch in collector:
             # 1. real transitions into D_real

@@ -1,12 +1,13 @@
 """``fastslow bench``: the benchmark suite, ours against baselines in the same run.
 
-Groups: ``model`` (batched ensemble vs a per-member loop; FLOP rate vs matmul) and
-``planner`` (ours vs TorchRL's ``CEMPlanner``; iCEM; bfloat16) and ``sac`` (our update
-vs TorchRL's reference and a plain-PyTorch one). The collection and end-to-end groups
-join as those components land. The
-result is written as JSON (``{"machine": …, "results": [{name, unit, ours, baseline,
-baseline_name, ratio}, …]}``) and printed as a table; ``ratio > 1`` means ours is
-better.
+Groups: ``model`` (batched ensemble vs a per-member loop; FLOP rate vs matmul),
+``planner`` (ours vs TorchRL's ``CEMPlanner``; iCEM; bfloat16), ``sac`` (our update vs
+TorchRL's reference and a plain-PyTorch one), ``collect`` (our fast-mode pipeline vs a
+raw gymnasium loop), ``e2e`` (the quickstart recipe: steps/s and where the time goes)
+and ``e2e_paper`` (every reduced paper recipe: hours, so only when asked for by name
+with ``--only e2e_paper``). The result is written as JSON (``{"machine": …,
+"results": [{name, unit, ours, baseline, baseline_name, ratio}, …]}``) and printed as
+a table; ``ratio > 1`` means ours is better.
 """
 
 from __future__ import annotations
@@ -17,7 +18,7 @@ from pathlib import Path
 
 from fastslow.bench.common import Result, machine_info
 
-__all__ = ["GROUPS", "format_table", "run_suite"]
+__all__ = ["DEFAULT_GROUPS", "GROUPS", "format_table", "run_suite"]
 
 
 def _model(quick: bool) -> list[Result]:
@@ -38,12 +39,36 @@ def _sac(quick: bool) -> list[Result]:
     return run(quick=quick)
 
 
+def _collect(quick: bool) -> list[Result]:
+    from fastslow.bench.collect import run
+
+    return run(quick=quick)
+
+
+def _e2e(quick: bool) -> list[Result]:
+    from fastslow.bench.e2e import run
+
+    return run(quick=quick)
+
+
+def _e2e_paper(quick: bool) -> list[Result]:
+    from fastslow.bench.e2e import run_paper
+
+    return run_paper(quick=quick)
+
+
 #: Group name -> runner.
 GROUPS: dict[str, Callable[[bool], list[Result]]] = {
     "model": _model,
     "planner": _planner,
     "sac": _sac,
+    "collect": _collect,
+    "e2e": _e2e,
+    "e2e_paper": _e2e_paper,
 }
+
+#: The groups a plain ``fastslow bench`` runs (``e2e_paper`` takes hours).
+DEFAULT_GROUPS = ("model", "planner", "sac", "collect", "e2e")
 
 
 def run_suite(
@@ -52,7 +77,7 @@ def run_suite(
     """Run benchmark groups and optionally write the JSON report.
 
     Args:
-        groups: Group names (default: all).
+        groups: Group names (default: :data:`DEFAULT_GROUPS`).
         quick: A smaller, faster version (for CI).
         out: Where to write the JSON report; ``None`` writes nothing.
 
@@ -62,7 +87,7 @@ def run_suite(
     from fastslow.perf import tune_malloc
 
     tune_malloc()
-    names = list(groups) if groups else list(GROUPS)
+    names = list(groups) if groups else list(DEFAULT_GROUPS)
     unknown = [g for g in names if g not in GROUPS]
     if unknown:
         raise ValueError(f"unknown benchmark group(s) {unknown}; known: {list(GROUPS)}")
@@ -84,4 +109,7 @@ def format_table(report: dict[str, object]) -> str:
             f"{r['name']:44s} {r['ours']:12.4g} {r['baseline']:12.4g} "
             f"{r['ratio']:6.2f}  {r['unit']} vs {r['baseline_name']}"
         )
+        if r.get("profile"):
+            shares = sorted(r["profile"].items(), key=lambda kv: -kv[1])
+            lines.append(" " * 4 + "time: " + ", ".join(f"{k} {v:.0%}" for k, v in shares))
     return "\n".join(lines)

@@ -30,6 +30,7 @@ class Result:
         baseline_name: What the baseline is.
         ratio: Better-is-bigger ratio of ours to the baseline.
         note: Anything a reader needs to read the figures.
+        profile: For end-to-end entries, the share of wall clock per part of the loop.
     """
 
     name: str
@@ -39,10 +40,14 @@ class Result:
     baseline_name: str
     ratio: float
     note: str = ""
+    profile: dict[str, float] | None = None
 
     def as_dict(self) -> dict[str, object]:
-        """Plain data for JSON."""
-        return asdict(self)
+        """Plain data for JSON (``profile`` only where there is one)."""
+        data = asdict(self)
+        if data["profile"] is None:
+            del data["profile"]
+        return data
 
 
 def machine_info() -> dict[str, object]:

@@ -1,0 +1,157 @@
+"""End-to-end benchmarks: whole recipes, and where their time goes.
+
+Every agent loop logs cumulative seconds per part (``time/model_fit_s``,
+``time/sac_update_s``, ``time/act_s``, …); :func:`profile` turns a run's last metrics
+line into shares of its wall clock. ``e2e/quickstart`` runs the quickstart recipe and
+reports its real steps/s against a raw gymnasium loop with random actions measured in
+the same process (what stepping alone costs); ``e2e/<recipe>`` runs a reduced paper
+recipe and reports its wall clock against the real-env stepping inside it.
+"""
+
+from __future__ import annotations
+
+import tempfile
+import time
+from pathlib import Path
+from typing import Any
+
+import gymnasium as gym
+
+from fastslow.bench.common import Result
+
+__all__ = ["PARTS", "profile", "recipes_dir", "run", "run_paper"]
+
+#: Profile part -> the ``time/…`` entries it sums (``env`` is collect minus act).
+PARTS = {
+    "model_fit": ("time/model_fit_s",),
+    "mbpo_rollouts": ("time/rollout_s",),
+    "sac_updates": ("time/sac_update_s",),
+    "acting": ("time/act_s",),
+    "eval": ("time/eval_s",),
+    "logging": ("time/log_s",),
+}
+
+
+def recipes_dir() -> Path:
+    """The repository's ``recipes/`` (next to the package in a source checkout)."""
+    import fastslow
+
+    return Path(fastslow.__file__).resolve().parents[1] / "recipes"
+
+
+def profile(run_dir: str | Path) -> dict[str, Any]:
+    """Where a finished run's wall clock went, from its metrics file.
+
+    Returns:
+        ``{"steps", "wall_s", "steps_per_s", "seconds": {part: s}, "shares": {part: f}}``
+        with parts ``model_fit``, ``mbpo_rollouts``, ``sac_updates``, ``acting`` (the SAC
+        actor or planning), ``env`` (real-env stepping and the TorchRL collector around
+        it), ``eval``, ``logging`` and ``other`` (the rest: buffers, setup).
+    """
+    from fastslow.experiments import read_metrics
+
+    rows = [r for r in read_metrics(run_dir) if "time/collect_s" in r]
+    if not rows:
+        raise ValueError(f"{run_dir}: no metrics line with timings")
+    last = rows[-1]
+    wall = float(last["time"])
+    secs = {part: sum(float(last.get(k, 0.0)) for k in ks) for part, ks in PARTS.items()}
+    secs["env"] = float(last["time/collect_s"]) - secs["acting"]
+    secs["other"] = max(0.0, wall - sum(secs.values()))
+    return {
+        "steps": int(last["step"]),
+        "wall_s": wall,
+        "steps_per_s": last["step"] / wall,
+        "seconds": secs,
+        "shares": {k: v / wall for k, v in secs.items()},
+    }
+
+
+def _shares_note(prof: dict[str, Any]) -> str:
+    top = sorted(prof["shares"].items(), key=lambda kv: -kv[1])
+    return ", ".join(f"{k} {v:.0%}" for k, v in top if v >= 0.005)
+
+
+def _raw_random_rate(steps: int = 3_000, episode: int = 250) -> float:
+    env = gym.make("HalfCheetah-v5")
+    env.reset(seed=0)
+    env.action_space.seed(0)
+    start = time.perf_counter()
+    for t in range(steps):
+        _, _, terminated, truncated, _ = env.step(env.action_space.sample())
+        if terminated or truncated or (t + 1) % episode == 0:
+            env.reset()
+    elapsed = time.perf_counter() - start
+    env.close()
+    return steps / elapsed
+
+
+def _run_recipe(path: Path, overrides: list[str]) -> Path:
+    from fastslow.config import load_config
+    from fastslow.experiments import run_experiment
+
+    root = tempfile.mkdtemp(prefix="fastslow-bench-e2e-")
+    cfg = load_config(path, [*overrides, f"logging.root_dir={root}", "logging.progress=false"])
+    return run_experiment(cfg, recipe=str(path)).run_dir.path
+
+
+QUICK = [
+    "agent.total_steps=1000",
+    "agent.random_steps=250",
+    "agent.eval_every=500",
+    "agent.eval_episodes=1",
+    "env.shifts=[{at_step: 500, gravity: 15.0}]",
+    "switching.planner_steps=250",
+    "switching.sac_burn_in=250",
+    "model.max_epochs=5",
+]
+
+
+def run(*, quick: bool = False) -> list[Result]:
+    """``e2e/quickstart``: the quickstart recipe's real steps/s, and its profile.
+
+    Args:
+        quick: 1,000 steps (a 500-step fast phase, 250 slow) instead of the recipe's 6,000.
+    """
+    recipe = recipes_dir() / "quickstart.yaml"
+    if not recipe.is_file():
+        raise ValueError(f"e2e: {recipe} not found (run the benchmark from a source checkout)")
+    prof = profile(_run_recipe(recipe, QUICK if quick else []))
+    raw = _raw_random_rate()
+    return [
+        Result(
+            name="e2e/quickstart",
+            unit="steps/s",
+            ours=prof["steps_per_s"],
+            baseline=raw,
+            baseline_name="raw gymnasium loop, random actions (stepping alone)",
+            ratio=prof["steps_per_s"] / raw,
+            note=f"{prof['steps']} steps in {prof['wall_s']:.0f} s; " + _shares_note(prof),
+            profile=prof["shares"],
+        )
+    ]
+
+
+def run_paper(*, quick: bool = False) -> list[Result]:
+    """``e2e/<recipe>``: wall clock of every reduced paper recipe, and its profile.
+
+    Hours on a 2-core CPU (each recipe is sized to finish within two); ``quick`` runs
+    each for its first 1,000 steps only.
+    """
+    out = []
+    for recipe in sorted((recipes_dir() / "paper").glob("*_reduced.yaml")):
+        prof = profile(_run_recipe(recipe, ["agent.total_steps=1000"] if quick else []))
+        env_s = prof["seconds"]["env"]
+        out.append(
+            Result(
+                name=f"e2e/{recipe.stem}",
+                unit="s",
+                ours=prof["wall_s"],
+                baseline=env_s,
+                baseline_name="real-env stepping inside the same run",
+                ratio=env_s / prof["wall_s"],
+                note=f"{prof['steps']} steps; " + _shares_note(prof),
+                profile=prof["shares"],
+            )
+        )
+    return out
