@@ -76,7 +76,7 @@ def run_fast_slow(ctx: RunContext) -> dict[str, Any]:
             generator=torch.Generator().manual_seed(seed + offset),
         )
 
-    policy = FastSlowPolicy(sac.actor, planner(1), mode="fast")
+    policy = FastSlowPolicy(sac.fast_actor, planner(1), mode="fast")
     eval_slow = planner(2)
     log, s = EpisodeLog(ctx, envs), _Loop()
     parts = {
@@ -152,7 +152,7 @@ def run_fast_slow(ctx: RunContext) -> dict[str, Any]:
                 step,
                 batch.numel(),
                 metrics,
-                eval_policy=sac.actor if policy.mode == "fast" else eval_slow,
+                eval_policy=sac.fast_actor if policy.mode == "fast" else eval_slow,
                 eval_extra={"eval/mode": policy.mode},
             )
             if evaluated is not None:

@@ -43,7 +43,7 @@ def run_sac(ctx: RunContext) -> dict[str, Any]:
     log, loop = EpisodeLog(ctx, envs), Steps()
     parts = {"envs": envs, "log": log, "learner": learner, "loop": loop}
     collector = ctx.checkpoints.start(
-        parts, lambda: envs.collector(cfg, log.timed_policy(learner.sac.actor))
+        parts, lambda: envs.collector(cfg, log.timed_policy(learner.sac.fast_actor))
     )
     try:
         for batch in collector:
@@ -61,7 +61,7 @@ def run_sac(ctx: RunContext) -> dict[str, Any]:
                         metrics.update(learner.rollout())
                 with log.timed("sac_update"):  # 4. SAC updates
                     metrics.update(learner.train_sac(cfg.sac.updates_per_step * batch.numel()))
-            log.finish(step, batch.numel(), metrics, eval_policy=learner.sac.actor)
+            log.finish(step, batch.numel(), metrics, eval_policy=learner.sac.fast_actor)
             ctx.checkpoints.after_batch(step, batch, parts, collector)
     finally:
         collector.shutdown()

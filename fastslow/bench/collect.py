@@ -40,19 +40,22 @@ def _ours(cfg: Config, steps: int) -> tuple[float, object]:
     obs_dim = envs.env.observation_spec[keys.OBSERVATION].shape[-1]
     learner = MBPOLearner(cfg, obs_dim, low, high, model_based=True)
     slow = make_planner(cfg.planner, learner.model, low, high, act=learner.sac.act)
-    policy = FastSlowPolicy(learner.sac.actor, slow, mode="fast")
+    policy = FastSlowPolicy(learner.sac.fast_actor, slow, mode="fast")
     run_dir = RunDir.create(cfg, root=tempfile.mkdtemp(prefix="fastslow-bench-"), name="collect")
     logger = MetricsLogger(run_dir)
     bar = Progress(steps, enabled=False)
+    # The loop's log never reaches its end (no final evaluation: evaluation is not
+    # collection); the collector stops after `steps`.
+    endless = dataclasses.replace(cfg, agent=dataclasses.replace(cfg.agent, total_steps=2**62))
     ctx = RunContext(
-        cfg,
+        endless,
         run_dir,
         logger,
         bar,
         Checkpointer(run_dir, cfg.checkpoint, total_steps=steps, logger=logger, progress=bar),
     )
     log = EpisodeLog(ctx, envs)
-    log.next_eval = 2**62  # evaluation is not collection
+    log.next_eval = 2**62
     collector = envs.collector(cfg, log.timed_policy(policy), burn_in=False)
     step = 0
     start = time.perf_counter()
@@ -83,6 +86,20 @@ def _raw(actor: object, steps: int, episode: int) -> float:
     return steps / elapsed
 
 
+def _torchrl_floor(steps: int) -> float:
+    """TorchRL's ``GymEnv.rollout`` alone, random actions, no transforms: the floor."""
+    from torchrl.envs import GymEnv
+
+    env = GymEnv("HalfCheetah-v5")
+    env.set_seed(0)
+    env.rollout(50, break_when_any_done=False)
+    start = time.perf_counter()
+    env.rollout(steps, break_when_any_done=False)
+    elapsed = time.perf_counter() - start
+    env.close()
+    return steps / elapsed
+
+
 def run(*, quick: bool = False) -> list[Result]:
     """``collect/fast_mode``: our fast-mode pipeline vs a raw gymnasium loop.
 
@@ -98,6 +115,7 @@ def run(*, quick: bool = False) -> list[Result]:
     )
     ours, actor = _ours(cfg, steps)
     raw = _raw(actor, steps, cfg.env.max_episode_steps)
+    floor = _torchrl_floor(steps)
     return [
         Result(
             name="collect/fast_mode",
@@ -106,6 +124,8 @@ def run(*, quick: bool = False) -> list[Result]:
             baseline=raw,
             baseline_name="raw gymnasium loop, same actor network",
             ratio=ours / raw,
-            note=f"HalfCheetah-v5, {steps} steps each, SAC actor 256x256, batch of 1 env",
+            note=f"HalfCheetah-v5, {steps} steps each, SAC actor 256x256, one env; TorchRL "
+            f"GymEnv.rollout alone (random actions, no transforms, no collector): "
+            f"{floor:.0f} steps/s = {floor / raw:.2f} of raw",
         )
     ]

@@ -11,7 +11,14 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import torch
-from tensordict.nn import NormalParamExtractor, TensorDictModule
+from tensordict import TensorDictBase
+from tensordict.nn import (
+    InteractionType,
+    NormalParamExtractor,
+    TensorDictModule,
+    TensorDictModuleBase,
+)
+from tensordict.nn.probabilistic import interaction_type
 from torch import Tensor, nn
 from torchrl.data import Bounded
 from torchrl.modules import MLP, ProbabilisticActor, TanhNormal, ValueOperator
@@ -19,7 +26,63 @@ from torchrl.objectives import SACLoss, SoftUpdate
 
 from fastslow import keys
 
-__all__ = ["SACModules", "make_sac"]
+__all__ = ["FastActor", "SACModules", "make_sac"]
+
+
+class FastActor(TensorDictModuleBase):
+    """The SAC actor for acting: the same network and distribution, a fraction of the cost.
+
+    TorchRL's ``ProbabilisticActor`` builds a ``TanhNormal`` distribution object per call:
+    about 1 ms per single-observation call on this CPU, ten times the MLP itself, and the
+    largest cost of real-env collection in fast mode. This module runs the actor's own
+    MLP (shared weights, not a copy) and draws the action as TorchRL's ``TanhNormal``
+    does: ``torch.normal(loc, scale)`` (the same RNG draw), a tanh clamped to
+    ``1 - resolution``, and the affine map to the bounds; the mean's tanh when the
+    exploration type is deterministic. Training still goes through ``SACLoss`` and the
+    ``ProbabilisticActor``.
+
+    Args:
+        actor: The ``ProbabilisticActor`` of :func:`make_sac`.
+
+    Examples:
+        >>> from tensordict import TensorDict
+        >>> from torchrl.envs.utils import ExplorationType, set_exploration_type
+        >>> sac = make_sac(3, -torch.ones(1), torch.ones(1), hidden_size=16)
+        >>> td = TensorDict({"observation": torch.randn(5, 3)}, [5])
+        >>> with set_exploration_type(ExplorationType.DETERMINISTIC):
+        ...     same = torch.allclose(sac.fast_actor(td.clone())["action"],
+        ...                           sac.actor(td.clone())["action"])
+        >>> same
+        True
+    """
+
+    def __init__(self, actor: ProbabilisticActor) -> None:
+        super().__init__()
+        self.net = actor.module[0].module  # MLP + NormalParamExtractor, shared
+        space = actor.spec[keys.ACTION].space if keys.ACTION in actor.spec else actor.spec.space
+        low, high = space.low.float(), space.high.float()
+        self.register_buffer("center", (high + low) / 2)
+        self.register_buffer("radius", (high - low) / 2)
+        self.affine = bool((low != -1).any() or (high != 1).any())
+        self.default = actor.default_interaction_type
+        self.in_keys, self.out_keys = [keys.OBSERVATION], [keys.ACTION]
+
+    def action(self, obs: Tensor, *, random: bool | None = None) -> Tensor:
+        """Actions for observations ``[..., obs_dim]`` (no TensorDict)."""
+        if random is None:
+            kind = interaction_type() or self.default
+            random = kind == InteractionType.RANDOM
+        loc, scale = self.net(obs)
+        u = torch.normal(loc, scale) if random else loc
+        lim = 1.0 - torch.finfo(u.dtype).resolution
+        a = u.tanh().clamp(-lim, lim)
+        return self.center + self.radius * a if self.affine else a
+
+    def forward(self, tensordict: TensorDictBase) -> TensorDictBase:
+        """Write ``action`` for the TensorDict's ``observation``."""
+        with torch.no_grad():
+            tensordict.set(keys.ACTION, self.action(tensordict.get(keys.OBSERVATION)))
+        return tensordict
 
 
 @dataclass
@@ -28,6 +91,7 @@ class SACModules:
 
     Attributes:
         actor: TorchRL ``ProbabilisticActor`` (reads ``observation``, writes ``action``).
+        fast_actor: :class:`FastActor` on the same weights, for acting.
         qvalue: The Q network template (``SACLoss`` holds the twin copies).
         loss: TorchRL ``SACLoss``.
         target_update: TorchRL ``SoftUpdate`` of the critics' targets.
@@ -37,24 +101,17 @@ class SACModules:
     qvalue: ValueOperator
     loss: SACLoss
     target_update: SoftUpdate
+    fast_actor: FastActor
 
     def act(self, obs: Tensor) -> Tensor:
         """Deterministic action (the TanhNormal's mode) for plain tensors ``[N, obs]``."""
-        from tensordict import TensorDict
-        from torchrl.envs.utils import ExplorationType, set_exploration_type
-
-        with torch.no_grad(), set_exploration_type(ExplorationType.DETERMINISTIC):
-            td = TensorDict({keys.OBSERVATION: obs}, obs.shape[:-1])
-            return self.actor(td)[keys.ACTION]
+        with torch.no_grad():
+            return self.fast_actor.action(obs, random=False)
 
     def sample(self, obs: Tensor) -> Tensor:
         """Stochastic action for plain tensors ``[N, obs]``."""
-        from tensordict import TensorDict
-        from torchrl.envs.utils import ExplorationType, set_exploration_type
-
-        with torch.no_grad(), set_exploration_type(ExplorationType.RANDOM):
-            td = TensorDict({keys.OBSERVATION: obs}, obs.shape[:-1])
-            return self.actor(td)[keys.ACTION]
+        with torch.no_grad():
+            return self.fast_actor.action(obs, random=True)
 
 
 def make_sac(
@@ -132,5 +189,9 @@ def make_sac(
     )
     loss.make_value_estimator(gamma=gamma)
     return SACModules(
-        actor=actor, qvalue=qvalue, loss=loss, target_update=SoftUpdate(loss, tau=tau)
+        actor=actor,
+        qvalue=qvalue,
+        loss=loss,
+        target_update=SoftUpdate(loss, tau=tau),
+        fast_actor=FastActor(actor),
     )
