@@ -134,6 +134,9 @@ class EnvConfig:
     def _check(self) -> list[tuple[str, str]]:
         import gymnasium as gym
 
+        from fastslow.envs.toy import register
+
+        register()  # fastslow/PointMass-v0
         errors: list[tuple[str, str]] = []
         if self.name not in gym.registry:
             close = difflib.get_close_matches(self.name, list(gym.registry), n=1, cutoff=0.6)

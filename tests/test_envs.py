@@ -134,3 +134,30 @@ def test_unsupported_parameter_and_env_give_clear_errors() -> None:
         env.rollout(3)
     with pytest.raises(KeyError, match="untracked"):
         make_env(EnvConfig()).transform[-1].set_values({"friction_scale": 2.0})
+
+
+def test_point_mass_is_a_known_linear_system_whose_gravity_shifts() -> None:
+    from fastslow.envs import PointMassEnv
+
+    env = PointMassEnv()
+    env.reset(seed=0)
+    env._state[:] = (0.0, 0.0)
+    obs, *_ = env.step(np.zeros(1, dtype=np.float32))
+    drift = -0.1 * 9.81 * np.sin(0.1)  # dt * g sin(slope)
+    assert obs[1] == pytest.approx(drift, rel=1e-5) and obs[0] == pytest.approx(0.1 * drift)
+    env._state[:] = (0.0, 0.0)
+    obs, *_ = env.step(np.full(1, 9.81 * np.sin(0.1) / 2, dtype=np.float32))
+    assert abs(obs[1]) < 1e-6  # the holding force cancels gravity
+
+    cfg = EnvConfig(
+        name="fastslow/PointMass-v0",
+        max_episode_steps=50,
+        shifts=[ShiftConfig(at_step=5, gravity=3.0)],
+    )
+    check_env_specs(make_env(cfg, seed=0))
+    tenv = make_env(cfg, seed=0)
+    td = tenv.rollout(10)
+    assert td["dynamics", "gravity"].squeeze(-1).tolist()[3:6] == pytest.approx(
+        [9.81, 9.81, 3.0]
+    )
+    assert tenv.transform[-1].simulator.gravity == 3.0

@@ -142,3 +142,47 @@ def test_sac_update_stops_on_non_finite_loss() -> None:
     with pytest.raises(FloatingPointError, match="loss_qvalue at update 0"):
         update(batch)
     assert all(torch.equal(a, b) for a, b in zip(before, sac.loss.parameters(), strict=True))
+
+
+POINT_MASS = [
+    "env.name=fastslow/PointMass-v0",
+    "env.max_episode_steps=50",
+    "env.shifts=[]",
+    "agent.total_steps=800",
+    "agent.random_steps=200",
+    "agent.eval_every=800",
+    "agent.eval_episodes=5",
+    "model.hidden_size=64",
+    "model.ensemble_size=5",
+    "model.num_elites=3",
+    "model.max_epochs=20",
+    "sac.hidden_size=64",
+    "sac.batch_size=128",
+    "sac.learning_rate=1e-3",
+    "sac.updates_per_step=5",
+    "sac.rollout_length=1",
+    "sac.rollouts_initial=2000",
+    "sac.rollouts_per_epoch=1000",
+    "sac.real_ratio=0.05",
+    "checkpoint.every=0",
+    "logging.progress=false",
+]
+
+
+def test_mbpo_sac_on_a_learned_point_mass_beats_random(root: str, tmp_path: Path) -> None:
+    """3,000 SAC updates on model rollouts (5 % real data) after 800 real steps."""
+
+    def final_eval(*extra: str) -> float:
+        cfg = load_config(
+            f"{root}/recipes/quickstart.yaml",
+            [*POINT_MASS, f"logging.root_dir={tmp_path}", *extra],
+        )
+        rows = read_metrics(run_experiment(cfg).run_dir.path)
+        return [r["eval/return_mean"] for r in rows if "eval/return_mean" in r][-1]
+
+    random = final_eval("agent.kind=random")
+    mbpo = final_eval("agent.kind=sac", "sac.model_based=true")
+    # measured: random -242, MBPO -76 (seed 0) and -29 (seed 1); holding the mass at
+    # the origin is 0, lying at the wall about -450
+    assert random < -200
+    assert mbpo > -150 and mbpo > random + 100

@@ -1,4 +1,8 @@
-"""Real environments: ``make_env`` and dynamics shifts on a schedule."""
+"""Real environments: ``make_env``, dynamics shifts on a schedule, a toy system.
+
+Importing this package registers ``fastslow/PointMass-v0`` (:mod:`fastslow.envs.toy`)
+with gymnasium.
+"""
 
 from fastslow.envs.make import dynamics_shift, make_env
 from fastslow.envs.shifts import (
@@ -10,6 +14,9 @@ from fastslow.envs.shifts import (
     Gravity,
     Shift,
 )
+from fastslow.envs.toy import PointMassEnv, register
+
+register()
 
 __all__ = [
     "PARAMETERS",
@@ -18,6 +25,7 @@ __all__ = [
     "DynamicsShift",
     "FrictionScale",
     "Gravity",
+    "PointMassEnv",
     "Shift",
     "dynamics_shift",
     "make_env",

@@ -50,6 +50,7 @@ DONE_FNS: dict[str, DoneFn] = {
     "Pendulum": never,
     "Swimmer": never,
     "Reacher": never,
+    "fastslow/PointMass": never,
     "InvertedPendulum": inverted_pendulum,
     "Hopper": hopper,
     "Walker2d": walker2d,
