@@ -59,3 +59,27 @@ def test_planner_recipe_runs_on_halfcheetah_at_a_tiny_budget(root: str, tmp_path
     result = run_experiment(cfg, recipe="fig5_planner.yaml")
     assert result.run_dir.status() == "finished"
     assert "eval/return_mean" in result.summary
+
+
+def test_fig5_sac_recipes_run_on_halfcheetah_at_a_tiny_budget(root: str, tmp_path: Path) -> None:
+    for recipe, model_based in (("fig5_sac_reduced", "true"), ("fig5_sac", "false")):
+        cfg = load_config(
+            f"{root}/recipes/paper/{recipe}.yaml",
+            [
+                "env.max_episode_steps=40",
+                "agent.total_steps=120",
+                "agent.eval_every=120",
+                "agent.eval_episodes=1",
+                "agent.random_steps=40",
+                "model.max_epochs=2",
+                "sac.updates_per_step=1",
+                "sac.rollouts_initial=100",
+                "sac.rollouts_per_epoch=50",
+                f"sac.model_based={model_based}",
+                f"logging.root_dir={tmp_path}",
+                "logging.progress=false",
+            ],
+        )
+        rows = read_metrics(run_experiment(cfg, recipe=f"{recipe}.yaml").run_dir.path)
+        assert ("mbpo/rollout_transitions" in rows[-1]) == (model_based == "true")
+        assert any("sac/loss_qvalue" in r for r in rows)

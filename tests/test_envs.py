@@ -157,7 +157,5 @@ def test_point_mass_is_a_known_linear_system_whose_gravity_shifts() -> None:
     check_env_specs(make_env(cfg, seed=0))
     tenv = make_env(cfg, seed=0)
     td = tenv.rollout(10)
-    assert td["dynamics", "gravity"].squeeze(-1).tolist()[3:6] == pytest.approx(
-        [9.81, 9.81, 3.0]
-    )
+    assert td["dynamics", "gravity"].squeeze(-1).tolist()[3:6] == pytest.approx([9.81, 9.81, 3.0])
     assert tenv.transform[-1].simulator.gravity == 3.0
