@@ -344,10 +344,19 @@ class SACConfig:
 class SwitchingConfig:
     """When to switch from fast to slow and back (Algorithm 1)."""
 
-    detector: Literal["oracle"] = _f(
+    detector: Literal["oracle", "learned"] = _f(
         "oracle",
-        help="Change detector; `oracle` reads the env.shifts schedule.",
-        paper="Sec. IV-D",
+        help="Change detector: `oracle` reads the env.shifts schedule (the paper's "
+        "setting); `learned` runs a CUSUM on the model's mean surprise per episode "
+        "(beyond the paper; fastslow.switching.EpisodeErrorDetector).",
+        paper="Sec. IV-D (oracle); Sec. VI names detection as open",
+    )
+    calibration_episodes: int = _f(
+        30,
+        help="Learned detector: fast-mode episodes after the first model fit (and after "
+        "each detected change) that calibrate the stationary surprise level; no "
+        "change is flagged during them.",
+        ge=2,
     )
     planner_steps: int = _f(
         10_000,

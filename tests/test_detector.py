@@ -46,3 +46,40 @@ def test_surprise_grows_with_the_prediction_error() -> None:
     near = surprise(model, obs, act, pred, rew)
     far = surprise(model, obs, act, pred + 10.0, rew)
     assert (far > near + 3).all()
+
+
+@pytest.mark.parametrize("seed, gravity", [(0, 3.0), (1, 15.0), (2, 3.0)])
+def test_episode_detector_flags_a_real_gravity_shift_and_stays_quiet_before(
+    seed: int, gravity: float
+) -> None:
+    """On the point mass: a model fitted to 1,000 random transitions at g = 9.81, then
+    5,000 random steps through the detector with gravity changed at step 4,000: 30
+    calibration episodes (1,500 steps), 2,500 stationary steps with no alarm, and the
+    change flagged within 300 steps (measured over 12 seeds: 100-250)."""
+    from torchrl.envs.utils import RandomPolicy
+
+    from fastslow.config import EnvConfig, ShiftConfig
+    from fastslow.envs import make_env
+    from fastslow.models import EnsembleTrainer, GaussianEnsemble
+    from fastslow.seeding import seed_everything
+    from fastslow.switching import EpisodeErrorDetector
+
+    seed_everything(seed)
+    base = EnvConfig(name="fastslow/PointMass-v0", max_episode_steps=50)
+    train_env = make_env(base, seed=seed)
+    data = train_env.rollout(1000, RandomPolicy(train_env.action_spec), break_when_any_done=False)
+    model = GaussianEnsemble(2, 1, members=5, elites=3, hidden_size=64)
+    EnsembleTrainer(model, max_epochs=50).fit(data, generator=torch.Generator().manual_seed(seed))
+
+    shifted = EnvConfig(
+        name=base.name, max_episode_steps=50, shifts=[ShiftConfig(at_step=4000, gravity=gravity)]
+    )
+    env = make_env(shifted, seed=seed + 100)
+    detector = EpisodeErrorDetector(model)
+    env.append_transform(detector)
+    td = env.rollout(5000, RandomPolicy(env.action_spec), break_when_any_done=False)
+    flags = td["next", "change"].reshape(-1).nonzero().flatten().tolist()
+    assert flags, "the shift was never flagged"
+    first = flags[0] + 1  # real steps taken when the flag was raised
+    assert first > 4000, f"false alarm at step {first} (stationary until 4000)"
+    assert first <= 4300, f"flagged only at step {first}"

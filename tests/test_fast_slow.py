@@ -144,3 +144,49 @@ def test_model_error_criterion(root: str, tmp_path: Path) -> None:
     rows = read_metrics(run_experiment(cfg, recipe="q.yaml").run_dir.path)
     assert [r["switch/back_to_fast_at"] for r in rows if "switch/back_to_fast_at" in r] == [1000]
     assert all(r["model/episode_error"] > 0 for r in rows if "model/episode_error" in r)
+
+
+LEARNED = [
+    "env.name=fastslow/PointMass-v0",
+    "env.max_episode_steps=50",
+    "env.shifts=[{at_step: 1500, gravity: 3.0}]",
+    "agent.total_steps=2200",
+    "agent.eval_episodes=2",
+    "agent.eval_every=500",
+    "agent.random_steps=200",
+    "model.hidden_size=64",
+    "model.ensemble_size=5",
+    "model.num_elites=3",
+    "model.max_epochs=20",
+    "sac.hidden_size=64",
+    "sac.batch_size=128",
+    "sac.updates_per_step=1",
+    "sac.rollout_length=1",
+    "sac.rollouts_initial=500",
+    "sac.rollouts_per_epoch=250",
+    "planner.population=32",
+    "planner.elites=4",
+    "planner.iterations=2",
+    "planner.horizon=8",
+    "switching.detector=learned",
+    "switching.calibration_episodes=10",
+    "switching.planner_steps=300",
+    "switching.sac_burn_in=100",
+    "checkpoint.every=0",
+    "logging.progress=false",
+]
+
+
+def test_learned_detector_switches_the_agent_on_a_real_shift(root: str, tmp_path: Path) -> None:
+    """No oracle: the agent finds the gravity change at 1,500 from its model's surprise.
+
+    Measured: detected at 1,650 / 1,600 / 1,550 (seeds 0-2, no alarm before the change);
+    with no change at all, seed 3 raised one false alarm at 1,100 (docs/fast_slow.md).
+    """
+    cfg = load_config(f"{root}/recipes/quickstart.yaml", [*LEARNED, f"logging.root_dir={tmp_path}"])
+    rows = read_metrics(run_experiment(cfg, recipe="q.yaml").run_dir.path)
+    detected = [r["switch/change_detected_at"] for r in rows if "switch/change_detected_at" in r]
+    slow = [r["step"] for r in rows if r.get("agent/mode") == "slow"]
+    assert len(detected) == 1 and 1500 < detected[0] <= 1800, detected
+    assert slow and min(slow) > detected[0]  # slow only after the detection
+    assert any(r.get("agent/mode") == "fast" and r["step"] > max(slow) for r in rows)

@@ -24,7 +24,13 @@ from fastslow.agents.common import EpisodeLog, RealEnvs
 from fastslow.agents.mbpo_learner import MBPOLearner
 from fastslow.experiments.context import RunContext
 from fastslow.factory import make_planner
-from fastslow.switching import FastSlowPolicy, OracleDetector, SlowPhase, should_switch_back
+from fastslow.switching import (
+    EpisodeErrorDetector,
+    FastSlowPolicy,
+    OracleDetector,
+    SlowPhase,
+    should_switch_back,
+)
 
 __all__ = ["run_fast_slow"]
 
@@ -56,7 +62,14 @@ def run_fast_slow(ctx: RunContext) -> dict[str, Any]:
     """
     cfg, seed, sw = ctx.cfg, ctx.cfg.run.seed, ctx.cfg.switching
     envs = RealEnvs.make(cfg)
-    envs.env.append_transform(OracleDetector())
+    # The change detector, a transform on the real env's output: the oracle reads the
+    # shift schedule; the learned one watches the model's surprise once M is fitted.
+    detector = (
+        OracleDetector()
+        if sw.detector == "oracle"
+        else EpisodeErrorDetector(calibration_episodes=sw.calibration_episodes)
+    )
+    envs.env.append_transform(detector)
     low, high = envs.bounds
     obs_dim = envs.env.observation_spec[keys.OBSERVATION].shape[-1]
 
@@ -89,6 +102,12 @@ def run_fast_slow(ctx: RunContext) -> dict[str, Any]:
     }
     collector = ctx.checkpoints.start(parts, lambda: envs.collector(cfg, log.timed_policy(policy)))
     policy.mode = s.mode  # fast, or where a resumed run left off
+
+    def arm_detector() -> None:  # the learned detector needs a fitted model
+        if isinstance(detector, EpisodeErrorDetector) and learner.fitted:
+            detector.model = learner.model
+
+    arm_detector()
     try:
         for batch in collector:
             first = s.step
@@ -111,6 +130,7 @@ def run_fast_slow(ctx: RunContext) -> dict[str, Any]:
                 if step >= cfg.agent.random_steps:
                     with log.timed("model_fit"):
                         metrics.update(learner.fit_model(s.change_step))
+                    arm_detector()
                     with log.timed("rollout"):
                         metrics.update(learner.rollout())
                     with log.timed("sac_update"):

@@ -2,10 +2,11 @@
 
 from fastslow.switching.criteria import SlowPhase, should_switch_back
 from fastslow.switching.detectors import OracleDetector
-from fastslow.switching.learned import ModelErrorDetector, surprise
+from fastslow.switching.learned import EpisodeErrorDetector, ModelErrorDetector, surprise
 from fastslow.switching.policy import FastSlowPolicy
 
 __all__ = [
+    "EpisodeErrorDetector",
     "FastSlowPolicy",
     "ModelErrorDetector",
     "OracleDetector",

@@ -10,18 +10,23 @@ with the elites' mean prediction ``mu`` and total (aleatoric + epistemic) varian
 calibrates on its first ``calibration_steps`` transitions after each (re)calibration
 (mean ``m`` and std ``s``). Page's one-sided CUSUM accumulates the standardised excess,
 
-``S_t = max(0, S_{t-1} + (z_t - m) / s - drift)``,
+``S_t = max(0, S_{t-1} + min((z_t - m) / s, clip) - drift)``,
 
 and raises a change when ``S_t > h``; then it resets and recalibrates (the agent refits
 the model on the new data). ``drift`` is the smallest shift, in calibration standard
-deviations, worth detecting. Surprise values are autocorrelated within an episode, so a
+deviations, worth detecting; ``clip`` bounds what one transition can add, so that a
+single surprising transition (a wall hit, a contact) cannot raise a change on its own
+while a sustained shift still accumulates. Surprise values are autocorrelated within an
+episode, so a
 textbook threshold alarms falsely; ``h`` is calibrated on the stationary stretch
 itself: ``margin`` times the largest excursion the calibration data produced.
 """
 
 from __future__ import annotations
 
+import copy
 import math
+from typing import Any
 
 import torch
 from tensordict import TensorDictBase
@@ -74,11 +79,13 @@ class ModelErrorDetector(DetectorTransform):
         min_threshold: Lower bound of the CUSUM threshold ``h``.
         margin: ``h`` is ``margin`` times the largest CUSUM excursion of the
             calibration stretch (or ``min_threshold`` if larger).
+        clip: The most one transition adds to the statistic, in calibration standard
+            deviations.
 
     Examples:
         >>> det = ModelErrorDetector(calibration_steps=3)
-        >>> [det.update(z) for z in (0.0, 0.1, -0.1, 0.0, 0.05, 9.0)]
-        [False, False, False, False, False, True]
+        >>> [det.update(z) for z in (0.0, 0.1, -0.1, 0.0, 9.0, 9.0, 9.0)]
+        [False, False, False, False, False, False, True]
     """
 
     def __init__(
@@ -89,17 +96,28 @@ class ModelErrorDetector(DetectorTransform):
         drift: float = 0.25,
         min_threshold: float = 8.0,
         margin: float = 1.2,
+        clip: float = 3.0,
     ) -> None:
         super().__init__(
             in_keys=[keys.OBSERVATION, keys.ACTION], out_keys=[keys.CHANGE, keys.CHANGE_SCORE]
         )
         self.model = model
         self.calibration_steps, self.drift = calibration_steps, drift
-        self.min_threshold, self.margin = min_threshold, margin
+        self.min_threshold, self.margin, self.clip = min_threshold, margin, clip
         self.threshold = min_threshold
         self.recalibrate()
         self.alarms: list[int] = []
         self.seen = 0
+
+    def get_extra_state(self) -> dict[str, Any]:  # noqa: D102 (nn.Module state hook)
+        return {
+            k: copy.deepcopy(getattr(self, k))
+            for k in ("_cal", "_mean", "_std", "statistic", "threshold", "alarms", "seen")
+        }
+
+    def set_extra_state(self, state: dict[str, Any]) -> None:  # noqa: D102
+        for k, v in state.items():
+            setattr(self, k, copy.deepcopy(v))
 
     def recalibrate(self) -> None:
         """Forget the stationary level (e.g. after the model was refitted)."""
@@ -113,6 +131,9 @@ class ModelErrorDetector(DetectorTransform):
         """Whether the stationary level is known."""
         return len(self._cal) >= self.calibration_steps
 
+    def _excess(self, z: float) -> float:
+        return min((z - self._mean) / self._std, self.clip) - self.drift
+
     def update(self, z: float) -> bool:
         """Feed one surprise value; True if it raises a change."""
         self.seen += 1
@@ -125,11 +146,11 @@ class ModelErrorDetector(DetectorTransform):
                 # calibration stretch itself produced, times a margin
                 stat, worst = 0.0, 0.0
                 for z_cal in self._cal:
-                    stat = max(0.0, stat + (z_cal - self._mean) / self._std - self.drift)
+                    stat = max(0.0, stat + self._excess(z_cal))
                     worst = max(worst, stat)
                 self.threshold = max(self.min_threshold, self.margin * worst)
             return False
-        self.statistic = max(0.0, self.statistic + (z - self._mean) / self._std - self.drift)
+        self.statistic = max(0.0, self.statistic + self._excess(z))
         if self.statistic > self.threshold:
             self.alarms.append(self.seen)
             self.recalibrate()
@@ -151,4 +172,78 @@ class ModelErrorDetector(DetectorTransform):
             z = float(surprise(self.model, obs, act, nxt, rew)[0])
             if math.isfinite(z):
                 flag = self.update(z)
+        return self._write(next_tensordict, flag, self.statistic)
+
+
+class EpisodeErrorDetector(ModelErrorDetector):
+    """CUSUM on the model's mean surprise per episode: fewer false alarms than per step.
+
+    Per-step surprise is autocorrelated and heavy-tailed (a contact or a wall hit is one
+    surprising transition, a whole episode near a wall many); on the point mass the
+    per-step detector raised 4 false alarms in 24,000 stationary steps (8 seeds). This
+    one averages ``z_t`` over each episode and runs the same clipped CUSUM on episode
+    means, calibrated on the first ``calibration_episodes`` episodes; it decides where
+    the agent decides anyway, at episode ends, and writes the flag on an episode's last
+    transition. Measured on ``fastslow/PointMass-v0`` (docs/fast_slow.md): no false alarm
+    in 30,000 stationary steps (12 seeds), changes of gravity from 9.81 to 3 or 15
+    flagged 100-250 steps (2-5 episodes) after they happened.
+
+    Args:
+        model: The dynamics model (may be set later through :attr:`model`).
+        calibration_episodes: Episodes used to calibrate the stationary level.
+        drift: CUSUM drift in calibration standard deviations (of episode means).
+        min_threshold: Lower bound of the CUSUM threshold.
+        margin: The threshold is ``margin`` times the largest excursion of the
+            calibration episodes (or ``min_threshold`` if larger).
+        clip: The most one episode adds to the statistic.
+
+    Examples:
+        >>> det = EpisodeErrorDetector(calibration_episodes=3, min_threshold=4.0)
+        >>> [det.update(z) for z in (0.0, 0.1, -0.1, 0.0, 3.0, 3.0)]
+        [False, False, False, False, False, True]
+    """
+
+    def __init__(
+        self,
+        model: GaussianEnsemble | None = None,
+        *,
+        calibration_episodes: int = 30,
+        drift: float = 0.5,
+        min_threshold: float = 8.0,
+        margin: float = 1.5,
+        clip: float = 3.0,
+    ) -> None:
+        super().__init__(
+            model,
+            calibration_steps=calibration_episodes,
+            drift=drift,
+            min_threshold=min_threshold,
+            margin=margin,
+            clip=clip,
+        )
+        self._episode: list[float] = []
+
+    def get_extra_state(self) -> dict[str, Any]:
+        return {**super().get_extra_state(), "_episode": list(self._episode)}
+
+    def _reset(
+        self, tensordict: TensorDictBase, tensordict_reset: TensorDictBase
+    ) -> TensorDictBase:
+        self._episode = []
+        return self._write(tensordict_reset, False, self.statistic)
+
+    def _step(self, tensordict: TensorDictBase, next_tensordict: TensorDictBase) -> TensorDictBase:
+        flag = False
+        if self.model is not None:
+            obs = tensordict.get(keys.OBSERVATION).reshape(1, -1).float()
+            act = tensordict.get(keys.ACTION).reshape(1, -1).float()
+            nxt = next_tensordict.get(keys.OBSERVATION).reshape(1, -1).float()
+            rew = next_tensordict.get(keys.REWARD).reshape(1, -1).float()
+            z = float(surprise(self.model, obs, act, nxt, rew)[0])
+            if math.isfinite(z):
+                self._episode.append(z)
+            done = next_tensordict.get(keys.DONE, None)
+            if done is not None and bool(done.any()) and self._episode:
+                flag = self.update(sum(self._episode) / len(self._episode))
+                self._episode = []
         return self._write(next_tensordict, flag, self.statistic)
