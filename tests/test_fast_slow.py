@@ -5,6 +5,7 @@ from pathlib import Path
 import torch
 from tensordict import TensorDict
 from tensordict.nn import TensorDictModule
+from test_sac import POINT_MASS_NETS
 from torchrl.collectors import Collector
 from torchrl.envs import Compose, GymEnv, InitTracker, TransformedEnv
 
@@ -154,12 +155,7 @@ LEARNED = [
     "agent.eval_episodes=2",
     "agent.eval_every=500",
     "agent.random_steps=200",
-    "model.hidden_size=64",
-    "model.ensemble_size=5",
-    "model.num_elites=3",
-    "model.max_epochs=20",
-    "sac.hidden_size=64",
-    "sac.batch_size=128",
+    *POINT_MASS_NETS,
     "sac.updates_per_step=1",
     "sac.rollout_length=1",
     "sac.rollouts_initial=500",

@@ -144,6 +144,16 @@ def test_sac_update_stops_on_non_finite_loss() -> None:
     assert all(torch.equal(a, b) for a, b in zip(before, sac.loss.parameters(), strict=True))
 
 
+#: Small model and SAC networks for fastslow/PointMass-v0 (shared with test_fast_slow).
+POINT_MASS_NETS = [
+    "model.hidden_size=64",
+    "model.ensemble_size=5",
+    "model.num_elites=3",
+    "model.max_epochs=20",
+    "sac.hidden_size=64",
+    "sac.batch_size=128",
+]
+
 POINT_MASS = [
     "env.name=fastslow/PointMass-v0",
     "env.max_episode_steps=50",
@@ -152,12 +162,7 @@ POINT_MASS = [
     "agent.random_steps=200",
     "agent.eval_every=800",
     "agent.eval_episodes=5",
-    "model.hidden_size=64",
-    "model.ensemble_size=5",
-    "model.num_elites=3",
-    "model.max_epochs=20",
-    "sac.hidden_size=64",
-    "sac.batch_size=128",
+    *POINT_MASS_NETS,
     "sac.learning_rate=1e-3",
     "sac.updates_per_step=5",
     "sac.rollout_length=1",

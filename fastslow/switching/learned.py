@@ -162,16 +162,22 @@ class ModelErrorDetector(DetectorTransform):
     ) -> TensorDictBase:
         return self._write(tensordict_reset, False, self.statistic)
 
+    def _surprise(
+        self, tensordict: TensorDictBase, next_tensordict: TensorDictBase
+    ) -> float | None:
+        """The transition's surprise, or ``None`` without a model or if not finite."""
+        if self.model is None:
+            return None
+        obs = tensordict.get(keys.OBSERVATION).reshape(1, -1).float()
+        act = tensordict.get(keys.ACTION).reshape(1, -1).float()
+        nxt = next_tensordict.get(keys.OBSERVATION).reshape(1, -1).float()
+        rew = next_tensordict.get(keys.REWARD).reshape(1, -1).float()
+        z = float(surprise(self.model, obs, act, nxt, rew)[0])
+        return z if math.isfinite(z) else None
+
     def _step(self, tensordict: TensorDictBase, next_tensordict: TensorDictBase) -> TensorDictBase:
-        flag = False
-        if self.model is not None:
-            obs = tensordict.get(keys.OBSERVATION).reshape(1, -1).float()
-            act = tensordict.get(keys.ACTION).reshape(1, -1).float()
-            nxt = next_tensordict.get(keys.OBSERVATION).reshape(1, -1).float()
-            rew = next_tensordict.get(keys.REWARD).reshape(1, -1).float()
-            z = float(surprise(self.model, obs, act, nxt, rew)[0])
-            if math.isfinite(z):
-                flag = self.update(z)
+        z = self._surprise(tensordict, next_tensordict)
+        flag = self.update(z) if z is not None else False
         return self._write(next_tensordict, flag, self.statistic)
 
 
@@ -234,16 +240,11 @@ class EpisodeErrorDetector(ModelErrorDetector):
 
     def _step(self, tensordict: TensorDictBase, next_tensordict: TensorDictBase) -> TensorDictBase:
         flag = False
-        if self.model is not None:
-            obs = tensordict.get(keys.OBSERVATION).reshape(1, -1).float()
-            act = tensordict.get(keys.ACTION).reshape(1, -1).float()
-            nxt = next_tensordict.get(keys.OBSERVATION).reshape(1, -1).float()
-            rew = next_tensordict.get(keys.REWARD).reshape(1, -1).float()
-            z = float(surprise(self.model, obs, act, nxt, rew)[0])
-            if math.isfinite(z):
-                self._episode.append(z)
-            done = next_tensordict.get(keys.DONE, None)
-            if done is not None and bool(done.any()) and self._episode:
-                flag = self.update(sum(self._episode) / len(self._episode))
-                self._episode = []
+        z = self._surprise(tensordict, next_tensordict)
+        if z is not None:
+            self._episode.append(z)
+        done = next_tensordict.get(keys.DONE, None)
+        if done is not None and bool(done.any()) and self._episode:
+            flag = self.update(sum(self._episode) / len(self._episode))
+            self._episode = []
         return self._write(next_tensordict, flag, self.statistic)
