@@ -4,7 +4,7 @@
 # 10,000 real steps (as fig5_planner_reduced.yaml) instead of 125,000; a 1,000-step
 # burn-in instead of 7,500; 2 SAC updates per real step instead of 20 (SAC updates are
 # the largest share of a run's time: docs/performance.md); 3 evaluation episodes every
-# 1,000 steps. Wall clock not yet measured on the 2-core machine.
+# 1,000 steps. Measured on the 2-core machine: 294 s (seed 0; docs/sac.md).
 env:
   name: HalfCheetah-v5
   max_episode_steps: 250

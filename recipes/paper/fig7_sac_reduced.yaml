@@ -1,5 +1,6 @@
 # The SAC-only comparison of Fig. 7: the same protocol as fig7_combined_reduced.yaml,
 # with MBPO SAC acting and training throughout (no planner, no slow phase).
+# Measured on the 2-core machine: 363 s (seed 0; docs/fast_slow.md).
 env:
   name: HalfCheetah-v5
   max_episode_steps: 250
