@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import tempfile
 import time
+import warnings
 from pathlib import Path
 from typing import Any
 
@@ -92,7 +93,9 @@ def _run_recipe(path: Path, overrides: list[str]) -> Path:
 
     root = tempfile.mkdtemp(prefix="fastslow-bench-e2e-")
     cfg = load_config(path, [*overrides, f"logging.root_dir={root}", "logging.progress=false"])
-    return run_experiment(cfg, recipe=str(path)).run_dir.path
+    with warnings.catch_warnings():  # a --quick budget ends before the recipe's shifts
+        warnings.filterwarnings("ignore", message="env.shifts at steps")
+        return run_experiment(cfg, recipe=str(path)).run_dir.path
 
 
 QUICK = [
