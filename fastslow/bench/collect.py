@@ -22,6 +22,7 @@ import torch
 from fastslow import keys
 from fastslow.bench.common import Result
 from fastslow.config import Config, EnvConfig
+from fastslow.sac import FastActor
 
 __all__ = ["run"]
 
@@ -66,11 +67,11 @@ def _ours(cfg: Config, steps: int) -> tuple[float, object]:
     elapsed = time.perf_counter() - start
     collector.shutdown()
     logger.close()
-    return step / elapsed, learner.sac.actor
+    return step / elapsed, learner.sac.fast_actor
 
 
-def _raw(actor: object, steps: int, episode: int) -> float:
-    net = actor.module[0].module  # the MLP + NormalParamExtractor inside the actor
+def _raw(actor: FastActor, steps: int, episode: int) -> float:
+    net = actor.net  # the actor's MLP + NormalParamExtractor, the same weights
     env = gym.make("HalfCheetah-v5")
     obs, _ = env.reset(seed=0)
     start = time.perf_counter()

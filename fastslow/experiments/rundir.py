@@ -94,7 +94,7 @@ class RunDir:
             )
         path.mkdir(parents=True, exist_ok=True)
         rd = cls(path)
-        _atomic_write(path / cls.CONFIG, to_yaml(cfg))
+        rd.write_config(cfg)
         import torch
         import torchrl
 
@@ -113,6 +113,10 @@ class RunDir:
             }
         )
         return rd
+
+    def write_config(self, cfg: Config) -> None:
+        """Replace ``config.yaml`` atomically with the resolved config."""
+        _atomic_write(self.path / self.CONFIG, to_yaml(cfg))
 
     def read_status(self) -> dict[str, Any]:
         """The contents of ``run.json``."""

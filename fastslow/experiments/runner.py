@@ -21,9 +21,9 @@ from typing import Any
 
 import torch
 
-from fastslow.config import Config, load_config, to_yaml
-from fastslow.experiments.checkpoint import CheckpointStore
-from fastslow.experiments.checkpointer import Checkpointer
+from fastslow.config import Config, load_config
+from fastslow.experiments.checkpoint import CheckpointError, CheckpointStore
+from fastslow.experiments.checkpointer import FORMAT, Checkpointer
 from fastslow.experiments.context import RunContext
 from fastslow.experiments.progress import Progress
 from fastslow.experiments.rundir import MetricsLogger, RunDir, cut_metrics
@@ -139,12 +139,15 @@ def resume_experiment(
         )
     cfg = load_config(config_path, overrides)
     store = CheckpointStore(run_dir.path / "checkpoints", keep=cfg.checkpoint.keep)
-    from fastslow.experiments.checkpoint import CheckpointError
-
     try:
         saved = store.load_latest()
     except CheckpointError as exc:
         raise RunError(f"cannot resume {run_dir.path}: {exc}") from exc
+    if saved.get("format") != FORMAT:
+        raise RunError(
+            f"cannot resume {run_dir.path}: its checkpoint has format {saved.get('format')!r}; "
+            f"this fastslow reads format {FORMAT}"
+        )
     if saved["step"] >= cfg.agent.total_steps:
         raise RunError(
             f"{run_dir.path}: its last checkpoint is at step {saved['step']} and "
@@ -153,9 +156,7 @@ def resume_experiment(
         )
     status = run_dir.read_status()
     if overrides:
-        from fastslow.experiments.rundir import _atomic_write
-
-        _atomic_write(config_path, to_yaml(cfg))
+        run_dir.write_config(cfg)
     moved = cut_metrics(run_dir, saved["metrics_bytes"])
     resumes = [
         *status.get("resumes", []),

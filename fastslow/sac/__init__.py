@@ -1,8 +1,16 @@
 """The fast system: SAC on TorchRL, MBPO branch rollouts, done functions."""
 
 from fastslow.sac.mbpo import branch_rollouts
-from fastslow.sac.networks import SACModules, make_sac
+from fastslow.sac.networks import FastActor, SACModules, make_sac
 from fastslow.sac.termination import DONE_FNS, done_fn_for
 from fastslow.sac.update import SACUpdate
 
-__all__ = ["DONE_FNS", "SACModules", "SACUpdate", "branch_rollouts", "done_fn_for", "make_sac"]
+__all__ = [
+    "DONE_FNS",
+    "FastActor",
+    "SACModules",
+    "SACUpdate",
+    "branch_rollouts",
+    "done_fn_for",
+    "make_sac",
+]
