@@ -22,6 +22,7 @@ examples:
   fastslow run recipes/quickstart.yaml run.seed=3 agent.total_steps=2000
   fastslow run recipes/quickstart.yaml 'env.shifts=[{at_step: 1000, gravity: 5.0}]'
   fastslow run --resume runs/quickstart-s0-20261212-101500-000
+  fastslow run recipes/paper/fig6_sac_reduced.yaml --init-from runs/fig5_sac_reduced-s0
   fastslow run --resume runs/quickstart-s0-20261212-101500-000 agent.total_steps=20000
   fastslow config recipes/quickstart.yaml logging.wandb.enabled=true
   fastslow reference > keys.md
@@ -59,6 +60,12 @@ def _parser() -> argparse.ArgumentParser:
     run.add_argument("overrides", nargs="*", metavar="KEY=VALUE", help="dotted overrides")
     run.add_argument(
         "--resume", metavar="RUN_DIR", help="continue this run from its last good checkpoint"
+    )
+    run.add_argument(
+        "--init-from",
+        metavar="RUN_DIR",
+        help="start from another run's last checkpoint (same as run.init_from=RUN_DIR): "
+        "its model, D_real, SAC and step count",
     )
     run.add_argument("--no-progress", action="store_true", help="hide the progress bar")
 
@@ -164,6 +171,10 @@ def main(argv: Sequence[str] | None = None) -> int:
         args.overrides = [args.recipe, *args.overrides]  # `--resume DIR key=value`
     elif args.recipe is None and resume is None:
         parser.error("the following arguments are required: RECIPE (or --resume RUN_DIR)")
+    if getattr(args, "init_from", None):
+        if resume is not None:
+            parser.error("--init-from starts a new run; --resume continues one")
+        args.overrides = [*args.overrides, f"run.init_from={args.init_from}"]
     cfg = None
     if resume is None:
         try:

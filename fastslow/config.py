@@ -152,13 +152,15 @@ class EnvConfig:
 class AgentConfig:
     """Which agent runs and its real-env budget."""
 
-    kind: Literal["random", "planner", "sac", "fast_slow"] = _f(
+    kind: Literal["random", "planner", "sac", "fast_slow", "model_error"] = _f(
         "random",
         help="Agent loop to run. `random`: uniform random actions, the floor baseline; "
         "`planner`: the CEM planner on a model trained on D_real after each episode; "
         "`sac`: SAC, model-based (MBPO) or model-free (sac.model_based); `fast_slow`: "
-        "Algorithm 1, SAC while stable, the planner after a detected change.",
-        paper="Sec. IV-A (Fig. 5)",
+        "Algorithm 1, SAC while stable, the planner after a detected change; "
+        "`model_error`: the model's one-step error and bias on SAC vs random actions "
+        "(Fig. 8; needs run.init_from).",
+        paper="Sec. IV-A (Fig. 5), Sec. V (Fig. 8)",
     )
     buffer_size: int = _f(1_000_000, help="Capacity of D_real (real transitions).", ge=1)
     total_steps: int = _f(
@@ -336,6 +338,13 @@ class SACConfig:
     art_capacity: int = _f(
         100_000, help="Capacity of D_art; oldest rollouts are dropped first (FIFO).", ge=1
     )
+    retrain_delay: int = _f(
+        0,
+        help="Real steps after a scheduled change during which only the model is refitted "
+        "(SAC acts but does not train): the model adapts first.",
+        paper="Sec. IV-B (Fig. 6): 2,500",
+        ge=0,
+    )
     fused: bool = _f(False, help="Fused Adam kernels for the SAC optimizers.")
     compile: bool = _f(False, help="torch.compile the SAC loss.")
 
@@ -433,6 +442,14 @@ class RunConfig:
     seed: int = _f(0, help="Seeds torch, numpy, random and the envs.", ge=0)
     device: str = _f("cpu", help="Torch device for networks and models (`cpu`, `cuda`, …).")
     threads: int | None = _f(None, help="torch.set_num_threads; None keeps torch's default.", ge=1)
+    init_from: str | None = _f(
+        None,
+        help="Start from another run's last good checkpoint (its run directory, or one "
+        "checkpoint file): the model, D_real, SAC (when both agents have one), the step "
+        "count and the metrics so far are taken over; envs, planners and RNGs start "
+        "fresh from run.seed. The shared pretraining of the paper's Figs. 6-8.",
+        paper="Sec. IV-D: identical model and SAC policy at the change",
+    )
 
     def _check(self) -> list[tuple[str, str]]:
         if not (self.device == "cpu" or self.device.startswith(("cuda", "mps", "xpu"))):
@@ -484,6 +501,14 @@ class Config:
     )
 
     def _check(self) -> list[tuple[str, str]]:
+        if self.agent.kind == "model_error" and self.run.init_from is None:
+            return [
+                (
+                    "run.init_from",
+                    "agent.kind: model_error measures a trained model; name the run to "
+                    "measure (run.init_from=RUN_DIR)",
+                )
+            ]
         if self.agent.kind == "planner" and self.planner.prior == "sac":
             return [
                 (

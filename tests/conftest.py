@@ -11,6 +11,6 @@ warnings.filterwarnings("ignore", message=".*settotalmass.*")
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 
 
-@pytest.fixture
+@pytest.fixture(scope="session")
 def root() -> str:
     return ROOT

@@ -12,6 +12,9 @@ Model-based (``sac.model_based: true``), per episode of real steps:
    ``sac.real_ratio`` share from ``D_real``).
 
 Model-free: steps 2-3 are skipped and SAC trains on ``D_real``.
+
+For ``sac.retrain_delay`` real steps after a scheduled change only step 2 runs: the
+model adapts to the new dynamics before SAC trains on it again (the paper's Fig. 6).
 """
 
 from __future__ import annotations
@@ -53,14 +56,19 @@ def run_sac(ctx: RunContext) -> dict[str, Any]:
             step = loop.step
             mode = "fast" if step > cfg.agent.random_steps else "random"
             metrics = log.start(batch, mode)
+            change = last_change(cfg.env, step)
+            # after a change, sac.retrain_delay steps refit only the model (Fig. 6)
+            adapting = change is not None and step - change < cfg.sac.retrain_delay
             if step >= cfg.agent.random_steps:
                 if learner.model_based:
                     with log.timed("model_fit"):  # 2. retrain the model on D_real
-                        metrics.update(learner.fit_model(last_change(cfg.env, step)))
-                    with log.timed("rollout"):  # 3. branch rollouts into D_art
-                        metrics.update(learner.rollout())
-                with log.timed("sac_update"):  # 4. SAC updates
-                    metrics.update(learner.train_sac(cfg.sac.updates_per_step * batch.numel()))
+                        metrics.update(learner.fit_model(change))
+                    if not adapting:
+                        with log.timed("rollout"):  # 3. branch rollouts into D_art
+                            metrics.update(learner.rollout())
+                if not adapting:
+                    with log.timed("sac_update"):  # 4. SAC updates
+                        metrics.update(learner.train_sac(cfg.sac.updates_per_step * batch.numel()))
             log.finish(step, batch.numel(), metrics, eval_policy=learner.sac.fast_actor)
             ctx.checkpoints.after_batch(step, batch, parts, collector)
     finally:

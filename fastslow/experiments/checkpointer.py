@@ -35,6 +35,7 @@ from fastslow.experiments.checkpoint import (
     set_rng_state,
     state_of,
 )
+from fastslow.experiments.pretrained import Pretrained, init_parts
 from fastslow.experiments.progress import Progress
 from fastslow.experiments.rundir import MetricsLogger, RunDir
 
@@ -58,6 +59,8 @@ class Checkpointer:
         saved: A checkpoint payload to resume from; ``None`` for a fresh run.
         reseed: Non-zero after a rollback: the global RNGs are re-seeded with it after
             the restore, so that the retried stretch draws different randomness.
+        init: A pretraining run's checkpoint to start a fresh run from
+            (``run.init_from``; see :mod:`fastslow.experiments.pretrained`).
 
     Examples:
         >>> import tempfile, torch
@@ -83,14 +86,16 @@ class Checkpointer:
         progress: Progress,
         saved: dict[str, Any] | None = None,
         reseed: int = 0,
+        init: Pretrained | None = None,
     ) -> None:
         self.run_dir, self.cfg, self.total_steps = run_dir, cfg, total_steps
         self.logger, self.progress = logger, progress
         self.store = CheckpointStore(run_dir.path / "checkpoints", keep=cfg.keep)
         self.saved, self.reseed = saved, reseed
+        self.init = None if saved else init
         self.stop_requested = False
         self.last_step: int | None = saved["step"] if saved else None
-        start = saved["step"] if saved else 0
+        start = saved["step"] if saved else (init.step if init else 0)
         self.next_due = self._after(start)
 
     def _after(self, step: int) -> int | None:
@@ -123,6 +128,8 @@ class Checkpointer:
             KeyError: If the checkpoint lacks a part (it was written by another agent).
         """
         saved = self.saved
+        if saved is None and self.init is not None:
+            return self._start_from(self.init, parts, make_collector)
         if saved is None:
             return make_collector()
         missing = [n for n in parts if n not in saved["parts"]]
@@ -153,6 +160,18 @@ class Checkpointer:
                 stacklevel=2,
             )
         self.saved = None  # the payload's tensors are no longer needed
+        return collector
+
+    def _start_from(
+        self, pre: Pretrained, parts: Mapping[str, Any], make_collector: Callable[[], Any]
+    ) -> Any:
+        first = {n: parts[n] for n in parts if n in self.BEFORE_COLLECTOR}
+        init_parts(first, pre)
+        collector = make_collector()
+        init_parts({n: p for n, p in parts.items() if n not in first}, pre)
+        if collector is not None:
+            collector.load_state_dict(pre.payload["collector"], strict=False)
+        self.init = None
         return collector
 
     # ------------------------------------------------------------------------ saving

@@ -215,7 +215,14 @@ class MetricsLogger:
         """Record metrics at a real-env step."""
         row = {"step": int(step), "time": round(time.monotonic() - self._t0, 3)}
         row.update({k: _clean(v) for k, v in metrics.items()})
-        self._fh.write(json.dumps(row) + "\n")
+        self.log_row(row)
+
+    def log_row(self, row: Mapping[str, Any]) -> None:
+        """Write a whole metrics line as it is, ``step`` and ``time`` included.
+
+        A run started from another run's checkpoint copies that run's lines with it.
+        """
+        self._fh.write(json.dumps(dict(row)) + "\n")
         self._fh.flush()
         if self.wandb is not None:
             numbers = {
@@ -226,7 +233,7 @@ class MetricsLogger:
                 and not isinstance(v, bool)
             }
             if numbers:
-                self.wandb.log_metrics(numbers, step=int(step))
+                self.wandb.log_metrics(numbers, step=int(row["step"]))
 
     @property
     def elapsed(self) -> float:

@@ -9,6 +9,7 @@ the step, or rolls back to the last checkpoint when ``checkpoint.on_nan: rollbac
 
 from __future__ import annotations
 
+import json
 import signal
 import threading
 import warnings
@@ -25,6 +26,7 @@ from fastslow.config import Config, load_config
 from fastslow.experiments.checkpoint import CheckpointError, CheckpointStore
 from fastslow.experiments.checkpointer import FORMAT, Checkpointer
 from fastslow.experiments.context import RunContext
+from fastslow.experiments.pretrained import Pretrained, check_compatible, load_pretrained
 from fastslow.experiments.progress import Progress
 from fastslow.experiments.rundir import MetricsLogger, RunDir, cut_metrics
 from fastslow.seeding import seed_everything
@@ -90,6 +92,8 @@ def run_experiment(
 
     Raises:
         RunError: If a non-finite loss stopped the run.
+        fastslow.experiments.pretrained.InitError: If ``run.init_from`` names no usable
+            checkpoint (nothing is written then).
     """
     late = [s.at_step for s in cfg.env.shifts if s.at_step >= cfg.agent.total_steps]
     if late:
@@ -98,10 +102,23 @@ def run_experiment(
             f"({cfg.agent.total_steps}) and will not happen",
             stacklevel=2,
         )
+    init = None
+    if cfg.run.init_from is not None:  # read and check it before making the run dir
+        init = load_pretrained(cfg.run.init_from, cfg.run.seed)
+        check_compatible(cfg, init)
+        early = [s.at_step for s in cfg.env.shifts if 0 < s.at_step < init.step]
+        if early:
+            warnings.warn(
+                f"env.shifts at steps {early} lie before the step of run.init_from's "
+                f"checkpoint ({init.step}); the run starts under the values in force there",
+                stacklevel=2,
+            )
     run_dir = RunDir.create(
         cfg, name=default_run_name(cfg, recipe), recipe=recipe, overrides=overrides
     )
-    return _execute(cfg, run_dir, recipe=recipe, progress=progress)
+    if init is not None:
+        run_dir.update_status(init_from={"checkpoint": str(init.path), "step": init.step})
+    return _execute(cfg, run_dir, recipe=recipe, progress=progress, init=init)
 
 
 def resume_experiment(
@@ -210,6 +227,7 @@ def _execute(
     progress: bool | None,
     saved: dict[str, Any] | None = None,
     wandb_id: str | None = None,
+    init: Pretrained | None = None,
 ) -> RunResult:
     from fastslow.agents import AGENTS
 
@@ -224,12 +242,16 @@ def _execute(
         name=run_dir.path.name,
         group=group,
         resume_id=wandb_id,
-        elapsed=saved["elapsed"] if saved else 0.0,
+        elapsed=saved["elapsed"] if saved else (init.payload["elapsed"] if init else 0.0),
     )
+    if init is not None:  # the pretraining run's curve, up to its checkpoint
+        for line in init.metrics_prefix():
+            logger.log_row(json.loads(line))
+    start = saved["step"] if saved else (init.step if init else 0)
     bar = Progress(
         cfg.agent.total_steps,
         enabled=cfg.logging.progress if progress is None else progress,
-        initial=saved["step"] if saved else 0,
+        initial=start,
     )
     status, summary, rollbacks = "failed", {}, 0
     current: list[Checkpointer] = []
@@ -244,6 +266,7 @@ def _execute(
                     progress=bar,
                     saved=saved,
                     reseed=rollbacks,
+                    init=init,
                 )
                 current[:] = [ckpt]
                 ctx = RunContext(cfg, run_dir, logger, bar, ckpt)
