@@ -80,6 +80,37 @@ def _parser() -> argparse.ArgumentParser:
     config.add_argument("recipe", metavar="RECIPE", help="recipe YAML file")
     config.add_argument("overrides", nargs="*", metavar="KEY=VALUE", help="dotted overrides")
 
+    sweep = sub.add_parser(
+        "sweep",
+        help="run a recipe over seeds and a grid of overrides (local processes or Ray)",
+        description="Expand RECIPE over --seeds and every --grid KEY=V1,V2 (their "
+        "product) into runs named for what differs (<root>/<recipe stem>/gravity=6.81-s0), "
+        "and run them as separate processes: --jobs at a time on this machine, or as Ray "
+        "tasks (--launcher ray; a local instance, or --address of a cluster). Launched "
+        "again, it skips finished runs, resumes stopped ones and reports failed ones.",
+        epilog="examples:\n"
+        "  fastslow sweep recipes/paper/fig5_sac_reduced.yaml --seeds 0 1 2 --jobs 2\n"
+        "  fastslow sweep recipes/paper/fig7_sac_reduced.yaml --seeds 0 1 2 \\\n"
+        "      --grid env.shifts.0.gravity=4.81,6.81,12.81,14.81\n"
+        "  fastslow sweep recipes/quickstart.yaml --seeds 0 1 --launcher ray --address auto\n",
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+    )
+    sweep.add_argument("recipe", metavar="RECIPE", help="recipe YAML file")
+    sweep.add_argument("overrides", nargs="*", metavar="KEY=VALUE", help="overrides for all runs")
+    sweep.add_argument("--seeds", nargs="+", type=int, default=[0], help="run.seed values")
+    sweep.add_argument(
+        "--grid", action="append", default=[], metavar="KEY=V1,V2", help="a grid axis (repeat)"
+    )
+    sweep.add_argument("--root", help="directory of the runs (default <root_dir>/<recipe stem>)")
+    sweep.add_argument("--launcher", choices=["local", "ray"], default="local")
+    sweep.add_argument("--jobs", type=int, help="local: runs at once (default: cores // --threads)")
+    sweep.add_argument("--threads", type=int, default=1, help="torch threads per run")
+    sweep.add_argument("--address", help="ray: address of a running cluster (default: local)")
+    sweep.add_argument(
+        "--retry-failed", action="store_true", help="start failed runs again (kept aside)"
+    )
+    sweep.add_argument("--dry-run", action="store_true", help="print the plan, run nothing")
+
     bench = sub.add_parser(
         "bench",
         help="run the benchmark suite (ours vs baselines, same run) and write JSON",
@@ -127,6 +158,50 @@ def _update_reference(path: str, text: str) -> int:
     return 0
 
 
+def _sweep(args: argparse.Namespace) -> int:
+    import os
+
+    from fastslow.config import ConfigError
+    from fastslow.experiments.sweep import (
+        LocalLauncher,
+        RayLauncher,
+        SweepError,
+        plan_sweep,
+        run_sweep,
+    )
+
+    try:
+        sweep_dir, points = plan_sweep(
+            args.recipe,
+            overrides=args.overrides,
+            seeds=args.seeds,
+            grid=args.grid,
+            root=args.root,
+            retry_failed=args.retry_failed,
+        )
+        if args.launcher == "ray":
+            launcher: LocalLauncher | RayLauncher = RayLauncher(args.address, args.threads)
+        else:
+            jobs = args.jobs or max(1, (os.cpu_count() or 1) // args.threads)
+            launcher = LocalLauncher(jobs, args.threads)
+    except (SweepError, ConfigError) as exc:
+        return _fail(str(exc))
+    if args.dry_run:
+        for p in points:
+            print(f"{p.action:7s} {p.path}  {' '.join(p.overrides)}")
+        return 0
+    try:
+        run_sweep(args.recipe, points, launcher, sweep_dir=sweep_dir)
+    except KeyboardInterrupt:
+        print("fastslow: sweep interrupted; launch it again to go on", file=sys.stderr)
+        return 130
+    failed = [p for p in points if (p.rc not in (None, 0)) or p.action == "failed"]
+    ran = sum(p.rc == 0 for p in points)
+    skipped = sum(p.action == "skip" for p in points)
+    print(f"sweep {sweep_dir}: {ran} ran, {skipped} skipped, {len(failed)} failed")
+    return 1 if failed else 0
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     """Entry point of the ``fastslow`` command.
 
@@ -145,6 +220,8 @@ def main(argv: Sequence[str] | None = None) -> int:
         parser.print_help()
         return 2
     unknown = [e for e in extra if e.startswith("-") or args.command in ("reference", "bench")]
+    if args.command == "sweep" and extra:
+        parser.error(f"unrecognized arguments: {' '.join(extra)}")
     if unknown:
         parser.error(f"unrecognized arguments: {' '.join(unknown)}")
     if extra:
@@ -154,6 +231,8 @@ def main(argv: Sequence[str] | None = None) -> int:
             return _update_reference(args.update, reference_markdown())
         sys.stdout.write(reference_markdown())
         return 0
+    if args.command == "sweep":
+        return _sweep(args)
     if args.command == "bench":
         from fastslow.bench import format_table, run_suite
 

@@ -2,7 +2,8 @@
 # gravity, then a gravity change; the SAC-adjusted planner acts for 10,000 steps (SAC
 # training resumes 2,500 steps after the change) and SAC acts again from step 135,000.
 # FULL SCALE (the paper's protocol; 6 seeds in the paper):
-#   fastslow run recipes/paper/fig7_combined.yaml run.seed=0 env.shifts.0.gravity=6.81
+#   fastslow sweep recipes/paper/fig7_combined.yaml --seeds 0 1 2 3 4 5 \
+#       --grid env.shifts.0.gravity=4.81,6.81,12.81,14.81
 # Compare with recipes/paper/fig7_sac.yaml (SAC throughout), same seeds and gravities.
 #
 # Numbers the paper does not give, and what we chose:
@@ -12,8 +13,10 @@
 # - SAC: MBPO's HalfCheetah settings where the paper is silent (20 updates per real
 #   step, D_art only); planner: population 350, 35 elites, 5 iterations, horizon 30.
 # - new-sample weight 5 after the change (the paper weights them "higher").
-# Not yet: starting every agent from one saved pretrained checkpoint (the paper's
-# "identical model and SAC policy at the onset"); each run pretrains on its own.
+# - shared pretraining: every agent of a seed starts from the end of the Fig. 5 SAC run
+#   of that seed (run.init_from; the paper's "identical model and SAC policy at the
+#   onset of the gravitational changes"): run `fastslow sweep recipes/paper/fig5_sac.yaml
+#   --seeds 0 1 2 3 4 5` first. The fast phase of this agent is that same MBPO SAC.
 env:
   name: HalfCheetah-v5
   max_episode_steps: 250
@@ -51,3 +54,4 @@ switching:
   switch_back: [budget]
 run:
   seed: 0
+  init_from: runs/fig5_sac/s{seed}

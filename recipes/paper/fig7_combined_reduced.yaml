@@ -1,8 +1,11 @@
-# Fig. 7 at a scale sized for a 2-core CPU (9 min measured end to end, seed 0):
-#   fastslow run recipes/paper/fig7_combined_reduced.yaml env.shifts.0.gravity=6.81
-# The protocol of fig7_combined.yaml shrunk 12.5x in steps: 10,000 pretraining steps,
-# 800 planner steps with SAC training from 200 steps after the change, 2,000 steps in
-# all after the change; 2 SAC updates per real step; iCEM (population 64) for planning.
+# Fig. 7 at a scale sized for a 2-core CPU; the protocol of fig7_combined.yaml shrunk
+# 12.5x in steps. Starts from the end of the reduced Fig. 5 SAC run of the same seed
+# (10,000 steps, shared with fig7_sac_reduced.yaml and the Fig. 6 and 8 recipes):
+#   fastslow sweep recipes/paper/fig5_sac_reduced.yaml --seeds 0 1 2
+#   fastslow sweep recipes/paper/fig7_combined_reduced.yaml --seeds 0 1 2 \
+#       --grid env.shifts.0.gravity=4.81,6.81,12.81,14.81
+# After the change: 800 planner steps with SAC training from 200 steps after the change,
+# 2,000 steps in all; 2 SAC updates per real step; iCEM (population 64) for planning.
 env:
   name: HalfCheetah-v5
   max_episode_steps: 250
@@ -36,3 +39,4 @@ switching:
   switch_back: [budget]
 run:
   seed: 0
+  init_from: runs/fig5_sac_reduced/s{seed}

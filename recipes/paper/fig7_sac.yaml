@@ -1,5 +1,7 @@
-# The SAC-only comparison of Fig. 7: the same protocol as fig7_combined.yaml,
-# with MBPO SAC acting and training throughout (no planner, no slow phase).
+# The SAC-only comparison of Fig. 7: the same protocol as fig7_combined.yaml (same
+# pretraining run, same change), with MBPO SAC acting and training throughout.
+#   fastslow sweep recipes/paper/fig7_sac.yaml --seeds 0 1 2 \
+#       --grid env.shifts.0.gravity=4.81,6.81,12.81,14.81
 env:
   name: HalfCheetah-v5
   max_episode_steps: 250
@@ -26,3 +28,4 @@ sac:
   real_ratio: 0.0
 run:
   seed: 0
+  init_from: runs/fig5_sac/s{seed}

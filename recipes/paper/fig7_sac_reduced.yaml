@@ -1,6 +1,8 @@
-# The SAC-only comparison of Fig. 7: the same protocol as fig7_combined_reduced.yaml,
-# with MBPO SAC acting and training throughout (no planner, no slow phase).
-# Measured on the 2-core machine: 363 s (seed 0; docs/fast_slow.md).
+# The SAC-only comparison of Fig. 7 at reduced scale: the protocol of
+# fig7_combined_reduced.yaml (same pretraining run, same change), with MBPO SAC acting
+# and training throughout (no planner, no slow phase).
+#   fastslow sweep recipes/paper/fig7_sac_reduced.yaml --seeds 0 1 2 \
+#       --grid env.shifts.0.gravity=4.81,6.81,12.81,14.81
 env:
   name: HalfCheetah-v5
   max_episode_steps: 250
@@ -21,3 +23,4 @@ sac:
   rollouts_per_epoch: 2500
 run:
   seed: 0
+  init_from: runs/fig5_sac_reduced/s{seed}
