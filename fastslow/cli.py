@@ -111,6 +111,22 @@ def _parser() -> argparse.ArgumentParser:
     )
     sweep.add_argument("--dry-run", action="store_true", help="print the plan, run nothing")
 
+    plot = sub.add_parser(
+        "plot",
+        help="the paper's figures from run directories (PNG, PDF and a table)",
+        description="Plot Fig. 5, 6, 7 or 8 from RUN_DIRS (run directories, or a sweep's "
+        "directory of runs): mean ± 2σ over seeds, the planner's spans shaded, and a "
+        "table of the interquartile mean with a 95%% bootstrap interval per agent and "
+        "gravity. Writes figN.png, figN.pdf, figN.md and figN.json into --out.",
+        epilog="examples:\n"
+        "  fastslow plot runs/fig5_sac_reduced runs/fig5_planner_reduced --figure 5\n"
+        "  fastslow plot runs/fig7_combined_reduced runs/fig7_sac_reduced --figure 7\n",
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+    )
+    plot.add_argument("runs", nargs="+", metavar="RUN_DIR", help="run or sweep directories")
+    plot.add_argument("--figure", type=int, required=True, choices=[5, 6, 7, 8])
+    plot.add_argument("--out", default="plots", help="output directory (default plots/)")
+
     bench = sub.add_parser(
         "bench",
         help="run the benchmark suite (ours vs baselines, same run) and write JSON",
@@ -220,6 +236,8 @@ def main(argv: Sequence[str] | None = None) -> int:
         parser.print_help()
         return 2
     unknown = [e for e in extra if e.startswith("-") or args.command in ("reference", "bench")]
+    if args.command == "plot" and extra:
+        parser.error(f"unrecognized arguments: {' '.join(extra)}")
     if args.command == "sweep" and extra:
         parser.error(f"unrecognized arguments: {' '.join(extra)}")
     if unknown:
@@ -233,6 +251,16 @@ def main(argv: Sequence[str] | None = None) -> int:
         return 0
     if args.command == "sweep":
         return _sweep(args)
+    if args.command == "plot":
+        from fastslow.experiments.figures import PlotError, plot_figure
+
+        try:
+            result = plot_figure(args.runs, args.figure, args.out)
+        except (PlotError, ConfigError) as exc:
+            return _fail(str(exc))
+        print(result["markdown"], end="")
+        print("wrote " + ", ".join(str(f) for f in result["files"]))
+        return 0
     if args.command == "bench":
         from fastslow.bench import format_table, run_suite
 

@@ -291,6 +291,14 @@ def _netrc_has_wandb() -> bool:
     return any("wandb" in h for h in hosts)
 
 
+def _run_tags(config: Config | None) -> list[str]:
+    """W&B tags ``gravity=<g>`` (the last scheduled value, else 9.81) and ``seed=<s>``."""
+    if config is None:
+        return []
+    grav = [s.gravity for s in config.env.shifts if s.gravity is not None]
+    return [f"gravity={grav[-1] if grav else 9.81:g}", f"seed={config.run.seed}"]
+
+
 def _make_wandb(
     run_dir: RunDir,
     cfg: WandbConfig,
@@ -321,7 +329,7 @@ def _make_wandb(
         project=cfg.project,
         entity=cfg.entity,
         group=group,
-        tags=list(cfg.tags) or None,
+        tags=[*cfg.tags, *_run_tags(config)] or None,
         config=to_dict(config) if config is not None else None,
         mode=mode,
         log_env_packages=False,

@@ -1,0 +1,386 @@
+"""The paper's figures from run directories: ``fastslow plot RUN_DIRS --figure 5|6|7|8``.
+
+Runs are grouped by *agent* (the recipe they came from, e.g. ``fig6_sac_reduced`` ->
+``SAC``) and *gravity* (the value after the run's last scheduled change; 9.81 without
+one), and aggregated over seeds: curves show the mean eval return with a ± 2σ band over
+seeds (the paper's "two-sigma" intervals), the table the interquartile mean with a 95 %
+bootstrap interval (:mod:`fastslow.experiments.stats`) of a per-seed score:
+
+* Fig. 5 (standard gravity): ``early`` (mean eval return over the first 30 % of the
+  steps) and ``final`` (mean of the last three evaluations);
+* Fig. 6 and 7 (after a change): ``first`` (the first evaluation after the change) and
+  ``window`` (mean over every evaluation after it); x is steps since the change;
+* Fig. 8: RMSE and absolute bias of the model per action source (``model_error.json``).
+
+Spans where a fast-slow agent's planner acted are shaded.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+from collections import defaultdict
+from collections.abc import Iterable, Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from fastslow.config import Config, load_config
+from fastslow.experiments.rundir import read_metrics
+from fastslow.experiments.stats import aggregate
+
+__all__ = ["PlotError", "RunInfo", "collect_runs", "plot_figure"]
+
+#: Recipe stems (``figN_`` and ``_reduced`` removed) -> agent labels.
+LABELS = {
+    "sac": "SAC",
+    "planner": "CEM planner",
+    "planner_pretrained": "CEM, SAC-trained model",
+    "planner_fresh": "CEM, fresh model",
+    "sac_planner": "SAC-adjusted CEM",
+    "combined": "combined (fast-slow)",
+    "model_error": "model error",
+}
+#: What each figure plots: the agent kinds it takes.
+FIGURE_KINDS = {
+    5: {"sac", "planner"},
+    6: {"sac", "planner", "fast_slow"},
+    7: {"sac", "fast_slow"},
+    8: {"model_error"},
+}
+
+
+class PlotError(ValueError):
+    """The run directories cannot make the figure; the message says which and why."""
+
+
+@dataclass
+class RunInfo:
+    """One finished run, as the figures see it."""
+
+    path: Path
+    cfg: Config
+    agent: str
+    gravity: float
+    change: int | None
+    rows: list[dict[str, Any]] = field(repr=False)
+
+    @property
+    def seed(self) -> int:
+        """``run.seed``."""
+        return self.cfg.run.seed
+
+
+def _agent_label(path: Path, cfg: Config) -> str:
+    try:
+        recipe = json.loads((path / "run.json").read_text(encoding="utf-8")).get("recipe")
+    except (OSError, ValueError):
+        recipe = None
+    stem = Path(recipe).stem if recipe else cfg.agent.kind
+    core = stem.removesuffix("_reduced")
+    if core.startswith("fig") and "_" in core:
+        core = core.split("_", 1)[1]
+    return LABELS.get(core, core)
+
+
+def _run_dirs(paths: Iterable[str | Path]) -> list[Path]:
+    found: list[Path] = []
+    for p in map(Path, paths):
+        if not p.exists():
+            raise PlotError(f"{p}: no such directory")
+        if (p / "config.yaml").is_file():
+            found.append(p)
+            continue
+        subs = sorted(
+            d for d in p.iterdir() if (d / "config.yaml").is_file() and ".failed-" not in d.name
+        )
+        if not subs:
+            raise PlotError(f"{p}: no run directories in it (a run has config.yaml)")
+        found.extend(subs)
+    return found
+
+
+def collect_runs(paths: Sequence[str | Path], figure: int, *, echo: Any = print) -> list[RunInfo]:
+    """Read the finished runs under ``paths`` that ``figure`` plots.
+
+    Unfinished runs are left out with a note; runs of other agents, envs or budgets are
+    an error, since averaging them would mean nothing.
+
+    Raises:
+        PlotError: If there is no run, or the runs do not belong together.
+    """
+    if figure not in FIGURE_KINDS:
+        raise PlotError(f"--figure {figure}: expected one of {sorted(FIGURE_KINDS)}")
+    runs, wrong = [], []
+    for path in _run_dirs(paths):
+        status = json.loads((path / "run.json").read_text(encoding="utf-8")).get("status")
+        if status != "finished":
+            echo(f"note: {path} is {status}; left out")
+            continue
+        cfg = load_config(path / "config.yaml")
+        if cfg.agent.kind not in FIGURE_KINDS[figure]:
+            wrong.append(f"{path} (agent.kind {cfg.agent.kind})")
+            continue
+        shifts = [s for s in cfg.env.shifts if s.gravity is not None]
+        runs.append(
+            RunInfo(
+                path=path,
+                cfg=cfg,
+                agent=_agent_label(path, cfg),
+                gravity=shifts[-1].gravity if shifts else 9.81,
+                change=shifts[-1].at_step if shifts else None,
+                rows=read_metrics(path),
+            )
+        )
+    if wrong:
+        raise PlotError(
+            f"Fig. {figure} plots agent kinds {sorted(FIGURE_KINDS[figure])}; these runs "
+            "are of another experiment: " + ", ".join(wrong)
+        )
+    if not runs:
+        raise PlotError(f"no finished runs for Fig. {figure} under {', '.join(map(str, paths))}")
+    envs = {r.cfg.env.name for r in runs}
+    if len(envs) > 1:
+        raise PlotError(f"the runs are on different envs {sorted(envs)}; plot one env at a time")
+    if figure in (6, 7) and any(r.change is None for r in runs):
+        bad = [str(r.path) for r in runs if r.change is None]
+        raise PlotError(f"Fig. {figure} needs runs with a gravity change; these have none: {bad}")
+    if figure == 5 and any(r.change not in (None, 0) for r in runs):
+        bad = [str(r.path) for r in runs if r.change not in (None, 0)]
+        raise PlotError(f"Fig. 5 is standard gravity; these runs change it: {bad}")
+    groups: dict[tuple[str, float], set[int]] = defaultdict(set)
+    for r in runs:
+        window = r.cfg.agent.total_steps - (r.change or 0)
+        groups[(r.agent, r.gravity)].add(window)
+    mixed = {k: sorted(v) for k, v in groups.items() if len(v) > 1}
+    if mixed:
+        raise PlotError(f"runs of one agent and gravity have different budgets: {mixed}")
+    return runs
+
+
+# ----------------------------------------------------------------------- curves
+def _evals(run: RunInfo, *, since_change: bool) -> tuple[np.ndarray, np.ndarray]:
+    pts = [(r["step"], r["eval/return_mean"]) for r in run.rows if "eval/return_mean" in r]
+    x = np.array([p[0] for p in pts], dtype=float)
+    y = np.array([p[1] for p in pts], dtype=float)
+    if since_change and run.change is not None:
+        keep = x >= run.change
+        x, y = x[keep] - run.change, y[keep]
+    return x, y
+
+
+def _band(runs: list[RunInfo], *, since_change: bool) -> tuple[np.ndarray, ...]:
+    """Eval steps common to all seeds, mean and std over seeds there."""
+    series = [_evals(r, since_change=since_change) for r in runs]
+    common = sorted(set.intersection(*[set(x.tolist()) for x, _ in series]))
+    if not common:
+        return np.array([]), np.array([]), np.array([])
+    ys = np.stack([np.interp(common, x, y) for x, y in series])
+    std = ys.std(0, ddof=1) if len(runs) > 1 else np.zeros(len(common))
+    return np.array(common), ys.mean(0), std
+
+
+def _slow_spans(run: RunInfo, offset: int) -> list[tuple[float, float]]:
+    spans, start, prev = [], None, 0
+    for r in run.rows:
+        if "agent/mode" not in r:
+            continue
+        slow = r["agent/mode"] == "slow"
+        if slow and start is None:
+            start = prev
+        elif not slow and start is not None:
+            spans.append((start - offset, prev - offset))
+            start = None
+        prev = r["step"]
+    if start is not None:
+        spans.append((start - offset, prev - offset))
+    return spans
+
+
+def _by(runs: list[RunInfo], key: str) -> dict[Any, list[RunInfo]]:
+    out: dict[Any, list[RunInfo]] = defaultdict(list)
+    for r in runs:
+        out[getattr(r, key)].append(r)
+    return dict(sorted(out.items(), key=lambda kv: str(kv[0])))
+
+
+def _curves(ax: Any, runs: list[RunInfo], *, by: str, since: bool, style: str = "-") -> None:
+    import matplotlib.pyplot as plt
+
+    colors = plt.rcParams["axes.prop_cycle"].by_key()["color"]
+    for i, (name, group) in enumerate(_by(runs, by).items()):
+        x, m, s = _band(group, since_change=since)
+        if not len(x):
+            continue
+        label = f"g = {name:g}" if by == "gravity" else str(name)
+        c = colors[i % len(colors)]
+        ax.plot(x, m, style, color=c, label=f"{label} (n={len(group)})")
+        ax.fill_between(x, m - 2 * s, m + 2 * s, color=c, alpha=0.15, linewidth=0)
+    fast_slow = [r for r in runs if r.cfg.agent.kind == "fast_slow"]
+    if fast_slow:
+        offset = (fast_slow[0].change or 0) if since else 0
+        for j, (a, b) in enumerate(_slow_spans(fast_slow[0], offset)):
+            ax.axvspan(
+                a, b, color="tab:orange", alpha=0.08, label="planner acts" if j == 0 else None
+            )
+
+
+# ------------------------------------------------------------------------ scores
+def _scores(run: RunInfo, figure: int) -> dict[str, float]:
+    x, y = _evals(run, since_change=figure in (6, 7))
+    if figure == 5:
+        early = y[x <= 0.3 * run.cfg.agent.total_steps]
+        return {
+            "early": float(early.mean()) if len(early) else math.nan,
+            "final": float(y[-3:].mean()),
+        }
+    after = y[x > 0]
+    return {
+        "first": float(after[0]) if len(after) else math.nan,
+        "window": float(after.mean()) if len(after) else math.nan,
+    }
+
+
+def _table(runs: list[RunInfo], figure: int) -> list[dict[str, Any]]:
+    rows = []
+    groups: dict[tuple[str, float], list[RunInfo]] = defaultdict(list)
+    for r in runs:
+        groups[(r.agent, r.gravity)].append(r)
+    for (agent, grav), group in sorted(groups.items()):
+        per_seed = [_scores(r, figure) for r in group]
+        row: dict[str, Any] = {"agent": agent, "gravity": grav, "seeds": len(group)}
+        for k in per_seed[0]:
+            vals = [s[k] for s in per_seed if not math.isnan(s[k])]
+            if vals:
+                a = aggregate(vals)
+                row[k] = {"iqm": a.iqm, "low": a.low, "high": a.high, "cell": a.cell()}
+        rows.append(row)
+    return rows
+
+
+def _model_error_table(runs: list[RunInfo]) -> list[dict[str, Any]]:
+    rows = []
+    data = [json.loads((r.path / "model_error.json").read_text()) for r in runs]
+    for source in ("sac", "random"):
+        row: dict[str, Any] = {
+            "agent": f"{source} actions",
+            "gravity": runs[0].gravity,
+            "seeds": len(data),
+        }
+        for stat, fn in (
+            ("rmse", np.mean),
+            ("abs_bias", lambda v: np.mean(np.abs(v))),
+            ("reward_bias", lambda v: v[-1]),
+        ):
+            key = "bias" if stat != "rmse" else "rmse"
+            vals = [float(fn(np.array(d["sources"][source][key]))) for d in data]
+            a = aggregate(vals)
+            row[stat] = {"iqm": a.iqm, "low": a.low, "high": a.high, "cell": a.cell(3)}
+        rows.append(row)
+    return rows
+
+
+def _markdown(rows: list[dict[str, Any]]) -> str:
+    cols = [k for k in rows[0] if k not in ("agent", "gravity", "seeds")]
+    head = "| agent | gravity | seeds | " + " | ".join(f"{c} (IQM [95% CI])" for c in cols) + " |"
+    lines = [head, "|" + "---|" * (3 + len(cols))]
+    for r in rows:
+        cells = [r[c]["cell"] if c in r else "—" for c in cols]
+        lines.append(
+            f"| {r['agent']} | {r['gravity']:g} | {r['seeds']} | " + " | ".join(cells) + " |"
+        )
+    return "\n".join(lines) + "\n"
+
+
+# ------------------------------------------------------------------------ figures
+def plot_figure(
+    paths: Sequence[str | Path], figure: int, out: str | Path = "plots", *, echo: Any = print
+) -> dict[str, Any]:
+    """Make one of the paper's figures and its table from run directories.
+
+    Args:
+        paths: Run directories, or directories of runs (a sweep's).
+        figure: 5, 6, 7 or 8.
+        out: Directory for ``figN.png``, ``figN.pdf``, ``figN.md`` and ``figN.json``.
+        echo: Where notes go.
+
+    Returns:
+        ``{"files": [...], "table": rows, "markdown": str}``.
+
+    Raises:
+        PlotError: If the runs cannot make the figure.
+    """
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    runs = collect_runs(paths, figure, echo=echo)
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    env = runs[0].cfg.env.name
+    steps = runs[0].cfg.env.max_episode_steps
+    if figure == 5:
+        fig, ax = plt.subplots(figsize=(7, 4))
+        _curves(ax, runs, by="agent", since=False)
+        ax.set_xlabel("real steps")
+        ax.set_ylabel(f"eval return ({steps}-step episode)")
+        ax.set_title(f"Fig. 5: {env}, standard gravity (mean ± 2σ over seeds)")
+        ax.legend(fontsize=8)
+    elif figure in (6, 7):
+        gravities = sorted({r.gravity for r in runs})
+        if figure == 6:
+            fig, axes = plt.subplots(
+                1, len(gravities), figsize=(4.5 * len(gravities), 4), squeeze=False, sharey=True
+            )
+            for ax, g in zip(axes[0], gravities, strict=True):
+                _curves(ax, [r for r in runs if r.gravity == g], by="agent", since=True)
+                ax.set_title(f"g = {g:g} m/s²")
+                ax.set_xlabel("real steps since the change")
+                ax.legend(fontsize=7)
+        else:
+            agents = sorted({r.agent for r in runs})
+            fig, axes = plt.subplots(
+                1, len(agents), figsize=(6 * len(agents), 4), squeeze=False, sharey=True
+            )
+            for ax, a in zip(axes[0], agents, strict=True):
+                style = "-" if "combined" in a else ":"
+                _curves(
+                    ax, [r for r in runs if r.agent == a], by="gravity", since=True, style=style
+                )
+                ax.set_title(a)
+                ax.set_xlabel("real steps since the change")
+                ax.legend(fontsize=7)
+        axes[0][0].set_ylabel(f"eval return ({steps}-step episode)")
+        fig.suptitle(f"Fig. {figure}: {env} after a gravity change (mean ± 2σ over seeds)")
+    else:
+        data = [json.loads((r.path / "model_error.json").read_text()) for r in runs]
+        dims = data[0]["dims"]
+        fig, axes = plt.subplots(2, 1, figsize=(max(7, 0.5 * len(dims)), 6), sharex=True)
+        xs = np.arange(len(dims))
+        for i, source in enumerate(("sac", "random")):
+            for ax, stat in zip(axes, ("rmse", "bias"), strict=True):
+                v = np.array([d["sources"][source][stat] for d in data])
+                err = 2 * v.std(0, ddof=1) if len(v) > 1 else None
+                ax.bar(xs + 0.4 * i, v.mean(0), 0.4, yerr=err, label=f"{source} actions")
+        axes[0].set_ylabel("one-step RMSE")
+        axes[1].set_ylabel("bias (model − real)")
+        axes[1].axhline(0, color="black", linewidth=0.5)
+        axes[1].set_xticks(xs + 0.2, dims, rotation=45)
+        axes[0].legend()
+        fig.suptitle(f"Fig. 8: {env} model error by action source (mean ± 2σ over seeds)")
+    fig.tight_layout()
+    files = []
+    for ext in ("png", "pdf"):
+        path = out / f"fig{figure}.{ext}"
+        fig.savefig(path)
+        files.append(path)
+    plt.close(fig)
+    table = _model_error_table(runs) if figure == 8 else _table(runs, figure)
+    md = _markdown(table)
+    (out / f"fig{figure}.md").write_text(md, encoding="utf-8")
+    (out / f"fig{figure}.json").write_text(json.dumps(table, indent=1) + "\n", encoding="utf-8")
+    files += [out / f"fig{figure}.md", out / f"fig{figure}.json"]
+    return {"files": files, "table": table, "markdown": md}

@@ -1,0 +1,132 @@
+"""`fastslow plot`: figures and IQM tables from run directories; clear errors on bad input."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from fastslow.cli import main
+from fastslow.config import load_config
+from fastslow.experiments import MetricsLogger, RunDir
+from fastslow.experiments.figures import PlotError, plot_figure
+from fastslow.experiments.stats import aggregate, iqm
+
+
+def _fake_run(
+    root: Path,
+    name: str,
+    recipe: str,
+    overrides: list[str],
+    evals: dict[int, float],
+    modes: dict[int, str] | None = None,
+    status: str = "finished",
+) -> Path:
+    cfg = load_config(recipe, overrides)
+    rd = RunDir.create(cfg, root=root, name=name, recipe=recipe)
+    with MetricsLogger(rd) as log:
+        for step in sorted(set(evals) | set(modes or {})):
+            row = {}
+            if modes and step in modes:
+                row["agent/mode"] = modes[step]
+            if step in evals:
+                row["eval/return_mean"] = evals[step]
+            log.log(step, row)
+    rd.finish(status)
+    return rd.path
+
+
+def test_figure5_curves_and_iqm_table(root: str, tmp_path: Path) -> None:
+    sac = f"{root}/recipes/paper/fig5_sac_reduced.yaml"
+    cem = f"{root}/recipes/paper/fig5_planner_reduced.yaml"
+    finals = {"SAC": [10.0, 20.0, 30.0, 1000.0], "CEM planner": [5.0, 6.0, 7.0, 8.0]}
+    for seed in range(4):
+        for recipe, label in ((sac, "SAC"), (cem, "CEM planner")):
+            f = finals[label][seed]
+            evals = {1000: 1.0, 2000: 2.0, 9000: f, 9500: f, 10000: f}
+            _fake_run(tmp_path / label, f"s{seed}", recipe, [f"run.seed={seed}"], evals)
+    _fake_run(tmp_path / "SAC", "s9", sac, ["run.seed=9"], {1000: 99.0}, status="running")
+    notes: list[str] = []
+    out = plot_figure(
+        [tmp_path / "SAC", tmp_path / "CEM planner"], 5, tmp_path / "plots", echo=notes.append
+    )
+    assert any("s9 is running; left out" in n for n in notes)
+    rows = {r["agent"]: r for r in out["table"]}
+    assert rows["SAC"]["seeds"] == 4
+    # IQM of the final scores drops the best and the worst of four seeds
+    assert rows["SAC"]["final"]["iqm"] == pytest.approx(25.0)
+    assert rows["CEM planner"]["final"]["iqm"] == pytest.approx(6.5)
+    assert rows["SAC"]["early"]["iqm"] == pytest.approx(1.5)
+    assert "| SAC | 9.81 | 4 |" in out["markdown"]
+    for f in ("fig5.png", "fig5.pdf", "fig5.md", "fig5.json"):
+        assert (tmp_path / "plots" / f).stat().st_size > 0
+
+
+def test_figure7_aligns_on_the_change_and_scores_the_window(root: str, tmp_path: Path) -> None:
+    comb = f"{root}/recipes/paper/fig7_combined_reduced.yaml"
+    sac = f"{root}/recipes/paper/fig7_sac_reduced.yaml"
+    for g in (6.81, 12.81):
+        for seed in range(2):
+            ov = [f"run.seed={seed}", f"env.shifts.0.gravity={g}", "run.init_from=null"]
+            evals = {9500: 50.0, 10000: 50.0, 10500: 10.0 + seed, 11000: 20.0 + seed}
+            modes = {9750: "fast", 10250: "slow", 10750: "slow", 11250: "fast"}
+            _fake_run(tmp_path / "c", f"g{g}-s{seed}", comb, ov, evals, modes)
+            _fake_run(tmp_path / "s", f"g{g}-s{seed}", sac, ov, {10500: 0.0, 11000: 4.0})
+    out = plot_figure([tmp_path / "c", tmp_path / "s"], 7, tmp_path / "plots")
+    rows = {(r["agent"], r["gravity"]): r for r in out["table"]}
+    assert set(rows) == {(a, g) for a in ("combined (fast-slow)", "SAC") for g in (6.81, 12.81)}
+    comb_row = rows[("combined (fast-slow)", 6.81)]
+    assert comb_row["first"]["iqm"] == pytest.approx(10.5)  # the first eval after the change
+    assert comb_row["window"]["iqm"] == pytest.approx(15.5)
+    assert rows[("SAC", 12.81)]["window"]["iqm"] == pytest.approx(2.0)
+
+
+def test_figure8_reads_the_model_error_probes(root: str, tmp_path: Path) -> None:
+    recipe = f"{root}/recipes/paper/fig8_model_error_reduced.yaml"
+    for seed in range(3):
+        path = _fake_run(tmp_path, f"s{seed}", recipe, [f"run.seed={seed}"], {})
+        data = {
+            "dims": ["s0", "reward"],
+            "sources": {
+                "sac": {"rmse": [0.1, 0.2], "bias": [0.0, 0.01]},
+                "random": {"rmse": [0.5, 0.6], "bias": [0.2 + seed, -0.3]},
+            },
+        }
+        (path / "model_error.json").write_text(json.dumps(data))
+    out = plot_figure([tmp_path], 8, tmp_path / "plots")
+    rows = {r["agent"]: r for r in out["table"]}
+    assert rows["random actions"]["rmse"]["iqm"] == pytest.approx(0.55)
+    assert rows["random actions"]["reward_bias"]["iqm"] == pytest.approx(-0.3)
+    assert rows["sac actions"]["abs_bias"]["iqm"] == pytest.approx(0.005)
+
+
+def test_empty_or_mixed_directories_are_clear_errors(root: str, tmp_path: Path) -> None:
+    (tmp_path / "empty").mkdir()
+    with pytest.raises(PlotError, match="no run directories in it"):
+        plot_figure([tmp_path / "empty"], 5, tmp_path / "plots")
+    mixed = tmp_path / "mixed"
+    _fake_run(mixed, "a", f"{root}/recipes/paper/fig5_sac_reduced.yaml", [], {1000: 1.0})
+    _fake_run(mixed, "b", f"{root}/recipes/paper/fig8_model_error_reduced.yaml", [], {})
+    with pytest.raises(PlotError, match=r"another experiment: .*mixed/b \(agent.kind model_error"):
+        plot_figure([mixed], 5, tmp_path / "plots")
+    envs = tmp_path / "envs"
+    recipe = f"{root}/recipes/paper/fig5_sac_reduced.yaml"
+    _fake_run(envs, "a", recipe, [], {1000: 1.0})
+    _fake_run(envs, "b", recipe, ["env.name=fastslow/PointMass-v0"], {1000: 1.0})
+    with pytest.raises(PlotError, match="different envs"):
+        plot_figure([envs], 5, tmp_path / "plots")
+    with pytest.raises(PlotError, match="needs runs with a gravity change"):
+        plot_figure([tmp_path / "envs" / "a"], 7, tmp_path / "plots")
+    assert not (tmp_path / "plots").exists()  # nothing written on an error
+    assert main(["plot", str(tmp_path / "empty"), "--figure", "5"]) == 2
+
+
+def test_iqm_and_bootstrap_interval() -> None:
+    rng = np.random.default_rng(0)
+    x = rng.normal(10.0, 1.0, size=40)
+    a = aggregate(x)
+    assert a.low < 10.0 < a.high and a.high - a.low < 1.5
+    assert iqm([0.0, 1.0, 2.0, 3.0, 4.0, 5.0, 6.0, 1e9]) == pytest.approx(3.5)
+    assert aggregate([3.0]).cell() == "3.0"
