@@ -79,6 +79,9 @@ def test_a_run_starts_where_the_pretraining_ended(
     assert rows[: len(pre_rows)] == pre_rows
     steps = [r["step"] for r in rows[len(pre_rows) :] if "agent/mode" in r]
     assert steps == [450, 500, 550, 600]
+    # evaluated after the first episode from the checkpoint, then every eval_every
+    evals = [r["step"] for r in rows[len(pre_rows) :] if "eval/return_mean" in r]
+    assert evals == [450, 600]
     # the change happened at 400 (the env counted on from the checkpoint's step)
     assert all(r["env/gravity"] == 3.0 for r in rows[len(pre_rows) :] if "env/gravity" in r)
     status = json.loads((out / "run.json").read_text())

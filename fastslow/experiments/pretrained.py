@@ -172,8 +172,8 @@ def init_parts(parts: dict[str, Any], pre: Pretrained) -> None:
     """Load what carries over from ``pre`` into a fresh agent loop's parts.
 
     ``envs`` jump to the checkpoint's step (call before the collector is built),
-    ``loop.step`` is set, ``log`` continues the pretraining run's evaluation schedule
-    and timings, and the learner (or the model, its trainer and ``D_real``) is loaded.
+    ``loop.step`` is set, ``log`` continues the pretraining run's timings and evaluates
+    after the first episode (the level an agent starts from), and the learner (or the model, its trainer and ``D_real``) is loaded.
     Planners, generators and everything else keep their fresh state.
     """
     src = pre.payload["parts"]
@@ -187,6 +187,7 @@ def init_parts(parts: dict[str, Any], pre: Pretrained) -> None:
                 obj.fitted = True
         elif name == "log" and "log" in src:
             load_into(obj, src["log"])
+            obj.next_eval = pre.step + 1  # evaluate after the first episode, then as set
         elif name == "learner" and learner is not None:
             load_into(obj, learner)
         elif name in MODEL_PARTS:
