@@ -19,6 +19,8 @@ nav:
   - Model-based SAC: sac.md
   - Fast–slow agent: fast_slow.md
   - 'Tutorial: compose it yourself': tutorial.md
+  - Reproducing the paper: experiments.md
+  - Results: results.md
   - Performance: performance.md
   - Runs and logging: runs.md
   - Reliability: reliability.md

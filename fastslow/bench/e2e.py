@@ -49,20 +49,33 @@ def profile(run_dir: str | Path) -> dict[str, Any]:
         actor or planning), ``env`` (real-env stepping and the TorchRL collector around
         it), ``eval``, ``logging`` and ``other`` (the rest: buffers, setup).
     """
+    import json
+
     from fastslow.experiments import read_metrics
 
-    rows = [r for r in read_metrics(run_dir) if "time/collect_s" in r]
+    everything = read_metrics(run_dir)
+    rows = [r for r in everything if "time/collect_s" in r]
     if not rows:
         raise ValueError(f"{run_dir}: no metrics line with timings")
+    status = json.loads((Path(run_dir) / "run.json").read_text(encoding="utf-8"))
+    # a run started from another run's checkpoint carries that run's lines: leave them out
+    since = (status.get("init_from") or {}).get("step")
+    zero: dict[str, Any] = {"step": 0, "time": 0.0}
+    base = next((r for r in reversed(rows) if since is not None and r["step"] <= since), zero)
     last = rows[-1]
-    wall = float(last["time"])
-    secs = {part: sum(float(last.get(k, 0.0)) for k in ks) for part, ks in PARTS.items()}
-    secs["env"] = float(last["time/collect_s"]) - secs["acting"]
+
+    def spent(keys: tuple[str, ...]) -> float:
+        return sum(float(last.get(k, 0.0)) - float(base.get(k, 0.0)) for k in keys)
+
+    wall = max(float(everything[-1]["time"]) - float(base["time"]), 1e-9)
+    steps = int(last["step"]) - int(base["step"])
+    secs = {part: spent(ks) for part, ks in PARTS.items()}
+    secs["env"] = spent(("time/collect_s",)) - secs["acting"]
     secs["other"] = max(0.0, wall - sum(secs.values()))
     return {
-        "steps": int(last["step"]),
+        "steps": steps,
         "wall_s": wall,
-        "steps_per_s": last["step"] / wall,
+        "steps_per_s": steps / wall,
         "seconds": secs,
         "shares": {k: v / wall for k, v in secs.items()},
     }
@@ -139,11 +152,26 @@ def run_paper(*, quick: bool = False) -> list[Result]:
     """``e2e/<recipe>``: wall clock of every reduced paper recipe, and its profile.
 
     Hours on a 2-core CPU (each recipe is sized to finish within two); ``quick`` runs
-    each for its first 1,000 steps only.
+    each for its first 1,000 steps only. ``fig5_sac_reduced`` runs first: the recipes
+    that start from it (``run.init_from``) start from that run, and their wall clock
+    leaves its pretraining out.
     """
-    out = []
-    for recipe in sorted((recipes_dir() / "paper").glob("*_reduced.yaml")):
-        prof = profile(_run_recipe(recipe, ["agent.total_steps=1000"] if quick else []))
+    from fastslow.config import load_config
+
+    recipes = sorted((recipes_dir() / "paper").glob("*_reduced.yaml"))
+    pretrain = recipes_dir() / "paper" / "fig5_sac_reduced.yaml"
+    recipes.sort(key=lambda r: r != pretrain)  # the shared pretraining runs first
+    out, pre_dir, pre_steps = [], None, 0
+    for recipe in recipes:
+        ov = ["agent.total_steps=1000"] if quick else []
+        if load_config(recipe).run.init_from is not None:  # starts from the pretraining
+            ov = [f"run.init_from={pre_dir}"]
+            if quick:
+                ov += [f"agent.total_steps={pre_steps + 1000}", f"env.shifts.0.at_step={pre_steps}"]
+        run_dir = _run_recipe(recipe, ov)
+        if recipe == pretrain:
+            pre_dir, pre_steps = run_dir, load_config(run_dir / "config.yaml").agent.total_steps
+        prof = profile(run_dir)
         env_s = prof["seconds"]["env"]
         out.append(
             Result(
