@@ -71,6 +71,10 @@ def test_local_sweep_runs_then_skips_finished_and_resumes_stopped(
         assert status["status"] == "finished" and status["steps"] == 100
     manifest = json.loads((tmp_path / "sweep.json").read_text())
     assert [p["rc"] for p in manifest["points"]] == [0, 0]
+    # the sweep's directory is what `fastslow plot` reads
+    assert main(["plot", str(tmp_path), "--figure", "5", "--out", str(tmp_path / "plots")]) == 0
+    assert "| quickstart | 9.81 | 2 |" in capsys.readouterr().out
+    assert (tmp_path / "plots" / "fig5.pdf").stat().st_size > 0
     capsys.readouterr()
 
     # s1 "was stopped" after its step-50 checkpoint: the re-launch resumes it only

@@ -45,7 +45,7 @@ LABELS = {
 }
 #: What each figure plots: the agent kinds it takes.
 FIGURE_KINDS = {
-    5: {"sac", "planner"},
+    5: {"sac", "planner", "random"},
     6: {"sac", "planner", "fast_slow"},
     7: {"sac", "fast_slow"},
     8: {"model_error"},
@@ -123,7 +123,11 @@ def collect_runs(paths: Sequence[str | Path], figure: int, *, echo: Any = print)
         if cfg.agent.kind not in FIGURE_KINDS[figure]:
             wrong.append(f"{path} (agent.kind {cfg.agent.kind})")
             continue
-        shifts = [s for s in cfg.env.shifts if s.gravity is not None]
+        shifts = [  # the changes that happened within the run
+            s
+            for s in cfg.env.shifts
+            if s.gravity is not None and s.at_step < cfg.agent.total_steps
+        ]
         runs.append(
             RunInfo(
                 path=path,
