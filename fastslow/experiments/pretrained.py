@@ -173,8 +173,9 @@ def init_parts(parts: dict[str, Any], pre: Pretrained) -> None:
 
     ``envs`` jump to the checkpoint's step (call before the collector is built),
     ``loop.step`` is set, ``log`` continues the pretraining run's timings and evaluates
-    after the first episode (the level an agent starts from), and the learner (or the model, its trainer and ``D_real``) is loaded.
-    Planners, generators and everything else keep their fresh state.
+    after the first episode (the level an agent starts from), and the learner (or the
+    model, its trainer and ``D_real``) is loaded. Planners, generators and everything
+    else keep their fresh state.
     """
     src = pre.payload["parts"]
     learner = src.get("learner")
