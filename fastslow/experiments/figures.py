@@ -124,9 +124,7 @@ def collect_runs(paths: Sequence[str | Path], figure: int, *, echo: Any = print)
             wrong.append(f"{path} (agent.kind {cfg.agent.kind})")
             continue
         shifts = [  # the changes that happened within the run
-            s
-            for s in cfg.env.shifts
-            if s.gravity is not None and s.at_step < cfg.agent.total_steps
+            s for s in cfg.env.shifts if s.gravity is not None and s.at_step < cfg.agent.total_steps
         ]
         runs.append(
             RunInfo(
