@@ -105,6 +105,9 @@ def test_wandb_offline_run_is_written(root: str, tmp_path: Path) -> None:
     assert status["wandb_mode"] == "offline"
     offline = list((run / "wandb").glob(f"offline-run-*-{status['wandb_id']}"))
     assert len(offline) == 1
+    # the run is tagged with its gravity and seed, so a sweep's runs group in W&B
+    record = b"".join(f.read_bytes() for f in offline[0].glob("*.wandb"))
+    assert b"gravity=15" in record and b"seed=0" in record
 
 
 def test_wandb_online_without_server_falls_back_offline_fast(

@@ -295,7 +295,11 @@ def _run_tags(config: Config | None) -> list[str]:
     """W&B tags ``gravity=<g>`` (the last scheduled value, else 9.81) and ``seed=<s>``."""
     if config is None:
         return []
-    grav = [s.gravity for s in config.env.shifts if s.gravity is not None]
+    grav = [
+        s.gravity
+        for s in config.env.shifts
+        if s.gravity is not None and s.at_step < config.agent.total_steps
+    ]
     return [f"gravity={grav[-1] if grav else 9.81:g}", f"seed={config.run.seed}"]
 
 
