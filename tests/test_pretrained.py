@@ -86,6 +86,17 @@ def test_a_run_starts_where_the_pretraining_ended(
     assert all(r["env/gravity"] == 3.0 for r in rows[len(pre_rows) :] if "env/gravity" in r)
     status = json.loads((out / "run.json").read_text())
     assert status["init_from"]["step"] == 400 and status["status"] == "finished"
+    if "agent.kind=fast_slow" in agent:  # the oracle flags the change at the start
+        new = rows[len(pre_rows) :]
+        assert [
+            r["switch/change_detected_at"] for r in new if "switch/change_detected_at" in r
+        ] == [401]
+        assert [r["agent/mode"] for r in new if "agent/mode" in r] == [
+            "fast",
+            "slow",
+            "slow",
+            "fast",
+        ]
     # the model the new run started from is the pretrained one: its first fit used the
     # pretrained normalizer's data, i.e. D_real holds the 400 pretraining steps + 200
     parts = CheckpointStore(out / "checkpoints").load_latest()["parts"]

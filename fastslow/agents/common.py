@@ -69,6 +69,20 @@ class RealEnvs:
             init_random_frames=cfg.agent.random_steps if burn_in else None,
         )
 
+    def start_at(self, step: int) -> None:
+        """Continue another run's step count (``run.init_from``; before the collector).
+
+        The shift schedule jumps to ``step``; an oracle detector is primed with the
+        values in force before it, so that a change scheduled at ``step`` is flagged.
+        """
+        from fastslow.switching import OracleDetector
+
+        self.shift.set_global_step(step)
+        before = self.shift.scheduled_values(step - 1) if step > 0 else self.shift.nominal
+        for t in self.env.transform:
+            if isinstance(t, OracleDetector):
+                t.prime(before)
+
     def state_dict(self) -> dict[str, Any]:
         """Both envs' transform state and reset RNGs (for checkpoints).
 

@@ -181,7 +181,7 @@ def init_parts(parts: dict[str, Any], pre: Pretrained) -> None:
     learner = src.get("learner")
     for name, obj in parts.items():
         if name == "envs":
-            obj.shift.set_global_step(pre.step)
+            obj.start_at(pre.step)
         elif name == "loop":
             obj.step = pre.step
             if hasattr(obj, "fitted"):

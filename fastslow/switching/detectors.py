@@ -70,7 +70,18 @@ class OracleDetector(DetectorTransform):
     def __init__(self) -> None:
         super().__init__(in_keys=[keys.DYNAMICS], out_keys=[keys.CHANGE, keys.CHANGE_SCORE])
         self._last: dict[str, float] | None = None
+        self._primed: dict[str, float] | None = None
         self.changes = 0
+
+    def prime(self, values: dict[str, float]) -> None:
+        """Compare the first step with ``values``, the physics before this env started.
+
+        A run that starts from another run's checkpoint (``run.init_from``) at the step
+        of a scheduled change starts under the new values; primed with the old ones, the
+        oracle flags its first transition (one step after the change: that transition
+        already ran under the new values).
+        """
+        self._primed = dict(values)
 
     def get_extra_state(self) -> dict[str, Any]:  # noqa: D102 (nn.Module state hook)
         return {"last": self._last, "changes": self.changes}
@@ -87,9 +98,11 @@ class OracleDetector(DetectorTransform):
             )
         return {k: float(v.reshape(-1)[0]) for k, v in dyn.items()}
 
-    def _detect(self, td: TensorDictBase) -> TensorDictBase:
+    def _detect(self, td: TensorDictBase, primed: bool = False) -> TensorDictBase:
         now = self._values(td)
         last, self._last = self._last, now
+        if primed and self._primed is not None:
+            last, self._primed = self._primed, None
         if last is None:
             return self._write(td, False, 0.0)
         score = max(abs(now[k] - last[k]) / max(abs(last[k]), 1e-8) for k in now)
@@ -103,4 +116,4 @@ class OracleDetector(DetectorTransform):
         return self._detect(tensordict_reset)
 
     def _step(self, tensordict: TensorDictBase, next_tensordict: TensorDictBase) -> TensorDictBase:
-        return self._detect(next_tensordict)
+        return self._detect(next_tensordict, primed=True)
