@@ -205,19 +205,33 @@ def _by(runs: list[RunInfo], key: str) -> dict[Any, list[RunInfo]]:
     out: dict[Any, list[RunInfo]] = defaultdict(list)
     for r in runs:
         out[getattr(r, key)].append(r)
-    return dict(sorted(out.items(), key=lambda kv: str(kv[0])))
+    return dict(sorted(out.items()))
 
 
-def _curves(ax: Any, runs: list[RunInfo], *, by: str, since: bool, style: str = "-") -> None:
+def _color(name: Any, names: list[Any]) -> str:
+    """One colour per gravity or agent, the same in every panel of a figure."""
     import matplotlib.pyplot as plt
 
     colors = plt.rcParams["axes.prop_cycle"].by_key()["color"]
-    for i, (name, group) in enumerate(_by(runs, by).items()):
+    return colors[sorted(names).index(name) % len(colors)]
+
+
+def _curves(
+    ax: Any,
+    runs: list[RunInfo],
+    *,
+    by: str,
+    since: bool,
+    style: str = "-",
+    names: list[Any] | None = None,
+) -> None:
+    names = names or sorted({getattr(r, by) for r in runs})
+    for name, group in _by(runs, by).items():
         x, m, s = _band(group, since_change=since)
         if not len(x):
             continue
         label = f"g = {name:g}" if by == "gravity" else str(name)
-        c = colors[i % len(colors)]
+        c = _color(name, names)
         ax.plot(x, m, style, color=c, label=f"{label} (n={len(group)})")
         ax.fill_between(x, m - 2 * s, m + 2 * s, color=c, alpha=0.15, linewidth=0)
     fast_slow = [r for r in runs if r.cfg.agent.kind == "fast_slow"]
@@ -337,8 +351,10 @@ def plot_figure(
             fig, axes = plt.subplots(
                 1, len(gravities), figsize=(4.5 * len(gravities), 4), squeeze=False, sharey=True
             )
+            agents = sorted({r.agent for r in runs})
             for ax, g in zip(axes[0], gravities, strict=True):
-                _curves(ax, [r for r in runs if r.gravity == g], by="agent", since=True)
+                group = [r for r in runs if r.gravity == g]
+                _curves(ax, group, by="agent", since=True, names=agents)
                 ax.set_title(f"g = {g:g} m/s²")
                 ax.set_xlabel("real steps since the change")
                 ax.legend(fontsize=7)
@@ -350,7 +366,12 @@ def plot_figure(
             for ax, a in zip(axes[0], agents, strict=True):
                 style = "-" if "combined" in a else ":"
                 _curves(
-                    ax, [r for r in runs if r.agent == a], by="gravity", since=True, style=style
+                    ax,
+                    [r for r in runs if r.agent == a],
+                    by="gravity",
+                    since=True,
+                    style=style,
+                    names=gravities,
                 )
                 ax.set_title(a)
                 ax.set_xlabel("real steps since the change")

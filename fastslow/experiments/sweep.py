@@ -56,6 +56,7 @@ class Point:
             first checkpoint: the old directory is renamed ``<name>.failed-<n>``).
         rc: The exit status of the launch (``None`` until run).
         seconds: Wall-clock of the launch.
+        summary: The run's summary metrics (from ``run.json``) once it has ended.
     """
 
     name: str
