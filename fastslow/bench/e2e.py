@@ -164,10 +164,13 @@ def run_paper(*, quick: bool = False) -> list[Result]:
     out, pre_dir, pre_steps = [], None, 0
     for recipe in recipes:
         ov = ["agent.total_steps=1000"] if quick else []
-        if load_config(recipe).run.init_from is not None:  # starts from the pretraining
+        base = load_config(recipe)
+        if base.run.init_from is not None:  # starts from the pretraining
             ov = [f"run.init_from={pre_dir}"]
             if quick:
-                ov += [f"agent.total_steps={pre_steps + 1000}", f"env.shifts.0.at_step={pre_steps}"]
+                ov.append(f"agent.total_steps={pre_steps + 1000}")
+                if base.env.shifts:  # the change where the short pretraining ends
+                    ov.append(f"env.shifts.0.at_step={pre_steps}")
         run_dir = _run_recipe(recipe, ov)
         if recipe == pretrain:
             pre_dir, pre_steps = run_dir, load_config(run_dir / "config.yaml").agent.total_steps
