@@ -3,6 +3,8 @@ site_description: TorchRL components for agents that think fast (model-based SAC
 repo_url: https://example.invalid/fastslow
 docs_dir: docs
 strict: true
+not_in_nav: |
+  results/*.md
 theme:
   name: material
   font: false          # no web fonts: the docs build and render offline

@@ -224,6 +224,7 @@ def _curves(
     since: bool,
     style: str = "-",
     names: list[Any] | None = None,
+    shade: bool = True,
 ) -> None:
     names = names or sorted({getattr(r, by) for r in runs})
     for name, group in _by(runs, by).items():
@@ -235,7 +236,7 @@ def _curves(
         ax.plot(x, m, style, color=c, label=f"{label} (n={len(group)})")
         ax.fill_between(x, m - 2 * s, m + 2 * s, color=c, alpha=0.15, linewidth=0)
     fast_slow = [r for r in runs if r.cfg.agent.kind == "fast_slow"]
-    if fast_slow:
+    if fast_slow and shade:
         offset = (fast_slow[0].change or 0) if since else 0
         for j, (a, b) in enumerate(_slow_spans(fast_slow[0], offset)):
             ax.axvspan(
@@ -349,12 +350,17 @@ def plot_figure(
         gravities = sorted({r.gravity for r in runs})
         if figure == 6:
             fig, axes = plt.subplots(
-                1, len(gravities), figsize=(4.5 * len(gravities), 4), squeeze=False, sharey=True
+                1,
+                len(gravities),
+                figsize=(max(7.0, 4.5 * len(gravities)), 4),
+                squeeze=False,
+                sharey=True,
             )
             agents = sorted({r.agent for r in runs})
             for ax, g in zip(axes[0], gravities, strict=True):
                 group = [r for r in runs if r.gravity == g]
-                _curves(ax, group, by="agent", since=True, names=agents)
+                # every Fig. 6 planner acts for the whole window: nothing to shade
+                _curves(ax, group, by="agent", since=True, names=agents, shade=False)
                 ax.set_title(f"g = {g:g} m/s²")
                 ax.set_xlabel("real steps since the change")
                 ax.legend(fontsize=7)
