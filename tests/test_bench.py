@@ -54,3 +54,32 @@ def test_quick_collect_and_e2e_groups_report_ratios_and_a_profile(tmp_path: Path
     # the quick quickstart trains SAC and plans: both show up in the profile
     assert shares["sac_updates"] > 0 and shares["acting"] > 0 and shares["model_fit"] > 0
     assert "time: " in format_table(report)
+
+
+def test_paper_group_starts_the_init_from_recipes_from_the_pretraining(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """`e2e_paper` on two tiny stand-ins: the SAC pretraining, then a recipe starting from it."""
+    import fastslow.bench.e2e as e2e
+
+    tiny = (
+        "env: {name: fastslow/PointMass-v0, max_episode_steps: 50}\n"
+        "agent: {kind: sac, total_steps: 200, eval_every: 100, eval_episodes: 1,"
+        " random_steps: 100}\n"
+        "model: {hidden_size: 32, ensemble_size: 3, num_elites: 2, max_epochs: 2}\n"
+        "sac: {hidden_size: 32, batch_size: 32, updates_per_step: 1, rollout_length: 1,"
+        " rollouts_initial: 100, rollouts_per_epoch: 50}\n"
+        "checkpoint: {every: 0}\n"
+    )
+    paper = tmp_path / "paper"
+    paper.mkdir()
+    (paper / "fig5_sac_reduced.yaml").write_text(tiny)
+    (paper / "fig8_model_error_reduced.yaml").write_text(
+        tiny.replace("kind: sac", "kind: model_error") + 'run: {init_from: "nowhere/s{seed}"}\n'
+    )
+    monkeypatch.setattr(e2e, "recipes_dir", lambda: tmp_path)
+    results = {r.name: r for r in e2e.run_paper(quick=True)}
+    assert set(results) == {"e2e/fig5_sac_reduced", "e2e/fig8_model_error_reduced"}
+    assert results["e2e/fig5_sac_reduced"].ours > 0
+    # the probe's wall clock leaves the copied pretraining out
+    assert results["e2e/fig8_model_error_reduced"].ours < results["e2e/fig5_sac_reduced"].ours
