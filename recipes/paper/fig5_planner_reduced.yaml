@@ -6,6 +6,7 @@
 # return with far fewer samples: docs/performance.md); 3 evaluation episodes per 1,000
 # steps. (An earlier version with population 100, horizon 30, 5 iterations took 1,769 s
 # for seed 0 and reached an eval return of 35.2 at 10,000 steps.)
+# Measured: 1,082-1,442 s per run (one thread, two runs at a time; docs/results.md).
 env:
   name: HalfCheetah-v5
   max_episode_steps: 250

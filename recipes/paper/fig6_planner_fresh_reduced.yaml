@@ -3,6 +3,7 @@
 # fig6_planner_pretrained_reduced.yaml, 2,000 steps (the first episode random).
 #   fastslow sweep recipes/paper/fig6_planner_fresh_reduced.yaml --seeds 0 1 2 \
 #       --grid env.shifts.0.gravity=4.81,6.81,12.81,14.81
+# Measured: 207-213 s per run (one thread; docs/results.md).
 env:
   name: HalfCheetah-v5
   max_episode_steps: 250

@@ -5,6 +5,7 @@
 # 2,000 planner steps after the change instead of 10,000; iCEM with population 64,
 # horizon 15, 3 iterations (the planner of fig7_combined_reduced.yaml) instead of CEM
 # with 350 x 30 x 5; 3 evaluation episodes every 500 steps.
+# Measured: 256-262 s per run after the pretraining (one thread; docs/results.md).
 env:
   name: HalfCheetah-v5
   max_episode_steps: 250

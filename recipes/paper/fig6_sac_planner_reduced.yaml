@@ -3,6 +3,7 @@
 # after the change (the first episode SAC's, while the oracle flags the change).
 #   fastslow sweep recipes/paper/fig6_sac_planner_reduced.yaml --seeds 0 1 2 \
 #       --grid env.shifts.0.gravity=4.81,6.81,12.81,14.81
+# Measured: 293-317 s per run after the pretraining (one thread; docs/results.md).
 env:
   name: HalfCheetah-v5
   max_episode_steps: 250

@@ -5,6 +5,7 @@
 #       --grid env.shifts.0.gravity=4.81,6.81,12.81,14.81
 # The window after the change is 2,000 steps instead of 10,000, the model-only burn-in
 # 500 instead of 2,500; 2 SAC updates per real step; 3 evaluation episodes every 500.
+# Measured: 97-103 s per run after the pretraining (one thread; docs/results.md).
 env:
   name: HalfCheetah-v5
   max_episode_steps: 250

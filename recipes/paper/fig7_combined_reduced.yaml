@@ -6,6 +6,7 @@
 #       --grid env.shifts.0.gravity=4.81,6.81,12.81,14.81
 # After the change: 800 planner steps with SAC training from 200 steps after the change,
 # 2,000 steps in all; 2 SAC updates per real step; iCEM (population 64) for planning.
+# Measured: 195-333 s per run after the pretraining (one thread; docs/results.md).
 env:
   name: HalfCheetah-v5
   max_episode_steps: 250

@@ -3,6 +3,7 @@
 # and training throughout (no planner, no slow phase).
 #   fastslow sweep recipes/paper/fig7_sac_reduced.yaml --seeds 0 1 2 \
 #       --grid env.shifts.0.gravity=4.81,6.81,12.81,14.81
+# Measured: 87-110 s per run after the pretraining (one thread; docs/results.md).
 env:
   name: HalfCheetah-v5
   max_episode_steps: 250
