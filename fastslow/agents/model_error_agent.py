@@ -114,8 +114,8 @@ def run_model_error(ctx: RunContext) -> dict[str, Any]:
     real_std = (
         torch.cat(
             [
-                groups["random"]["next", keys.OBSERVATION] - groups["random"][keys.OBSERVATION],
-                groups["random"]["next", keys.REWARD],
+                groups["random"][keys.NEXT, keys.OBSERVATION] - groups["random"][keys.OBSERVATION],
+                groups["random"][keys.NEXT, keys.REWARD],
             ],
             -1,
         )

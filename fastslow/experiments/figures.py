@@ -28,6 +28,7 @@ from typing import Any
 import numpy as np
 
 from fastslow.config import Config, load_config
+from fastslow.experiments.plots import mode_spans
 from fastslow.experiments.rundir import read_metrics
 from fastslow.experiments.stats import aggregate
 
@@ -185,20 +186,7 @@ def _band(runs: list[RunInfo], *, since_change: bool) -> tuple[np.ndarray, ...]:
 
 
 def _slow_spans(run: RunInfo, offset: int) -> list[tuple[float, float]]:
-    spans, start, prev = [], None, 0
-    for r in run.rows:
-        if "agent/mode" not in r:
-            continue
-        slow = r["agent/mode"] == "slow"
-        if slow and start is None:
-            start = prev
-        elif not slow and start is not None:
-            spans.append((start - offset, prev - offset))
-            start = None
-        prev = r["step"]
-    if start is not None:
-        spans.append((start - offset, prev - offset))
-    return spans
+    return [(a - offset, b - offset) for a, b in mode_spans(run.rows, "slow")]
 
 
 def _by(runs: list[RunInfo], key: str) -> dict[Any, list[RunInfo]]:

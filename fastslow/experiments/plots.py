@@ -9,7 +9,7 @@ from fastslow.experiments.rundir import read_metrics
 __all__ = ["plot_run"]
 
 
-def _spans(rows: list[dict], mode: str) -> list[tuple[int, int]]:
+def mode_spans(rows: list[dict], mode: str) -> list[tuple[int, int]]:
     """``[start, end)`` step ranges in which ``agent/mode == mode``."""
     spans, start, prev = [], None, 0
     for r in rows:
@@ -58,7 +58,7 @@ def plot_run(run_dir: str | Path, out: str | Path | None = None) -> Path:
             alpha=0.15,
             label="± 2σ over episodes",
         )
-    for i, (a, b) in enumerate(_spans(rows, "slow")):
+    for i, (a, b) in enumerate(mode_spans(rows, "slow")):
         ax.axvspan(a, b, color="tab:orange", alpha=0.2, label="slow (planner)" if i == 0 else None)
     grav = [(r["step"], r["env/gravity"]) for r in rows if "env/gravity" in r]
     if grav and len({g for _, g in grav}) > 1:
