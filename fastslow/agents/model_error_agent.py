@@ -27,8 +27,8 @@ from fastslow.agents.common import RealEnvs, Steps
 from fastslow.agents.mbpo_learner import MBPOLearner
 from fastslow.experiments.context import RunContext
 from fastslow.models import model_error_by_source, plot_model_error
+from fastslow.models.diagnostics import one_step_predictions
 from fastslow.models.ensemble import GaussianEnsemble
-from fastslow.models.trainer import transitions
 
 __all__ = ["run_model_error"]
 
@@ -41,16 +41,8 @@ def _episodes(envs: RealEnvs, policy: Any, episodes: int, steps: int) -> TensorD
     return torch.cat([r.reshape(-1) for r in runs])
 
 
-@torch.no_grad()
 def _trace(model: GaussianEnsemble, data: TensorDictBase, dims: list[int]) -> dict[str, Any]:
-    obs, act, next_obs, rew = transitions(data)
-    k = model.num_elites
-    x = model.normalize_inputs(obs, act)
-    mean, logvar = model(x.expand(k, *x.shape), model.elite_idx)
-    mean = mean * model.out_std + model.out_mean
-    var = torch.exp(logvar) * model.out_std**2
-    pred, std = mean.mean(0), (var.mean(0) + mean.var(0, unbiased=False)).sqrt()
-    real = torch.cat([next_obs - obs, rew], -1)
+    pred, std, real = one_step_predictions(model, data)
     return {
         "real": real[:, dims].T.tolist(),
         "pred": pred[:, dims].T.tolist(),

@@ -329,7 +329,7 @@ def _summary(path: Path) -> dict[str, Any]:
 def run_sweep(
     recipe: str | Path,
     points: list[Point],
-    launcher: LocalLauncher | RayLauncher,
+    launcher: Launcher,
     *,
     sweep_dir: Path,
     echo: Any = print,

@@ -19,7 +19,28 @@ from torch import Tensor
 from fastslow.models.ensemble import GaussianEnsemble
 from fastslow.models.trainer import transitions
 
-__all__ = ["model_error_by_source", "plot_model_error"]
+__all__ = ["model_error_by_source", "one_step_predictions", "plot_model_error"]
+
+
+@torch.no_grad()
+def one_step_predictions(
+    model: GaussianEnsemble, data: TensorDictBase
+) -> tuple[Tensor, Tensor, Tensor]:
+    """The elites' mean prediction, its total spread and the real value, per transition.
+
+    Returns:
+        ``(pred, std, real)``, each ``[N, obs_dim + 1]``: the change of state, then the
+        reward; ``std`` is aleatoric plus epistemic.
+    """
+    device = model.in_mean.device
+    obs, act, next_obs, rew = (t.to(device) for t in transitions(data))
+    k = model.num_elites
+    x = model.normalize_inputs(obs, act)
+    mean, logvar = model(x.expand(k, *x.shape), model.elite_idx)
+    mean = mean * model.out_std + model.out_mean
+    var = torch.exp(logvar) * model.out_std**2
+    spread = (var.mean(0) + mean.var(0, unbiased=False)).sqrt()
+    return mean.mean(0), spread, torch.cat([next_obs - obs, rew], -1)
 
 
 @torch.no_grad()
@@ -51,23 +72,14 @@ def model_error_by_source(
         torch.Size([3])
     """
     result = {}
-    device = model.in_mean.device
-    k = model.num_elites
     for name, data in groups.items():
-        obs, act, next_obs, rew = (t.to(device) for t in transitions(data))
-        x = model.normalize_inputs(obs, act)
-        mean, logvar = model(x.expand(k, *x.shape), model.elite_idx)
-        mean = mean * model.out_std + model.out_mean
-        var = torch.exp(logvar) * model.out_std**2
-        pred = mean.mean(0)
-        spread = (var.mean(0) + mean.var(0, unbiased=False)).sqrt()
-        real = torch.cat([next_obs - obs, rew], -1)
+        pred, spread, real = one_step_predictions(model, data)
         err = pred - real
         result[name] = {
             "rmse": err.pow(2).mean(0).sqrt().cpu(),
             "bias": err.mean(0).cpu(),
             "pred_std": spread.mean(0).cpu(),
-            "n": torch.tensor([obs.shape[0]]),
+            "n": torch.tensor([real.shape[0]]),
         }
     return result
 
