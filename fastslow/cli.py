@@ -142,6 +142,13 @@ def _parser() -> argparse.ArgumentParser:
         "(every reduced paper recipe end to end: hours)",
     )
     bench.add_argument("--out", default="fastslow-bench.json", help="JSON report path")
+    bench.add_argument(
+        "--threads",
+        type=int,
+        metavar="N",
+        help="torch threads for ours, the baselines and the e2e recipes alike (default: "
+        "torch's); the report records it",
+    )
 
     ref = sub.add_parser(
         "reference",
@@ -265,7 +272,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         from fastslow.bench import format_table, run_suite
 
         try:
-            report = run_suite(args.only, quick=args.quick, out=args.out)
+            report = run_suite(args.only, quick=args.quick, out=args.out, threads=args.threads)
         except ValueError as exc:
             return _fail(str(exc))
         print(format_table(report))

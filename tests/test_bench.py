@@ -4,6 +4,7 @@ import json
 from pathlib import Path
 
 import pytest
+import torch
 
 from fastslow.bench import format_table, run_suite
 from fastslow.cli import main
@@ -11,10 +12,16 @@ from fastslow.cli import main
 
 def test_quick_model_suite_writes_the_report(tmp_path: Path) -> None:
     out = tmp_path / "bench.json"
-    report = run_suite(["model"], quick=True, out=out)
+    before = torch.get_num_threads()
+    try:
+        report = run_suite(["model"], quick=True, out=out, threads=1)
+        assert torch.get_num_threads() == 1
+    finally:
+        torch.set_num_threads(before)
     data = json.loads(out.read_text())
     assert data == json.loads(json.dumps(report))
     assert set(data["machine"]) >= {"cores", "torch", "threads", "device"}
+    assert data["machine"]["threads"] == 1
     names = [r["name"] for r in data["results"]]
     assert any(n.startswith("model/forward[") for n in names)
     assert any(n.startswith("model/train[") for n in names)
@@ -28,6 +35,8 @@ def test_quick_model_suite_writes_the_report(tmp_path: Path) -> None:
 def test_unknown_group_is_a_clear_error(capsys: pytest.CaptureFixture[str]) -> None:
     assert main(["bench", "--only", "nope"]) == 2
     assert "unknown benchmark group" in capsys.readouterr().err
+    assert main(["bench", "--only", "model", "--threads", "0"]) == 2
+    assert "threads: expected an integer >= 1, got 0" in capsys.readouterr().err
 
 
 def test_quick_collect_and_e2e_groups_report_ratios_and_a_profile(tmp_path: Path) -> None:

@@ -72,7 +72,11 @@ DEFAULT_GROUPS = ("model", "planner", "sac", "collect", "e2e")
 
 
 def run_suite(
-    groups: Sequence[str] | None = None, *, quick: bool = False, out: str | Path | None = None
+    groups: Sequence[str] | None = None,
+    *,
+    quick: bool = False,
+    out: str | Path | None = None,
+    threads: int | None = None,
 ) -> dict[str, object]:
     """Run benchmark groups and optionally write the JSON report.
 
@@ -80,17 +84,26 @@ def run_suite(
         groups: Group names (default: :data:`DEFAULT_GROUPS`).
         quick: A smaller, faster version (for CI).
         out: Where to write the JSON report; ``None`` writes nothing.
+        threads: ``torch.set_num_threads`` for the whole suite, ours and baselines
+            alike, and for the recipes the e2e groups run (``None`` keeps torch's
+            default). One thread leaves the other cores to other work.
 
     Returns:
         The report.
     """
+    import torch
+
     from fastslow.perf import tune_malloc
 
-    tune_malloc()
     names = list(groups) if groups else list(DEFAULT_GROUPS)
     unknown = [g for g in names if g not in GROUPS]
     if unknown:
         raise ValueError(f"unknown benchmark group(s) {unknown}; known: {list(GROUPS)}")
+    if threads is not None:
+        if threads < 1:
+            raise ValueError(f"threads: expected an integer >= 1, got {threads}")
+        torch.set_num_threads(threads)
+    tune_malloc()
     results = [r for g in names for r in GROUPS[g](quick)]
     report = {"machine": machine_info(), "quick": quick, "results": [r.as_dict() for r in results]}
     if out is not None:

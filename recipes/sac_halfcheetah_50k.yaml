@@ -1,0 +1,28 @@
+# MBPO SAC vs model-free SAC on HalfCheetah-250 to 50,000 real steps (the SAC issue's
+# learning curve; docs/results.md "SAC at 50k steps"). One-thread runs, two at a time:
+#   fastslow run recipes/sac_halfcheetah_50k.yaml run.seed=0 run.threads=1
+#   fastslow run recipes/sac_halfcheetah_50k.yaml sac.model_based=false \
+#       sac.updates_per_step=1 run.seed=0 run.threads=1            # model-free SAC
+# Between fig5_sac_reduced.yaml (10,000 steps) and fig5_sac.yaml (125,000): a 5,000-step
+# random burn-in (MBPO's HalfCheetah setting), 2 SAC updates per real step (the paper's
+# MBPO setting is 20: ten times the hours on this CPU), model fits capped at 30 epochs,
+# 10 evaluation episodes every 2,500 steps as in the paper's figures.
+env:
+  name: HalfCheetah-v5
+  max_episode_steps: 250
+agent:
+  kind: sac
+  total_steps: 50000
+  eval_every: 2500
+  eval_episodes: 10
+  random_steps: 5000
+model:
+  max_epochs: 30
+sac:
+  model_based: true
+  rollout_length: 10
+  rollouts_initial: 10000
+  rollouts_per_epoch: 5000
+  updates_per_step: 2
+run:
+  seed: 0
