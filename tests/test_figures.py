@@ -48,9 +48,14 @@ def test_figure5_curves_and_iqm_table(root: str, tmp_path: Path) -> None:
             evals = {1000: 1.0, 2000: 2.0, 9000: f, 9500: f, 10000: f}
             _fake_run(tmp_path / label, f"s{seed}", recipe, [f"run.seed={seed}"], evals)
     _fake_run(tmp_path / "SAC", "s9", sac, ["run.seed=9"], {1000: 99.0}, status="running")
+    free = {1000: 0.0, 9000: 3.0, 9500: 3.0, 10000: 3.0}
+    _fake_run(tmp_path / "free", "s0", sac, ["sac.model_based=false"], free)
     notes: list[str] = []
     out = plot_figure(
-        [tmp_path / "SAC", tmp_path / "CEM planner"], 5, tmp_path / "plots", echo=notes.append
+        [tmp_path / "SAC", tmp_path / "CEM planner", tmp_path / "free"],
+        5,
+        tmp_path / "plots",
+        echo=notes.append,
     )
     assert any("s9 is running; left out" in n for n in notes)
     rows = {r["agent"]: r for r in out["table"]}
@@ -59,6 +64,9 @@ def test_figure5_curves_and_iqm_table(root: str, tmp_path: Path) -> None:
     assert rows["SAC"]["final"]["iqm"] == pytest.approx(25.0)
     assert rows["CEM planner"]["final"]["iqm"] == pytest.approx(6.5)
     assert rows["SAC"]["early"]["iqm"] == pytest.approx(1.5)
+    # the same recipe with the model off is its own curve, not a fifth SAC seed
+    assert rows["SAC, model-free"]["seeds"] == 1
+    assert rows["SAC, model-free"]["final"]["iqm"] == pytest.approx(3.0)
     assert "| SAC | 9.81 | 4 |" in out["markdown"]
     for f in ("fig5.png", "fig5.pdf", "fig5.md", "fig5.json"):
         assert (tmp_path / "plots" / f).stat().st_size > 0

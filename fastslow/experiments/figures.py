@@ -1,9 +1,10 @@
 """The paper's figures from run directories: ``fastslow plot RUN_DIRS --figure 5|6|7|8``.
 
 Runs are grouped by *agent* (the recipe they came from, e.g. ``fig6_sac_reduced`` ->
-``SAC``) and *gravity* (the value after the run's last scheduled change; 9.81 without
-one), and aggregated over seeds: curves show the mean eval return with a ± 2σ band over
-seeds (the paper's "two-sigma" intervals), the table the interquartile mean with a 95 %
+``SAC``; ``, model-free`` is added where ``sac.model_based`` is off) and *gravity* (the
+value after the run's last scheduled change; 9.81 without one), and aggregated over
+seeds: curves show the mean eval return with a ± 2σ band over seeds (the paper's
+"two-sigma" intervals), the table the interquartile mean with a 95 %
 bootstrap interval (:mod:`fastslow.experiments.stats`) of a per-seed score:
 
 * Fig. 5 (standard gravity): ``early`` (mean eval return over the first 30 % of the
@@ -37,6 +38,7 @@ __all__ = ["PlotError", "RunInfo", "collect_runs", "plot_figure"]
 #: Recipe stems (``figN_`` and ``_reduced`` removed) -> agent labels.
 LABELS = {
     "sac": "SAC",
+    "sac_halfcheetah_50k": "SAC",
     "planner": "CEM planner",
     "planner_pretrained": "CEM, SAC-trained model",
     "planner_fresh": "CEM, fresh model",
@@ -83,7 +85,10 @@ def _agent_label(path: Path, cfg: Config) -> str:
     core = stem.removesuffix("_reduced")
     if core.startswith("fig") and "_" in core:
         core = core.split("_", 1)[1]
-    return LABELS.get(core, core)
+    label = LABELS.get(core, core)
+    if cfg.agent.kind == "sac" and not cfg.sac.model_based:
+        label += ", model-free"
+    return label
 
 
 def _run_dirs(paths: Iterable[str | Path]) -> list[Path]:
