@@ -1,6 +1,7 @@
 """The benchmark command writes the report format the performance issue names."""
 
 import json
+import tempfile
 from pathlib import Path
 
 import pytest
@@ -87,7 +88,12 @@ def test_paper_group_starts_the_init_from_recipes_from_the_pretraining(
         tiny.replace("kind: sac", "kind: model_error") + 'run: {init_from: "nowhere/s{seed}"}\n'
     )
     monkeypatch.setattr(e2e, "recipes_dir", lambda: tmp_path)
+    scratch = tmp_path / "tmp"
+    scratch.mkdir()
+    monkeypatch.setattr(tempfile, "tempdir", str(scratch))
     results = {r.name: r for r in e2e.run_paper(quick=True)}
+    left = [p.name for p in scratch.iterdir() if p.name.startswith(e2e.TMP_PREFIX)]
+    assert left == []  # the benchmark's run dirs are cleaned up
     assert set(results) == {"e2e/fig5_sac_reduced", "e2e/fig8_model_error_reduced"}
     assert results["e2e/fig5_sac_reduced"].ours > 0
     # the probe's wall clock leaves the copied pretraining out

@@ -22,6 +22,9 @@ from fastslow.bench.common import Result
 
 __all__ = ["PARTS", "profile", "recipes_dir", "run", "run_paper"]
 
+#: Prefix of the temporary directory the e2e runs write to (removed after each group).
+TMP_PREFIX = "fastslow-bench-e2e-"
+
 #: Profile part -> the ``time/…`` entries it sums (``env`` is collect minus act).
 PARTS = {
     "model_fit": ("time/model_fit_s",),
@@ -100,11 +103,10 @@ def _raw_random_rate(steps: int = 3_000, episode: int = 250) -> float:
     return steps / elapsed
 
 
-def _run_recipe(path: Path, overrides: list[str]) -> Path:
+def _run_recipe(path: Path, overrides: list[str], root: str) -> Path:
     from fastslow.config import load_config
     from fastslow.experiments import run_experiment
 
-    root = tempfile.mkdtemp(prefix="fastslow-bench-e2e-")
     cfg = load_config(path, [*overrides, f"logging.root_dir={root}", "logging.progress=false"])
     with warnings.catch_warnings():  # a --quick budget ends before the recipe's shifts
         warnings.filterwarnings("ignore", message="env.shifts at steps")
@@ -132,7 +134,8 @@ def run(*, quick: bool = False) -> list[Result]:
     recipe = recipes_dir() / "quickstart.yaml"
     if not recipe.is_file():
         raise ValueError(f"e2e: {recipe} not found (run the benchmark from a source checkout)")
-    prof = profile(_run_recipe(recipe, QUICK if quick else []))
+    with tempfile.TemporaryDirectory(prefix=TMP_PREFIX) as root:  # run dirs go with it
+        prof = profile(_run_recipe(recipe, QUICK if quick else [], root))
     raw = _raw_random_rate()
     return [
         Result(
@@ -156,11 +159,16 @@ def run_paper(*, quick: bool = False) -> list[Result]:
     that start from it (``run.init_from``) start from that run, and their wall clock
     leaves its pretraining out.
     """
-    from fastslow.config import load_config
-
     recipes = sorted((recipes_dir() / "paper").glob("*_reduced.yaml"))
     pretrain = recipes_dir() / "paper" / "fig5_sac_reduced.yaml"
     recipes.sort(key=lambda r: r != pretrain)  # the shared pretraining runs first
+    with tempfile.TemporaryDirectory(prefix=TMP_PREFIX) as root:  # run dirs go with it
+        return _run_paper(recipes, pretrain, root, quick)
+
+
+def _run_paper(recipes: list[Path], pretrain: Path, root: str, quick: bool) -> list[Result]:
+    from fastslow.config import load_config
+
     out, pre_dir, pre_steps = [], None, 0
     for recipe in recipes:
         ov = ["agent.total_steps=1000"] if quick else []
@@ -171,7 +179,7 @@ def run_paper(*, quick: bool = False) -> list[Result]:
                 ov.append(f"agent.total_steps={pre_steps + 1000}")
                 if base.env.shifts:  # the change where the short pretraining ends
                     ov.append(f"env.shifts.0.at_step={pre_steps}")
-        run_dir = _run_recipe(recipe, ov)
+        run_dir = _run_recipe(recipe, ov, root)
         if recipe == pretrain:
             pre_dir, pre_steps = run_dir, load_config(run_dir / "config.yaml").agent.total_steps
         prof = profile(run_dir)
