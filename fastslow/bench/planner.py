@@ -3,7 +3,8 @@
 - ``planner/cem_fp32_paper_model``, ``planner/cem_fp32_ensemble``: plain CEM at equal
   work (population 400, horizon 30, 5 iterations, top-k 64; the same candidates through
   the same networks), ms per action; plus the model FLOP rate during our planning as a
-  share of the float32 matmul rate.
+  share of the float32 matmul rate; ``…_compiled``: the same with ``planner.compile``
+  (the compile itself not counted).
 - ``planner/icem_evals``: model evaluations iCEM needs to reach the planned return that
   plain CEM reaches at population 400.
 - ``planner/bf16``: our planning with bfloat16 network passes vs float32.
@@ -162,6 +163,7 @@ def run(quick: bool = False) -> list[Result]:
         results += _equal_work("paper_model", paper, starts[0], repeat, peak, compile=True)
         ensemble = _model(7, 4, data, epochs=10)
         results += _equal_work("ensemble", ensemble, starts[0], repeat, peak)
+        results += _equal_work("ensemble", ensemble, starts[0], repeat, peak, compile=True)
         e32 = ModelReturn(ensemble, deterministic=True)
         e16 = ModelReturn(ensemble, deterministic=True, dtype=torch.bfloat16)
         o32, o16 = (_plain(torch.Generator().manual_seed(0)) for _ in range(2))
