@@ -189,6 +189,30 @@ def test_batched_members_equal_a_per_member_loop() -> None:
         torch.testing.assert_close(mean[m], out[:, :4])
 
 
+def test_member_subset_snapshot_predicts_as_the_members_and_leaves_the_rng_alone() -> None:
+    torch.manual_seed(0)
+    model = GaussianEnsemble(3, 1, members=5, elites=3, hidden_size=16)
+    idx = torch.tensor([4, 0, 2])
+    obs, act = torch.randn(3, 8, 3), torch.randn(3, 8, 1)
+    state = torch.get_rng_state()
+    sub = model.subset(idx)
+    assert torch.equal(torch.get_rng_state(), state)  # resumed runs stay bitwise equal
+    for det in (True, False):
+        want = model.step_members(
+            obs, act, idx, deterministic=det, generator=torch.Generator().manual_seed(1)
+        )
+        got = sub.step_members(
+            obs, act, None, deterministic=det, generator=torch.Generator().manual_seed(1)
+        )
+        assert all(torch.equal(w, g) for w, g in zip(want, got, strict=True))
+    # refreshed in place after the ensemble changes: the same object, the new weights
+    with torch.no_grad():
+        model.layers[0].weight.add_(1.0)
+    again = model.subset(idx, out=sub)
+    assert again is sub
+    assert torch.equal(sub.layers[0].weight, model.layers[0].weight[idx])
+
+
 def test_propagation_modes() -> None:
     model, _ = fit(linear(1000), epochs=5)
     obs, act = torch.randn(30, 2), torch.rand(30, 1)

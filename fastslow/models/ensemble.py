@@ -205,6 +205,63 @@ class GaussianEnsemble(nn.Module):
             module.to(torch.bfloat16)
         return twin
 
+    @torch.no_grad()
+    def subset(
+        self,
+        members: Tensor,
+        dtype: torch.dtype | None = None,
+        *,
+        out: GaussianEnsemble | None = None,
+    ) -> GaussianEnsemble:
+        """A snapshot holding only ``members`` (in that order), all of them elites.
+
+        ``step_members(obs, act, None)`` on the snapshot equals
+        ``step_members(obs, act, members)`` on this ensemble, without gathering the
+        members' weights at every call: planners rolling out on the elites build it
+        once per model version. The copy does not train or follow this ensemble.
+
+        Args:
+            members: Member indices ``[M]``.
+            dtype: Dtype of the copied network weights (``None``: unchanged; the
+                normalisers stay float32, as in :meth:`bfloat16_copy`).
+            out: An earlier snapshot of as many members to refresh in place (the same
+                object stays valid for a ``torch.compile``d rollout); ``None`` builds one.
+
+        Examples:
+            >>> m = GaussianEnsemble(3, 1, members=4, elites=2, hidden_size=8)
+            >>> idx = torch.tensor([2, 0])
+            >>> obs, act = torch.randn(2, 5, 3), torch.randn(2, 5, 1)
+            >>> a = m.step_members(obs, act, idx, deterministic=True)[0]
+            >>> b = m.subset(idx).step_members(obs, act, None, deterministic=True)[0]
+            >>> bool(torch.equal(a, b))
+            True
+        """
+        idx = members.to(self.elite_idx.device).long().flatten()
+        n = int(idx.numel())
+        twin = out
+        if twin is None or twin.members != n:
+            with torch.random.fork_rng(devices=[]):  # its init must not move the global RNG
+                twin = GaussianEnsemble(
+                    self.obs_dim,
+                    self.act_dim,
+                    members=n,
+                    elites=n,
+                    hidden_layers=len(self.layers),
+                    hidden_size=self.layers[0].out_features,
+                ).to(self.elite_idx.device)
+        for mine, theirs in zip([*twin.layers, twin.head], [*self.layers, self.head], strict=True):
+            mine.weight.copy_(theirs.weight[idx])
+            mine.bias.copy_(theirs.bias[idx])
+        for name in ("max_logvar", "min_logvar"):
+            getattr(twin, name).copy_(getattr(self, name))
+        for name in ("in_mean", "in_std", "out_mean", "out_std"):
+            getattr(twin, name).copy_(getattr(self, name))
+        twin.requires_grad_(False)
+        if dtype is not None and twin.head.weight.dtype != dtype:
+            for module in [*twin.layers, twin.head]:
+                module.to(dtype)
+        return twin
+
     @property
     def elites(self) -> Tensor:
         """Indices of the elite members (best on holdout)."""
@@ -364,6 +421,9 @@ class FoldedMeanModel:
         model: The ensemble.
         dtype: Dtype of the folded weights (``torch.float32`` or ``torch.bfloat16``);
             inputs and outputs stay float32.
+        members: Keep only these members, in this order (``None``: all). A planner that
+            evaluates on the elites folds them once instead of gathering their weights
+            at every step.
 
     Examples:
         >>> m = GaussianEnsemble(3, 1, members=2, elites=2, hidden_size=8)
@@ -372,11 +432,20 @@ class FoldedMeanModel:
         >>> b = FoldedMeanModel(m).step_members(obs, act, None)[0]
         >>> bool(torch.allclose(a, b, atol=1e-5))
         True
+        >>> c = FoldedMeanModel(m, members=torch.tensor([1])).step_members(obs[1:], act[1:], None)
+        >>> bool(torch.allclose(a[1:], c[0], atol=1e-5))
+        True
     """
 
     @torch.no_grad()
-    def __init__(self, model: GaussianEnsemble, dtype: torch.dtype = torch.float32) -> None:
-        self.obs_dim, self.members = model.obs_dim, model.members
+    def __init__(
+        self,
+        model: GaussianEnsemble,
+        dtype: torch.dtype = torch.float32,
+        members: Tensor | None = None,
+    ) -> None:
+        self.obs_dim = model.obs_dim
+        self.members = model.members if members is None else int(members.numel())
         first = model.layers[0]
         scale = (1.0 / model.in_std)[None, :, None]
         w1 = first.weight * scale
@@ -390,6 +459,11 @@ class FoldedMeanModel:
         self.weights = [w.to(dtype).contiguous() for w in self.weights]
         self.biases = [b.to(dtype).contiguous() for b in self.biases]
         self.head_w, self.head_b = self.head_w.to(dtype), self.head_b.to(dtype)
+        if members is not None:
+            keep = members.to(self.head_w.device)
+            self.weights = [w[keep].contiguous() for w in self.weights]
+            self.biases = [b[keep].contiguous() for b in self.biases]
+            self.head_w, self.head_b = self.head_w[keep].contiguous(), self.head_b[keep]
 
     @torch.no_grad()
     def step_members(

@@ -8,7 +8,8 @@ returns are averaged. The loop over the horizon calls the model's tensor-level
 :meth:`~fastslow.models.GaussianEnsemble.step_members` and nothing else, so
 ``torch.compile`` can fuse it. A ``bfloat16`` option runs the network passes on a
 bfloat16 copy of the weights (refreshed whenever the model's weights change) while the
-state and the returns stay float32.
+state and the returns stay float32. The rollouts run on a snapshot of just the members
+used, so no step gathers member weights.
 """
 
 from __future__ import annotations
@@ -77,24 +78,28 @@ class ModelReturn:
     def network(self) -> GaussianEnsemble | FoldedMeanModel:
         """What the rollouts run on.
 
-        Deterministic planning runs on a :class:`~fastslow.models.FoldedMeanModel`
-        snapshot (normalisers folded into the weights, in ``dtype``); sampled planning
-        on the ensemble itself, or its bfloat16 copy. Snapshots are rebuilt whenever the
-        model's weights or buffers change.
+        A snapshot of the members used (:meth:`members`, in order), so the rollout
+        never gathers member weights per step: deterministic planning runs on a
+        :class:`~fastslow.models.FoldedMeanModel` (normalisers folded into the
+        weights), sampled planning on :meth:`GaussianEnsemble.subset
+        <fastslow.models.GaussianEnsemble.subset>`, either in ``dtype``. Snapshots are
+        rebuilt whenever the model's weights or buffers (the elites among them) change.
         """
-        if self.dtype == torch.float32 and not self.deterministic:
-            return self.model
         version = sum(p._version for p in self.model.parameters()) + sum(
             b._version for b in self.model.buffers()
         )
         if self._shadow is None or version != self._shadow_version:
+            members = self.members()
             self._shadow = (
-                FoldedMeanModel(self.model, self.dtype)
+                FoldedMeanModel(self.model, self.dtype, members=members)
                 if self.deterministic
-                else self.model.bfloat16_copy()
+                else self.model.subset(members, self.dtype, out=self._ensemble_shadow())
             )
             self._shadow_version = version
         return self._shadow
+
+    def _ensemble_shadow(self) -> GaussianEnsemble | None:
+        return self._shadow if isinstance(self._shadow, GaussianEnsemble) else None
 
     def _rollout_impl(
         self,
@@ -132,8 +137,5 @@ class ModelReturn:
         if k > 1:
             acts = acts.repeat_interleave(k, dim=1)
         start = obs.float().expand(m, p * k, obs.shape[-1])
-        net = self.network()
-        if m == net.members and bool((members == torch.arange(m, device=members.device)).all()):
-            members = None  # every member in order: no per-step weight gather
-        ret = self._rollout(net, start, acts, members)
+        ret = self._rollout(self.network(), start, acts, None)  # the snapshot's members
         return ret.reshape(m, p, k).mean((0, 2))
