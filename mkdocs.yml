@@ -5,6 +5,7 @@ docs_dir: docs
 strict: true
 not_in_nav: |
   results/*.md
+  results/**/*.md
 theme:
   name: material
   font: false          # no web fonts: the docs build and render offline
