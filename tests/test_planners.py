@@ -213,6 +213,13 @@ def test_model_return_ranks_sequences_and_bf16_agrees() -> None:
     fp32 = j(obs, cands)
     bf16 = ModelReturn(model, particles=4, deterministic=True, dtype=torch.bfloat16)(obs, cands)
     assert (bf16 - fp32).abs().max() < 0.05 * fp32.abs().max()
+    # sampled planning runs on a bfloat16 snapshot of the elites: same noise, close returns
+    sampled = {}
+    for dtype in (torch.float32, torch.bfloat16):
+        torch.manual_seed(3)
+        sampled[dtype] = ModelReturn(model, particles=4, dtype=dtype)(obs, cands)
+    gap = (sampled[torch.bfloat16] - sampled[torch.float32]).abs().max()
+    assert gap < 0.05 * sampled[torch.float32].abs().max()
 
 
 def test_planner_on_a_learned_model_picks_the_optimal_action() -> None:

@@ -192,19 +192,6 @@ class GaussianEnsemble(nn.Module):
         logvar = self.min_logvar + F.softplus(logvar - self.min_logvar)
         return mean, logvar
 
-    def bfloat16_copy(self) -> GaussianEnsemble:
-        """A copy whose network weights are bfloat16 (normalisers stay float32).
-
-        Predictions of the copy take and return float32; only the matrix products run
-        in bfloat16. Planners use it for cheaper arithmetic.
-        """
-        import copy
-
-        twin = copy.deepcopy(self)
-        for module in [*twin.layers, twin.head]:
-            module.to(torch.bfloat16)
-        return twin
-
     @torch.no_grad()
     def subset(
         self,
@@ -222,8 +209,8 @@ class GaussianEnsemble(nn.Module):
 
         Args:
             members: Member indices ``[M]``.
-            dtype: Dtype of the copied network weights (``None``: unchanged; the
-                normalisers stay float32, as in :meth:`bfloat16_copy`).
+            dtype: Dtype of the copied network weights (``None``: unchanged); the
+                normalisers stay float32, and predictions take and return float32.
             out: An earlier snapshot of as many members to refresh in place (the same
                 object stays valid for a ``torch.compile``d rollout); ``None`` builds one.
 
