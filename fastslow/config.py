@@ -79,6 +79,11 @@ def _f(
     return field(default=default, metadata=meta)
 
 
+#: Default gradient-step cap of a model refit (``model.refit_steps``); measured in
+#: docs/model.md ("Bounded refits").
+REFIT_STEPS = 500
+
+
 # --------------------------------------------------------------------------- sections
 @dataclass
 class ShiftConfig:
@@ -193,7 +198,28 @@ class ModelConfig:
         0.2, help="Share of D_real held out for early stopping.", ge=0, le=0.9
     )
     max_epochs: int = _f(100, help="Epoch cap per fit.", paper="Sec. IV-A: 100", ge=1)
+    refit_steps: int | None = _f(
+        REFIT_STEPS,
+        help="Gradient-step cap of every model fit after the first (a refit on D_real "
+        "grown by an episode starts from the last fit's weights; early stopping and "
+        "max_epochs still apply); None: no cap. Default chosen by measurement "
+        "(docs/model.md, benchmarks/refit_steps.py).",
+        paper="Sec. IV-A: 100 epochs with early stopping per fit",
+        ge=1,
+    )
     patience: int = _f(5, help="Epochs without a > 1 % holdout improvement before stopping.", ge=1)
+    holdout_split: Literal["fixed", "redrawn"] = _f(
+        "fixed",
+        help="`fixed`: each row of D_real is held out or trained on for good, so early "
+        "stopping measures generalisation; `redrawn`: a fresh random holdout each fit "
+        "(MBPO's split, and this library's before 2026-12-15; kept for comparisons).",
+    )
+    max_holdout: int = _f(
+        5_000, help="Held-out rows scored per fit (a random subset of the holdout).", ge=1
+    )
+    logvar_penalty: float = _f(
+        0.01, help="Weight of the soft log-variance bound term in the model loss.", ge=0
+    )
     propagation: Literal["random_member", "fixed_member", "mean"] = _f(
         "random_member",
         help="Rollout member choice: a random elite per step, one elite per particle, "
@@ -326,7 +352,9 @@ class SACConfig:
         paper="Sec. VI: model-based is more sample-efficient",
     )
     updates_per_step: int = _f(
-        20, help="SAC updates per real step (MBPO's HalfCheetah: 20; model-free: 1).", ge=1
+        20,
+        help="SAC updates per real step (MBPO: 20 on Hopper, 40 on HalfCheetah; model-free: 1).",
+        ge=1,
     )
     real_ratio: float = _f(
         0.0,
@@ -345,8 +373,21 @@ class SACConfig:
         paper="Sec. IV-B (Fig. 6): 2,500",
         ge=0,
     )
-    fused: bool = _f(False, help="Fused Adam kernels for the SAC optimizers.")
+    fused: bool = _f(True, help="Fused Adam kernels for the SAC optimizers (one kernel per group).")
     compile: bool = _f(False, help="torch.compile the SAC loss.")
+    loss: Literal["fast", "torchrl"] = _f(
+        "fast",
+        help="SAC loss module: `fast` (fastslow.sac.FastSACLoss, TorchRL's SACLoss on "
+        "plain tensors, tested equal to it) or `torchrl` (TorchRL's SACLoss, the "
+        "reference). Same parameters, initialisation and checkpoints.",
+    )
+    nan_check_every: int | None = _f(
+        None,
+        help="Read the SAC non-finite-loss flag every N updates (None: 1 on CPU, where "
+        "no step is ever taken on a bad loss; 100 on CUDA, to avoid a host sync per "
+        "update).",
+        ge=1,
+    )
 
 
 @dataclass

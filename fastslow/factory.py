@@ -42,8 +42,16 @@ def make_model(
     ).to(device)
 
 
-def make_model_trainer(cfg: ModelConfig, model: GaussianEnsemble) -> EnsembleTrainer:
-    """The ensemble trainer of a recipe's ``model`` section."""
+def make_model_trainer(
+    cfg: ModelConfig, model: GaussianEnsemble, *, split_seed: int = 0
+) -> EnsembleTrainer:
+    """The ensemble trainer of a recipe's ``model`` section.
+
+    Args:
+        cfg: The ``model`` section.
+        model: The ensemble to train.
+        split_seed: Seed of the fixed holdout assignment (the run's seed).
+    """
     return EnsembleTrainer(
         model,
         learning_rate=cfg.learning_rate,
@@ -52,6 +60,11 @@ def make_model_trainer(cfg: ModelConfig, model: GaussianEnsemble) -> EnsembleTra
         holdout_ratio=cfg.holdout_ratio,
         max_epochs=cfg.max_epochs,
         patience=cfg.patience,
+        max_holdout=cfg.max_holdout,
+        logvar_penalty=cfg.logvar_penalty,
+        refit_steps=cfg.refit_steps,
+        split=cfg.holdout_split,
+        split_seed=split_seed,
     )
 
 

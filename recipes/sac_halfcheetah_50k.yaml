@@ -4,8 +4,8 @@
 #   fastslow run recipes/sac_halfcheetah_50k.yaml sac.model_based=false \
 #       sac.updates_per_step=1 run.seed=0 run.threads=1            # model-free SAC
 # Between fig5_sac_reduced.yaml (10,000 steps) and fig5_sac.yaml (125,000): a 5,000-step
-# random burn-in (MBPO's HalfCheetah setting), 2 SAC updates per real step (the paper's
-# MBPO setting is 20: ten times the hours on this CPU), model fits capped at 30 epochs,
+# random burn-in, 2 SAC updates per real step (MBPO's authors use 40 on HalfCheetah,
+# 20 on Hopper: ten to twenty times the hours on this CPU), model fits capped at 30 epochs,
 # 10 evaluation episodes every 2,500 steps as in the paper's figures.
 env:
   name: HalfCheetah-v5

@@ -166,6 +166,12 @@ LEARNED = [
     "planner.horizon=8",
     "switching.detector=learned",
     "switching.calibration_episodes=10",
+    # Measured 2026-12-15: with the default fixed holdout split this seed raises a false
+    # alarm at 1,100 (the surprise statistic moves with the fits' early stops); the
+    # per-episode detector is calibrated on redrawn splits. A regression case for the
+    # learned-detector issue; see docs/fast_slow.md.
+    "model.holdout_split=redrawn",
+    "model.refit_steps=null",
     "switching.planner_steps=300",
     "switching.sac_burn_in=100",
     "checkpoint.every=0",

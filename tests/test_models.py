@@ -308,3 +308,43 @@ def test_trainer_fits_from_a_torchrl_replay_buffer() -> None:
     nxt, _ = model.predict(test[keys.OBSERVATION], test[keys.ACTION], mode="mean")
     assert (nxt - test[keys.NEXT, keys.OBSERVATION]).pow(2).mean().sqrt() < 0.05
     assert result.epochs >= 1
+
+
+def test_holdout_rows_are_fixed_and_never_trained_on() -> None:
+    """Corrupt exactly the held-out rows: a fit must not learn them, at any buffer size."""
+    trainer = EnsembleTrainer(GaussianEnsemble(2, 1, members=2, elites=1))
+    mask = trainer.holdout_mask(3000)
+    assert torch.equal(mask[:1000], trainer.holdout_mask(1000))  # a row keeps its split
+    assert 0.17 < mask.float().mean() < 0.23  # holdout_ratio 0.2
+    assert not torch.equal(mask, EnsembleTrainer(trainer.model, split_seed=1).holdout_mask(3000))
+    data = linear(3000)
+    data[keys.NEXT, keys.OBSERVATION][mask] += 5.0  # held-out rows lie
+    clean = linear(3000)
+    bias = {}
+    for split in ("fixed", "redrawn"):  # patience off: the lying holdout never improves
+        model, result = fit(data, epochs=40, patience=40, split=split)
+        pred, _ = model.predict(clean[keys.OBSERVATION], clean[keys.ACTION], mode="mean")
+        bias[split] = float((pred - clean[keys.NEXT, keys.OBSERVATION]).mean())
+        if split == "fixed":
+            assert min(result.holdout_mse) > 10  # scored on the lying rows only
+    # lies of +5 on one row in five: a fit that trains on them predicts about +1 too high
+    assert abs(bias["fixed"]) < 0.1, bias  # trained on the true rows only
+    assert bias["redrawn"] > 0.5, bias  # a redrawn split trains on the lies
+
+
+def test_refits_are_bounded_in_gradient_steps_and_the_count_is_checkpointed() -> None:
+    torch.manual_seed(0)
+    model = GaussianEnsemble(2, 1, members=3, elites=2, hidden_size=32)
+    trainer = EnsembleTrainer(model, max_epochs=30, patience=30, refit_steps=7, batch_size=64)
+    first = trainer.fit(linear(2000), generator=gen())
+    assert first.grad_steps == 30 * 25  # the first fit is not capped (1600 rows / 64)
+    second = trainer.fit(linear(2250), generator=gen())
+    assert second.grad_steps == 7 and second.epochs == 1
+    clone = EnsembleTrainer(model, refit_steps=7)
+    clone.load_state_dict(trainer.state_dict())
+    assert clone.fits == 2
+    uncapped = EnsembleTrainer(model, max_epochs=2, refit_steps=None, batch_size=64)
+    uncapped.load_state_dict(trainer.state_dict())
+    assert uncapped.fit(linear(2250), generator=gen()).grad_steps == 2 * 29
+    with pytest.raises(ValueError, match="split must be"):
+        EnsembleTrainer(model, split="sometimes")  # type: ignore[arg-type]

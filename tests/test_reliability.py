@@ -177,13 +177,13 @@ def test_resume_errors_are_one_line(
 def _nan_at(monkeypatch: pytest.MonkeyPatch, update: int, times: int) -> list[int]:
     real, fired = SACUpdate.__call__, []
 
-    def poisoned(self, batch):
+    def poisoned(self, batch, **kw):
         if self.count == update and len(fired) < times:
             fired.append(self.count)
             raise FloatingPointError(
                 f"SACUpdate: non-finite loss_qvalue at update {self.count}; no step taken"
             )
-        return real(self, batch)
+        return real(self, batch, **kw)
 
     monkeypatch.setattr(SACUpdate, "__call__", poisoned)
     return fired

@@ -19,6 +19,7 @@ from fastslow.agents.common import extend_real, make_real_buffer
 from fastslow.config import Config
 from fastslow.experiments.checkpoint import buffer_state, load_buffer_state
 from fastslow.factory import make_model, make_model_trainer, make_sample_weights
+from fastslow.models import episode_error
 from fastslow.sac import SACUpdate, branch_rollouts, done_fn_for, make_sac
 
 __all__ = ["MBPOLearner"]
@@ -52,12 +53,14 @@ class MBPOLearner:
             gamma=cfg.sac.gamma,
             tau=cfg.sac.tau,
             alpha_init=cfg.sac.alpha_init,
+            loss=cfg.sac.loss,
         )
         self.update = SACUpdate(
             self.sac,
             learning_rate=cfg.sac.learning_rate,
             fused=cfg.sac.fused,
             compile=cfg.sac.compile,
+            nan_check_every=cfg.sac.nan_check_every,
         )
         self.d_real = make_real_buffer(cfg)
         self.model_based = model_based
@@ -65,7 +68,7 @@ class MBPOLearner:
         self.fitted = False
         if model_based:
             self.model = make_model(cfg.model, obs_dim, low.numel())
-            self.trainer = make_model_trainer(cfg.model, self.model)
+            self.trainer = make_model_trainer(cfg.model, self.model, split_seed=cfg.run.seed)
             self.done_fn = done_fn_for(cfg.env.name)
             self.d_art = TensorDictReplayBuffer(storage=LazyTensorStorage(cfg.sac.art_capacity))
 
@@ -121,12 +124,7 @@ class MBPOLearner:
         """
         if not self.fitted:
             return None
-        from fastslow.models import transitions
-
-        obs, act, nxt, rew = transitions(batch)
-        pred, pred_rew = self.model.predict(obs, act, mode="mean")
-        err = self.model.targets(obs, pred, pred_rew) - self.model.targets(obs, nxt, rew)
-        return float(err.pow(2).mean())
+        return episode_error(self.model, batch)
 
     def fit_model(self, change_step: int | None) -> dict[str, float]:
         """Retrain the model on ``D_real``; samples since ``change_step`` weighted by recipe."""
@@ -171,7 +169,8 @@ class MBPOLearner:
 
     def train_sac(self, updates: int) -> dict[str, Any]:
         """``updates`` SAC updates on ``D_art`` (model-based) or ``D_real``."""
-        metrics: dict[str, Any] = {}
-        for _ in range(updates):
-            metrics = self.update(self._batch())
-        return metrics
+        for i in range(updates):  # metrics read on the host for the last update only
+            metrics = self.update(self._batch(), metrics=i == updates - 1)
+        if self.update.nan_check_every > 1:
+            self.update.check()
+        return metrics if updates else {}

@@ -17,6 +17,7 @@ from fastslow import keys
 from fastslow.agents.common import EpisodeLog, RealEnvs, extend_real, last_change, make_real_buffer
 from fastslow.experiments.context import RunContext
 from fastslow.factory import make_model, make_model_trainer, make_planner, make_sample_weights
+from fastslow.models import episode_error
 from fastslow.planners import PlannerPolicy
 
 __all__ = ["run_planner"]
@@ -42,7 +43,7 @@ def run_planner(ctx: RunContext) -> dict[str, Any]:
     low, high = envs.bounds
     obs_dim = envs.env.observation_spec[keys.OBSERVATION].shape[-1]
     model = make_model(cfg.model, obs_dim, low.numel())
-    trainer = make_model_trainer(cfg.model, model)
+    trainer = make_model_trainer(cfg.model, model, split_seed=seed)
     fit_rng = torch.Generator().manual_seed(seed)
     planner = make_planner(
         cfg.planner, model, low, high, generator=torch.Generator().manual_seed(seed + 1)
@@ -73,6 +74,8 @@ def run_planner(ctx: RunContext) -> dict[str, Any]:
             metrics = log.start(batch, "slow" if loop.fitted else "random")
             if PlannerPolicy.RETURN in batch.keys(True):
                 metrics["planner/return"] = float(batch[PlannerPolicy.RETURN].mean())
+            if loop.fitted:  # how well M knew this episode, before it is refitted on it
+                metrics["model/episode_error"] = episode_error(model, batch)
             # Retrain M on D_real (samples since a change weighted by model.weighting).
             with log.timed("model_fit"):
                 data = d_real[:]

@@ -56,6 +56,8 @@ def run_sac(ctx: RunContext) -> dict[str, Any]:
             step = loop.step
             mode = "fast" if step > cfg.agent.random_steps else "random"
             metrics = log.start(batch, mode)
+            if learner.model_based and (error := learner.episode_error(batch)) is not None:
+                metrics["model/episode_error"] = error  # before M is refitted on it
             change = last_change(cfg.env, step)
             # after a change, sac.retrain_delay steps refit only the model (Fig. 6)
             adapting = change is not None and step - change < cfg.sac.retrain_delay

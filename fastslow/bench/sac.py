@@ -1,9 +1,23 @@
-"""SAC update benchmarks: ours vs TorchRL's reference eager update and a plain-PyTorch one.
+"""SAC update benchmarks: ours vs TorchRL's published update and a plain-PyTorch one.
 
-Same networks (two hidden layers of 256), batch 256, HalfCheetah sizes. "TorchRL
-reference" is the ``sota-implementations/sac`` update: ``SACLoss`` + three Adam
-optimizers, eager. "Plain PyTorch" is a CleanRL-style SAC update on ``nn.Sequential``
-networks with no TensorDict, written here only as a baseline.
+Same networks (two hidden layers of 256), batch 256, HalfCheetah sizes, one process,
+timed interleaved. The baselines:
+
+- **TorchRL sota** (:class:`_SotaUpdate`): the update of TorchRL's
+  ``sota-implementations/sac/sac.py`` as far as torchrl 0.14 allows: ``SACLoss``
+  (built by our ``make_sac(loss="torchrl")``: the same networks, ``loss_function="l2"``
+  as ours, the rest as the sota script builds it), three Adam
+  optimizers grouped by ``group_optimizers``, one backward of the summed losses,
+  ``SoftUpdate``, ``loss_td.detach_()`` returned; eager (the sota script's
+  ``compile``/``cudagraphs`` options are off by default). No NaN check, no host syncs.
+- **plain PyTorch** (:class:`_PlainSAC`): a CleanRL-style update on ``nn.Sequential``
+  networks, no TensorDict, one backward; the actor loss reads the critics through
+  detached weights (as SAC detaches them), so nothing but the critic loss reaches the
+  critics.
+
+Ours is :class:`~fastslow.sac.SACUpdate` on :class:`~fastslow.sac.FastSACLoss` with
+fused Adam, as the agents run it (the NaN guard on, metrics not read: the agents read
+them once per training call); ``sac/nan_guard`` reports the guard's own cost.
 """
 
 from __future__ import annotations
@@ -18,7 +32,7 @@ from torch import nn
 
 from fastslow import keys
 from fastslow.bench.common import Result
-from fastslow.sac import SACUpdate, make_sac
+from fastslow.sac import SACModules, SACUpdate, make_sac
 
 __all__ = ["run"]
 
@@ -41,8 +55,8 @@ def _batch() -> TensorDict:
     )
 
 
-def _rate(step, n: int) -> float:
-    for _ in range(max(5, n // 10)):
+def _rate(step, n: int, warmup: int | None = None) -> float:
+    for _ in range(max(5, n // 10) if warmup is None else warmup):
         step()
     start = time.perf_counter()
     for _ in range(n):
@@ -79,6 +93,15 @@ class _PlainSAC:
         ).sum(-1, keepdim=True)
         return a, logp
 
+    def _q(self, q: nn.Sequential, x: torch.Tensor, detach: bool = False) -> torch.Tensor:
+        w = [(m.weight, m.bias) for m in q if isinstance(m, nn.Linear)]
+        if detach:  # the actor loss does not train the critics
+            w = [(a.detach(), b.detach()) for a, b in w]
+        for i, (a, b) in enumerate(w):
+            x = F.linear(x, a, b)
+            x = F.relu(x) if i < len(w) - 1 else x
+        return x
+
     def __call__(self, b: TensorDict) -> None:
         obs, act = b[keys.OBSERVATION], b[keys.ACTION]
         nobs, rew = b[keys.NEXT, keys.OBSERVATION], b[keys.NEXT, keys.REWARD]
@@ -92,7 +115,8 @@ class _PlainSAC:
         q_loss = sum(F.mse_loss(q(x), y) for q in self.qs)
         a, logp = self._pi(obs)
         xa = torch.cat([obs, a], -1)
-        a_loss = (alpha * logp - torch.min(self.qs[0](xa), self.qs[1](xa))).mean()
+        q_pi = torch.min(self._q(self.qs[0], xa, True), self._q(self.qs[1], xa, True))
+        a_loss = (alpha * logp - q_pi).mean()
         al_loss = -(self.log_alpha * (logp.detach() + self.target_entropy)).mean()
         for opt in (self.a_opt, self.q_opt, self.al_opt):
             opt.zero_grad(set_to_none=True)
@@ -105,35 +129,97 @@ class _PlainSAC:
                     tp.lerp_(p, 0.005)
 
 
+class _SotaUpdate:
+    """TorchRL's ``sota-implementations/sac`` update on TorchRL's ``SACLoss`` (baseline).
+
+    Differs from the script only where the script is not a function of the loss: the
+    networks are ours (``make_sac``: the same MLPs, ``TanhNormal``, twin critics) and
+    the batch comes from memory, not a replay buffer.
+    """
+
+    def __init__(self, sac: SACModules) -> None:
+        from torchrl.objectives import group_optimizers
+
+        loss = self.loss = sac.loss
+        self.optimizer = group_optimizers(
+            torch.optim.Adam(loss.actor_network_params.flatten_keys().values(), lr=3e-4),
+            torch.optim.Adam(loss.qvalue_network_params.flatten_keys().values(), lr=3e-4),
+            torch.optim.Adam([loss.log_alpha], lr=3e-4),
+        )
+        self.target_update = sac.target_update
+
+    def __call__(self, batch: TensorDict) -> TensorDict:
+        loss_td = self.loss(batch)
+        (loss_td["loss_actor"] + loss_td["loss_qvalue"] + loss_td["loss_alpha"]).sum().backward()
+        self.optimizer.step()
+        self.optimizer.zero_grad(set_to_none=True)
+        self.target_update.step()
+        return loss_td.detach_()
+
+
+def _interleaved(steps: dict[str, object], n: int, rounds: int) -> dict[str, float]:
+    """Median updates/s of each step, timed in ``rounds`` interleaved rounds of ``n``."""
+    rates: dict[str, list[float]] = {k: [] for k in steps}
+    for step in steps.values():  # warm-up
+        for _ in range(max(5, n // 5)):
+            step()  # type: ignore[operator]
+    for _ in range(rounds):
+        for name, step in steps.items():
+            rates[name].append(_rate(step, n, warmup=0))  # type: ignore[arg-type]
+    return {k: sorted(v)[len(v) // 2] for k, v in rates.items()}
+
+
 def run(quick: bool = False) -> list[Result]:
-    """``sac/update`` and ``sac/update_plain``."""
+    """``sac/update`` (vs TorchRL sota), ``sac/update_plain`` and ``sac/nan_guard``."""
     torch.manual_seed(0)
-    n = 50 if quick else 300
+    n, rounds = (20, 3) if quick else (60, 7)
     batch = _batch()
     low, high = -torch.ones(ACT), torch.ones(ACT)
     ours = SACUpdate(make_sac(OBS, low, high), fused=True)
-    reference = SACUpdate(make_sac(OBS, low, high))  # SACLoss + Adam, eager: the sota loop
+    unguarded = SACUpdate(make_sac(OBS, low, high), fused=True, nan_check_every=10**9)
+    sota = _SotaUpdate(make_sac(OBS, low, high, loss="torchrl"))
     plain = _PlainSAC()
-    r_ours = _rate(lambda: ours(batch), n)
-    r_ref = _rate(lambda: reference(batch), n)
-    r_plain = _rate(lambda: plain(batch), n)
+    r = _interleaved(
+        {
+            "ours": lambda: ours(batch, metrics=False),
+            "ours_unguarded": lambda: unguarded(batch, metrics=False),
+            "sota": lambda: sota(batch),
+            "plain": lambda: plain(batch),
+        },
+        n,
+        rounds,
+    )
+    note = (
+        f"256x256 nets, batch 256; median of {rounds} interleaved rounds of {n}; ours: "
+        "FastSACLoss, fused Adam, NaN guard every update"
+    )
     return [
         Result(
             "sac/update",
             "updates/s",
-            r_ours,
-            r_ref,
-            "TorchRL reference update (SACLoss + Adam, eager, sota-implementations/sac)",
-            r_ours / r_ref,
-            "256x256 nets, batch 256; ours: fused Adam",
+            r["ours"],
+            r["sota"],
+            "TorchRL sota-implementations/sac update (SACLoss, grouped Adam, eager)",
+            r["ours"] / r["sota"],
+            note,
         ),
         Result(
             "sac/update_plain",
             "updates/s",
-            r_ours,
-            r_plain,
-            "plain-PyTorch SAC update (same nets, no TensorDict)",
-            r_ours / r_plain,
-            "256x256 nets, batch 256",
+            r["ours"],
+            r["plain"],
+            "plain-PyTorch SAC update (same nets, no TensorDict, critics detached in the "
+            "actor loss)",
+            r["ours"] / r["plain"],
+            note,
+        ),
+        Result(
+            "sac/nan_guard",
+            "updates/s",
+            r["ours"],
+            r["ours_unguarded"],
+            "ours without the per-update NaN guard",
+            r["ours"] / r["ours_unguarded"],
+            "the guard's cost: 1 - ratio",
         ),
     ]

@@ -5,7 +5,8 @@ Layout of one run::
     runs/<run_name>/
       config.yaml      the resolved recipe (load it back with fastslow.config.load_config)
       run.json         status (running | finished | interrupted | failed), recipe, overrides,
-                       seed, versions, start/end times, W&B run id
+                       seed, versions, the git commit of the code (and of each resume),
+                       start/end times, W&B run id
       metrics.jsonl    one JSON object per line: {"step": ..., "time": ..., "<group>/<name>": ...}
       checkpoints/     ckpt-<step>.pt: the run's whole state (see fastslow.experiments.checkpoint)
       metrics.discarded.jsonl
@@ -43,6 +44,40 @@ def _atomic_write(path: Path, text: str) -> None:
         fh.flush()
         os.fsync(fh.fileno())
     os.replace(tmp, path)
+
+
+def source_commit() -> dict[str, Any] | None:
+    """The git commit of the fastslow code that runs, and whether it had local changes.
+
+    ``{"commit": <sha>, "dirty": bool}`` where the package lives in a git checkout (an
+    editable install), else ``None``. Recorded in ``run.json`` at the start and at each
+    resume, so every result names the code it came from.
+    """
+    import subprocess
+
+    import fastslow
+
+    root = Path(fastslow.__file__).resolve().parent.parent
+    if not (root / ".git").exists():
+        return None
+    try:
+        sha = subprocess.run(
+            ["git", "-C", str(root), "rev-parse", "HEAD"],
+            capture_output=True,
+            text=True,
+            timeout=10,
+            check=True,
+        ).stdout.strip()
+        dirty = subprocess.run(
+            ["git", "-C", str(root), "status", "--porcelain", "--", "fastslow"],
+            capture_output=True,
+            text=True,
+            timeout=10,
+            check=True,
+        ).stdout.strip()
+    except (OSError, subprocess.SubprocessError):
+        return None
+    return {"commit": sha, "dirty": bool(dirty)}
 
 
 class RunDir:
@@ -110,6 +145,7 @@ class RunDir:
                     "torch": torch.__version__,
                     "torchrl": torchrl.__version__,
                 },
+                "source": source_commit(),
             }
         )
         return rd

@@ -28,7 +28,7 @@ from fastslow.experiments.checkpointer import FORMAT, Checkpointer
 from fastslow.experiments.context import RunContext
 from fastslow.experiments.pretrained import Pretrained, check_compatible, load_pretrained
 from fastslow.experiments.progress import Progress
-from fastslow.experiments.rundir import MetricsLogger, RunDir, cut_metrics
+from fastslow.experiments.rundir import MetricsLogger, RunDir, cut_metrics, source_commit
 from fastslow.seeding import seed_everything
 
 __all__ = [
@@ -182,6 +182,7 @@ def resume_experiment(
             "at": datetime.now(timezone.utc).isoformat(timespec="seconds"),
             "discarded_metrics_bytes": moved,
             "overrides": overrides,
+            "source": source_commit(),
         },
     ]
     run_dir.update_status(status="running", resumes=resumes)

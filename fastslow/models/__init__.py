@@ -1,6 +1,6 @@
 """The shared dynamics model: probabilistic ensemble, weighted trainer, model env."""
 
-from fastslow.models.diagnostics import model_error_by_source, plot_model_error
+from fastslow.models.diagnostics import episode_error, model_error_by_source, plot_model_error
 from fastslow.models.ensemble import (
     EnsembleLinear,
     FoldedMeanModel,
@@ -22,6 +22,7 @@ __all__ = [
     "ModelEnv",
     "Propagation",
     "Weighting",
+    "episode_error",
     "model_error_by_source",
     "plot_model_error",
     "recency_weights",

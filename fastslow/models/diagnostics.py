@@ -19,7 +19,32 @@ from torch import Tensor
 from fastslow.models.ensemble import GaussianEnsemble
 from fastslow.models.trainer import transitions
 
-__all__ = ["model_error_by_source", "one_step_predictions", "plot_model_error"]
+__all__ = ["episode_error", "model_error_by_source", "one_step_predictions", "plot_model_error"]
+
+
+@torch.no_grad()
+def episode_error(model: GaussianEnsemble, data: TensorDictBase) -> float:
+    """The model's one-step error on real transitions (``model/episode_error``).
+
+    The mean squared error of the model's mean prediction (``predict(mode="mean")``)
+    in normalised target units (state change and reward, scaled by the last fit's
+    target statistics). Called on a new episode *before* the model is refitted on it,
+    it says how well the model knew transitions it has not trained on; every
+    model-based agent logs it per episode.
+
+    Examples:
+        >>> from tensordict import TensorDict
+        >>> model = GaussianEnsemble(2, 1, members=2, elites=1, hidden_size=8)
+        >>> data = TensorDict({"observation": torch.zeros(4, 2), "action": torch.zeros(4, 1),
+        ...     "next": {"observation": torch.zeros(4, 2), "reward": torch.zeros(4, 1)}}, [4])
+        >>> episode_error(model, data) >= 0
+        True
+    """
+    device = model.in_mean.device
+    obs, act, nxt, rew = (t.to(device) for t in transitions(data))
+    pred, pred_rew = model.predict(obs, act, mode="mean")
+    err = model.targets(obs, pred, pred_rew) - model.targets(obs, nxt, rew)
+    return float(err.pow(2).mean())
 
 
 @torch.no_grad()

@@ -7,9 +7,20 @@ TorchRL has no ensemble trainer; this one is ours. It follows PETS/MBPO/mbrl-lib
   tight, plus L2 weight decay on the network weights;
 - every member trains on its own bootstrap resample of the training split;
 - a holdout split scores every member after every epoch; training stops when no member
-  improved its holdout MSE by more than 1 % for ``patience`` epochs (or at
-  ``max_epochs``); each member is restored to its best epoch; the ``elites`` members with
-  the lowest holdout MSE are chosen for prediction;
+  improved its holdout MSE by more than 1 % for ``patience`` epochs (or at the epoch
+  cap); each member is restored to its best epoch; the ``elites`` members with the
+  lowest holdout MSE are chosen for prediction;
+- **the holdout is assigned once per row**: row ``i`` of the data (``D_real`` is
+  append-only, so a transition keeps its row) is held out or trained on for good, by a
+  draw seeded from ``split_seed`` and ``i`` alone. MBPO and mbrl-lib redraw the split
+  each fit, so on a growing buffer most "holdout" rows were trained on by earlier fits,
+  the holdout error keeps falling with the training error and early stopping almost
+  never fires (72 % of a 50k-step run went to fits that ran to the cap). With a fixed
+  split the holdout error measures generalisation, and patience means something;
+- every fit runs up to ``max_epochs`` epochs; every fit after the first (a *refit* on a
+  buffer that grew by an episode, starting from the last fit's weights) also stops
+  after ``refit_steps`` gradient steps, so its cost stays flat as ``D_real`` grows
+  (an epoch cap would not: an epoch on 50k rows is 20 times one on 2.5k);
 - **per-sample weights** scale each transition's loss and its holdout error, so samples
   collected after a dynamics change can count more (paper Sec. III); see
   :func:`~fastslow.models.weights.recency_weights`.
@@ -18,7 +29,7 @@ TorchRL has no ensemble trainer; this one is ours. It follows PETS/MBPO/mbrl-lib
 from __future__ import annotations
 
 from dataclasses import dataclass, field
-from typing import Any
+from typing import Any, Literal
 
 import torch
 from tensordict import TensorDictBase
@@ -81,6 +92,7 @@ class FitResult:
         holdout_nll: Per-member holdout NLL at the restored epoch.
         elites: The chosen elite members.
         stopped_early: Whether patience ran out before ``max_epochs``.
+        grad_steps: Gradient steps taken (per member).
     """
 
     epochs: int
@@ -91,6 +103,7 @@ class FitResult:
     elites: list[int]
     stopped_early: bool
     history: list[float] = field(default_factory=list)
+    grad_steps: int = 0
 
     def metrics(self, prefix: str = "model/") -> dict[str, float]:
         """Flat scalar metrics for a metrics file or W&B."""
@@ -102,6 +115,8 @@ class FitResult:
             f"{prefix}holdout_mse": sum(elite_mse) / len(elite_mse),
             f"{prefix}holdout_nll": sum(self.holdout_nll[i] for i in self.elites)
             / len(self.elites),
+            f"{prefix}stopped_early": float(self.stopped_early),
+            f"{prefix}grad_steps": float(self.grad_steps),
         }
 
 
@@ -117,10 +132,18 @@ class EnsembleTrainer:
         weight_decay: L2 weight decay on network weights.
         batch_size: Minibatch size per member.
         holdout_ratio: Share of the data held out for early stopping and elite choice.
-        max_epochs: Epoch cap per fit (paper: 100).
+        max_epochs: Epoch cap of the first fit (paper: 100).
         patience: Epochs without a > 1 % holdout improvement before stopping.
-        max_holdout: Cap on the holdout size (the most recent samples are not favoured;
-            the split is random).
+        max_holdout: Cap on the holdout rows scored per fit (a random subset of the
+            held-out rows, redrawn each fit; they never train either way).
+        logvar_penalty: Weight of the soft log-variance bound term.
+        refit_steps: Gradient-step cap of every fit after the first (``None``: none,
+            only ``max_epochs``); the holdout is scored when the cap is reached.
+        split: ``"fixed"``: each row is held out or trained on for good (see
+            :meth:`holdout_mask`); ``"redrawn"``: a fresh random holdout of
+            ``min(holdout_ratio * N, max_holdout)`` rows each fit (MBPO's and this
+            library's behaviour before 2026-12-15, kept for comparisons).
+        split_seed: Seed of the fixed per-row holdout assignment.
 
     Examples:
         >>> from tensordict import TensorDict
@@ -135,6 +158,9 @@ class EnsembleTrainer:
         (True, 2)
     """
 
+    #: Rows per block of the holdout assignment (see :meth:`holdout_mask`).
+    SPLIT_BLOCK = 1024
+
     def __init__(
         self,
         model: GaussianEnsemble,
@@ -147,11 +173,22 @@ class EnsembleTrainer:
         patience: int = 5,
         max_holdout: int = 5_000,
         logvar_penalty: float = 0.01,
+        refit_steps: int | None = None,
+        split: Literal["fixed", "redrawn"] = "fixed",
+        split_seed: int = 0,
     ) -> None:
+        if split not in ("fixed", "redrawn"):
+            raise ValueError(f"EnsembleTrainer: split must be 'fixed' or 'redrawn', got {split!r}")
+        self.split = split
         self.model = model
         self.batch_size, self.holdout_ratio = batch_size, holdout_ratio
         self.max_epochs, self.patience, self.max_holdout = max_epochs, patience, max_holdout
         self.logvar_penalty = logvar_penalty
+        self.refit_steps = refit_steps
+        self.split_seed = split_seed
+        #: Fits done so far (those after the first are capped at ``refit_steps``
+        #: gradient steps); checkpointed.
+        self.fits = 0
         net = [p for n, p in model.named_parameters() if "logvar" not in n]
         bounds = [model.max_logvar, model.min_logvar]
         self.optimizer = torch.optim.Adam(
@@ -163,12 +200,32 @@ class EnsembleTrainer:
         )
 
     def state_dict(self) -> dict[str, Any]:
-        """The optimizer's state (the model has its own ``state_dict``)."""
-        return {"optimizer": self.optimizer.state_dict()}
+        """The optimizer's state and fit count (the model has its own ``state_dict``)."""
+        return {"optimizer": self.optimizer.state_dict(), "fits": self.fits}
 
     def load_state_dict(self, state: dict[str, Any]) -> None:
-        """Restore :meth:`state_dict`."""
+        """Restore :meth:`state_dict` (a checkpoint without a fit count had fitted)."""
         self.optimizer.load_state_dict(state["optimizer"])
+        self.fits = int(state.get("fits", 1))
+
+    def holdout_mask(self, n: int) -> Tensor:
+        """``[n]`` bool: which rows are held out, the same for row ``i`` at every ``n``.
+
+        Rows are drawn in blocks of :attr:`SPLIT_BLOCK`, each from a generator seeded by
+        ``split_seed`` and the block's index, so a row's assignment never depends on how
+        many rows follow it.
+
+        Examples:
+            >>> trainer = EnsembleTrainer(GaussianEnsemble(2, 1, members=2, elites=1))
+            >>> bool((trainer.holdout_mask(3000)[:1000] == trainer.holdout_mask(1000)).all())
+            True
+        """
+        blocks = []
+        for b in range((n + self.SPLIT_BLOCK - 1) // self.SPLIT_BLOCK):
+            gen = torch.Generator().manual_seed(self.split_seed * 1_000_003 + b)
+            blocks.append(torch.rand(self.SPLIT_BLOCK, generator=gen))
+        u = torch.cat(blocks)[:n] if blocks else torch.zeros(0)
+        return u < self.holdout_ratio
 
     # -------------------------------------------------------------------------- loss
     def _nll(self, mean: Tensor, logvar: Tensor, target: Tensor) -> Tensor:
@@ -212,6 +269,24 @@ class EnsembleTrainer:
         mse = (((mean - y) ** 2).mean(-1) * w).sum(-1)
         nll = (self._nll(mean, logvar, y) * w).sum(-1)
         return mse, nll
+
+    def _split(
+        self, n: int, generator: torch.Generator | None, device: torch.device
+    ) -> tuple[Tensor, Tensor]:
+        """``(holdout rows, training rows)`` of a fit on ``n`` rows."""
+        if self.split == "redrawn":  # MBPO's split: a fresh random holdout each fit
+            perm = torch.randperm(n, generator=generator).to(device)
+            n_hold = min(int(n * self.holdout_ratio), self.max_holdout)
+            n_hold = 0 if n - n_hold < 1 else n_hold
+            return perm[:n_hold], perm[n_hold:]
+        held = self.holdout_mask(n).to(device)
+        if held.all() or not held.any():  # too few rows to split: score the training rows
+            held = torch.zeros(n, dtype=torch.bool, device=device)
+        hold, train = held.nonzero().squeeze(-1), (~held).nonzero().squeeze(-1)
+        if hold.numel() > self.max_holdout:  # score a random subset; none of it trains
+            pick = torch.randperm(hold.numel(), generator=generator)[: self.max_holdout]
+            hold = hold[pick.to(device)]
+        return hold, train
 
     # --------------------------------------------------------------------------- fit
     def fit(
@@ -257,11 +332,8 @@ class EnsembleTrainer:
             )
         w = w / w.mean()
 
-        perm = torch.randperm(n, generator=generator).to(device)
-        n_hold = min(int(n * self.holdout_ratio), self.max_holdout)
-        if n - n_hold < 1:
-            n_hold = 0
-        hold, train = perm[:n_hold], perm[n_hold:]
+        hold, train = self._split(n, generator, device)
+        n_hold = hold.numel()
         inputs = torch.cat([obs, act], -1)
         targets = torch.cat([next_obs - obs, rew], -1)
         model.fit_normalizers(inputs[train], targets[train])
@@ -276,6 +348,8 @@ class EnsembleTrainer:
         best_state = {k: v.detach().clone() for k, v in model.state_dict().items()}
         since_improved, epochs, history = 0, 0, []
         nll_sum = mse_sum = torch.zeros((), device=device)
+        step_cap = None if self.fits == 0 else self.refit_steps
+        grad_steps = 0
         for epochs in range(1, self.max_epochs + 1):
             shuffle = torch.argsort(torch.rand(e, n_tr, generator=generator), dim=1).to(device)
             order = torch.gather(boot, 1, shuffle)
@@ -293,6 +367,9 @@ class EnsembleTrainer:
                 loss.backward()
                 self.optimizer.step()
                 nll_sum, mse_sum, n_batches = nll_sum + nll, mse_sum + mse, n_batches + 1
+                grad_steps += 1
+                if step_cap is not None and grad_steps >= step_cap:
+                    break
             mse_ho, _ = self.evaluate(x_ho, y_ho, w_ho)
             history.append(float(mse_ho.mean()))
             improved = (best_mse - mse_ho) / best_mse.clamp_min(1e-12) > 0.01
@@ -309,12 +386,15 @@ class EnsembleTrainer:
                 since_improved += 1
                 if since_improved >= self.patience:
                     break
+            if step_cap is not None and grad_steps >= step_cap:
+                break
         stopped_early = since_improved >= self.patience
         keep = {k: v for k, v in best_state.items() if k.startswith(("layers", "head"))}
         model.load_state_dict({**model.state_dict(), **keep})
         mse_ho, nll_ho = self.evaluate(x_ho, y_ho, w_ho)
         elites = torch.argsort(mse_ho)[: model.num_elites]
         model.set_elites(elites)
+        self.fits += 1
         return FitResult(
             epochs=epochs,
             train_nll=float(nll_sum / max(n_batches, 1)),
@@ -324,4 +404,5 @@ class EnsembleTrainer:
             elites=elites.tolist(),
             stopped_early=stopped_early,
             history=history,
+            grad_steps=grad_steps,
         )

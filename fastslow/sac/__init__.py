@@ -1,5 +1,6 @@
 """The fast system: SAC on TorchRL, MBPO branch rollouts, done functions."""
 
+from fastslow.sac.loss import FastSACLoss
 from fastslow.sac.mbpo import branch_rollouts
 from fastslow.sac.networks import FastActor, SACModules, make_sac
 from fastslow.sac.termination import DONE_FNS, done_fn_for
@@ -8,6 +9,7 @@ from fastslow.sac.update import SACUpdate
 __all__ = [
     "DONE_FNS",
     "FastActor",
+    "FastSACLoss",
     "SACModules",
     "SACUpdate",
     "branch_rollouts",

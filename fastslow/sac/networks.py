@@ -2,13 +2,15 @@
 
 Actor: ``ProbabilisticActor`` over a ``TanhNormal`` whose location and scale come from an
 MLP (``NormalParamExtractor``); critics: twin Q ``ValueOperator`` MLPs; loss: TorchRL's
-``SACLoss`` with automatic entropy tuning; targets: TorchRL's ``SoftUpdate``. The same
-construction as TorchRL's ``sota-implementations/sac``; nothing here re-implements SAC.
+``SACLoss`` with automatic entropy tuning (or :class:`~fastslow.sac.loss.FastSACLoss`,
+the same loss on plain tensors, the default); targets: TorchRL's ``SoftUpdate``. The
+same construction as TorchRL's ``sota-implementations/sac``.
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import Literal
 
 import torch
 from tensordict import TensorDictBase
@@ -25,6 +27,7 @@ from torchrl.modules import MLP, ProbabilisticActor, TanhNormal, ValueOperator
 from torchrl.objectives import SACLoss, SoftUpdate
 
 from fastslow import keys
+from fastslow.sac.loss import FastSACLoss
 
 __all__ = ["FastActor", "SACModules", "make_sac"]
 
@@ -93,7 +96,7 @@ class SACModules:
         actor: TorchRL ``ProbabilisticActor`` (reads ``observation``, writes ``action``).
         fast_actor: :class:`FastActor` on the same weights, for acting.
         qvalue: The Q network template (``SACLoss`` holds the twin copies).
-        loss: TorchRL ``SACLoss``.
+        loss: TorchRL ``SACLoss`` or our :class:`~fastslow.sac.loss.FastSACLoss`.
         target_update: TorchRL ``SoftUpdate`` of the critics' targets.
     """
 
@@ -125,6 +128,7 @@ def make_sac(
     tau: float = 0.005,
     alpha_init: float = 1.0,
     device: str | torch.device = "cpu",
+    loss: Literal["fast", "torchrl"] = "fast",
 ) -> SACModules:
     """Actor, twin critics, ``SACLoss`` and ``SoftUpdate`` for a continuous action box.
 
@@ -138,6 +142,9 @@ def make_sac(
         tau: Soft target-update rate.
         alpha_init: Initial entropy coefficient (tuned automatically).
         device: Device of the networks.
+        loss: ``"fast"``: :class:`~fastslow.sac.loss.FastSACLoss` (the same loss on
+            plain tensors); ``"torchrl"``: TorchRL's ``SACLoss``, the reference. Both
+            have the same parameters, initialisation and ``state_dict``.
 
     Returns:
         The modules.
@@ -178,7 +185,10 @@ def make_sac(
         ),
         in_keys=[keys.OBSERVATION, keys.ACTION],
     )
-    loss = SACLoss(
+    if loss not in ("fast", "torchrl"):
+        raise ValueError(f"make_sac: loss must be 'fast' or 'torchrl', got {loss!r}")
+    loss_cls = FastSACLoss if loss == "fast" else SACLoss
+    loss_module = loss_cls(
         actor_network=actor,
         qvalue_network=qvalue,
         num_qvalue_nets=2,
@@ -187,11 +197,11 @@ def make_sac(
         action_spec=spec,
         delay_qvalue=True,
     )
-    loss.make_value_estimator(gamma=gamma)
+    loss_module.make_value_estimator(gamma=gamma)
     return SACModules(
         actor=actor,
         qvalue=qvalue,
-        loss=loss,
-        target_update=SoftUpdate(loss, tau=tau),
+        loss=loss_module,
+        target_update=SoftUpdate(loss_module, tau=tau),
         fast_actor=FastActor(actor),
     )

@@ -1,10 +1,21 @@
 """One SAC update as a composable object: loss, optimizers, target update, checks.
 
-TorchRL's ``SACLoss`` computes the losses; this object owns the three Adam optimizers
-(actor, critics, entropy coefficient) and the ``SoftUpdate``, as TorchRL's
-``sota-implementations/sac`` loop does, with two speed options: fused Adam kernels and
-``torch.compile`` of the loss. A non-finite loss stops the update with a message that
-names the loss and the update count, before any optimizer step.
+The loss (our :class:`~fastslow.sac.loss.FastSACLoss` by default, TorchRL's ``SACLoss``
+as the reference) computes the three losses; this object owns the three Adam
+optimizers (actor, critics, entropy coefficient) and the ``SoftUpdate``, as TorchRL's
+``sota-implementations/sac`` loop does: one backward of the summed losses, then the
+three steps and the target update. With ``FastSACLoss`` the batch's tensors go straight
+into :meth:`~fastslow.sac.loss.FastSACLoss.losses` (no TensorDict in between).
+
+Two things read values on the host, and both are optional per update:
+
+- the **NaN guard**: with ``nan_check_every=1`` (the default on CPU, where reading a
+  scalar costs microseconds) a non-finite loss stops the update before any optimizer
+  step, naming the loss and the update; with ``N > 1`` (the default on CUDA) a device
+  flag accumulates and is read every ``N`` updates, and the error names the window
+  (a run's ``checkpoint.on_nan: rollback`` then restores the last checkpoint);
+- the **metrics**: ``update(batch, metrics=False)`` returns nothing and syncs nothing;
+  the agents ask for metrics on the last update of each training call only.
 """
 
 from __future__ import annotations
@@ -14,11 +25,14 @@ from typing import Any
 import torch
 from tensordict import TensorDictBase
 
+from fastslow import keys
+from fastslow.sac.loss import FastSACLoss
 from fastslow.sac.networks import SACModules
 
 __all__ = ["SACUpdate"]
 
 LOSSES = ("loss_actor", "loss_qvalue", "loss_alpha")
+METRICS = ("loss_actor", "loss_qvalue", "loss_alpha", "alpha", "entropy")
 
 
 class SACUpdate:
@@ -29,6 +43,8 @@ class SACUpdate:
         learning_rate: Adam learning rate for all three.
         fused: Use fused Adam kernels (one kernel per parameter group).
         compile: ``torch.compile`` the loss computation (first calls pay the compile).
+        nan_check_every: Read the non-finite flag every this many updates (``None``: 1
+            on CPU, 100 on CUDA). 1 means no step is ever taken on a non-finite loss.
 
     Examples:
         >>> from tensordict import TensorDict
@@ -41,6 +57,8 @@ class SACUpdate:
         ...              "terminated": torch.zeros(8, 1, dtype=torch.bool)}}, [8])
         >>> sorted(update(batch))[:3]
         ['sac/alpha', 'sac/entropy', 'sac/loss_actor']
+        >>> update(batch, metrics=False) is None, update.count
+        (True, 2)
     """
 
     def __init__(
@@ -50,6 +68,7 @@ class SACUpdate:
         learning_rate: float = 3e-4,
         fused: bool = False,
         compile: bool = False,
+        nan_check_every: int | None = None,
     ) -> None:
         self.sac = sac
         loss = sac.loss
@@ -61,32 +80,87 @@ class SACUpdate:
             list(loss.qvalue_network_params.values(True, True)), **kw
         )
         self.alpha_opt = torch.optim.Adam([loss.log_alpha], **kw)
-        self._loss = torch.compile(loss) if compile else loss
+        self._opts = (self.actor_opt, self.critic_opt, self.alpha_opt)
+        self._fast = isinstance(loss, FastSACLoss)
+        fn = loss.losses if self._fast else loss
+        self._loss = torch.compile(fn) if compile else fn
+        if nan_check_every is None:
+            nan_check_every = 1 if loss.log_alpha.device.type == "cpu" else 100
+        if nan_check_every < 1:
+            raise ValueError(f"SACUpdate: nan_check_every must be >= 1, got {nan_check_every}")
+        self.nan_check_every = nan_check_every
+        self._bad: torch.Tensor | None = None  # accumulated non-finite flags (N > 1)
         self.count = 0
 
     def optimizers(self) -> dict[str, torch.optim.Optimizer]:
         """The optimizers by name (for checkpoints)."""
         return {"actor": self.actor_opt, "critic": self.critic_opt, "alpha": self.alpha_opt}
 
-    def __call__(self, batch: TensorDictBase) -> dict[str, float]:
-        """Take one update on a batch of transitions; return ``sac/…`` metrics."""
-        out = self._loss(batch)
+    def losses(self, batch: TensorDictBase) -> dict[str, torch.Tensor]:
+        """The loss module's outputs for a batch (``loss_*``, ``alpha``, ``entropy``)."""
+        if not self._fast:
+            out = self._loss(batch)
+            return {k: out[k] for k in METRICS}
+        tk = self.sac.loss.tensor_keys
+        values = self._loss(
+            batch.get(keys.OBSERVATION),
+            batch.get(tk.action),
+            batch.get((keys.NEXT, tk.reward)),
+            batch.get((keys.NEXT, keys.OBSERVATION)),
+            batch.get((keys.NEXT, tk.terminated)),
+        )
+        return dict(zip(METRICS, values[:5], strict=True))
+
+    def __call__(self, batch: TensorDictBase, *, metrics: bool = True) -> dict[str, float] | None:
+        """Take one update on a batch of transitions.
+
+        Args:
+            batch: Transitions (``observation``, ``action``, ``("next", …)``).
+            metrics: Return the ``sac/…`` metrics of this update (reads them on the host).
+
+        Returns:
+            The metrics, or ``None`` when ``metrics=False``.
+
+        Raises:
+            FloatingPointError: On a non-finite loss (see the module docstring for when).
+        """
+        out = self.losses(batch)
         total = out[LOSSES[0]] + out[LOSSES[1]] + out[LOSSES[2]]
-        if not torch.isfinite(total):
-            bad = [k for k in LOSSES if not torch.isfinite(out[k])]
-            raise FloatingPointError(
-                f"SACUpdate: non-finite {', '.join(bad)} at update {self.count}; no step taken"
-            )
-        for opt in (self.actor_opt, self.critic_opt, self.alpha_opt):
+        if self.nan_check_every == 1:
+            if not torch.isfinite(total):
+                self._raise(out, f"at update {self.count}; no step taken")
+        else:
+            bad = ~torch.isfinite(total)
+            self._bad = bad if self._bad is None else self._bad | bad
+        for opt in self._opts:
             opt.zero_grad(set_to_none=True)
         total.backward()
-        for opt in (self.actor_opt, self.critic_opt, self.alpha_opt):
+        for opt in self._opts:
             opt.step()
         self.sac.target_update.step()
         self.count += 1
+        if self._bad is not None and self.count % self.nan_check_every == 0:
+            self.check()
+        if not metrics:
+            return None
         return {
             f"sac/{k.removeprefix('loss_') if k in ('alpha', 'entropy') else k}": float(
                 out[k].detach()
             )
-            for k in ("loss_actor", "loss_qvalue", "loss_alpha", "alpha", "entropy")
+            for k in METRICS
         }
+
+    def check(self) -> None:
+        """Read the accumulated non-finite flag now (``nan_check_every > 1``)."""
+        if self._bad is not None and bool(self._bad):
+            first = (self.count - 1) // self.nan_check_every * self.nan_check_every
+            self._bad = None
+            raise FloatingPointError(
+                f"SACUpdate: non-finite loss between update {first} and {self.count - 1} "
+                f"(checked every {self.nan_check_every} updates)"
+            )
+        self._bad = None
+
+    def _raise(self, out: dict[str, torch.Tensor], where: str) -> None:
+        bad = [k for k in LOSSES if not torch.isfinite(out[k])]
+        raise FloatingPointError(f"SACUpdate: non-finite {', '.join(bad)} {where}")

@@ -4,7 +4,8 @@
 # The paper: 7,500 random real steps pretrain the model, then per epoch the model is
 # refitted on D_real (up to 100 epochs, early stopping), 10,000 model transitions seed
 # D_art and 5,000 more join each epoch, branches of length 10. It gives no number of
-# SAC updates per real step: 20 is MBPO's HalfCheetah setting (the paper's ref. [5]).
+# SAC updates per real step: 20, MBPO's Hopper setting (the paper's ref. [5]); MBPO's
+# HalfCheetah config uses 40 (n_train_repeat), twice these hours.
 # 125,000 real steps matches recipes/paper/fig5_planner.yaml; 10 evaluation episodes
 # every 2,500 steps as in the paper's figures.
 env:

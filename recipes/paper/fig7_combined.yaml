@@ -10,8 +10,8 @@
 # - the four gravities: 4.81, 6.81, 12.81, 14.81 m/s^2 (9.81 -/+ 3 and 5). The paper
 #   names 6.81 and shows two gravities above and two below 9.81.
 # - total steps 145,000 (10,000 after the switch back), eval every 2,500 x 10 episodes.
-# - SAC: MBPO's HalfCheetah settings where the paper is silent (20 updates per real
-#   step, D_art only); planner: population 350, 35 elites, 5 iterations, horizon 30.
+# - SAC: MBPO's settings where the paper is silent (20 updates per real step, its
+#   Hopper setting; its HalfCheetah config uses 40; D_art only); planner: population 350, 35 elites, 5 iterations, horizon 30.
 # - new-sample weight 5 after the change (the paper weights them "higher").
 # - shared pretraining: every agent of a seed starts from the end of the Fig. 5 SAC run
 #   of that seed (run.init_from; the paper's "identical model and SAC policy at the

@@ -1,0 +1,34 @@
+# Fig. 5, SAC curve, at the CPU scale (docs/results.md "CPU-scale protocol"); also the
+# shared pretraining of the CPU-scale Figs. 6-8, which start from its end through
+# run.init_from (one run per seed):
+#   fastslow sweep recipes/paper/fig5_sac_cpu.yaml --seeds 0 1 2 3 4 5 --threads 1
+# 30,000 real steps instead of the paper's 125,000: where MBPO SAC runs on this CPU
+# (469 at 15k, 812 at 30k in the 50k curve) in hours, not days. Departs from the paper
+# in two numbers, both for time: a 5,000-step random burn-in instead of 7,500, so that SAC gets 25,000 of the 30,000 steps; 2 SAC updates
+# per real step instead of the paper's MBPO setting (MBPO's authors use 40 on
+# HalfCheetah): SAC updates are the largest share of a run's time. Model fits: the
+# paper's 100 epochs with early stopping for the first fit, then refits bounded by
+# model.refit_steps (docs/model.md). 10 evaluation episodes every 2,500 steps, as in
+# the paper's figures. Six seeds: Fig. 7 needs six independent combined agents.
+# Measured wall clock: see docs/results.md (CPU-scale protocol).
+env:
+  name: HalfCheetah-v5
+  max_episode_steps: 250
+agent:
+  kind: sac
+  total_steps: 30000
+  eval_every: 2500
+  eval_episodes: 10
+  random_steps: 5000
+model:
+  max_epochs: 100
+sac:
+  model_based: true
+  rollout_length: 10
+  rollouts_initial: 10000
+  rollouts_per_epoch: 5000
+  updates_per_step: 2
+checkpoint:
+  every: 2500
+run:
+  seed: 0
