@@ -120,12 +120,18 @@ def _parser() -> argparse.ArgumentParser:
         "gravity. Writes figN.png, figN.pdf, figN.md and figN.json into --out.",
         epilog="examples:\n"
         "  fastslow plot runs/fig5_sac_reduced runs/fig5_planner_reduced --figure 5\n"
-        "  fastslow plot runs/fig7_combined_reduced runs/fig7_sac_reduced --figure 7\n",
+        "  fastslow plot runs/fig7_combined_reduced runs/fig7_sac_reduced --figure 7\n"
+        "  fastslow plot runs/fig5_sac_cpu runs/fig5_planner_cpu --figure 5 \\\n"
+        "      --out docs/results --save-data docs/results/data/fig5.csv\n"
+        "  fastslow plot --from-data docs/results/data/fig5.csv --figure 5 --out plots\n",
         formatter_class=argparse.RawDescriptionHelpFormatter,
     )
-    plot.add_argument("runs", nargs="+", metavar="RUN_DIR", help="run or sweep directories")
+    plot.add_argument("runs", nargs="*", metavar="RUN_DIR", help="run or sweep directories")
     plot.add_argument("--figure", type=int, required=True, choices=[5, 6, 7, 8])
     plot.add_argument("--out", default="plots", help="output directory (default plots/)")
+    plot.add_argument("--save-data", metavar="CSV", help="also write the runs' evaluations as CSV")
+    plot.add_argument("--from-data", metavar="CSV", help="plot from such a CSV instead of RUN_DIRS")
+    plot.add_argument("--name", help="name of the files and data set (default figN; e.g. sac50k)")
 
     bench = sub.add_parser(
         "bench",
@@ -261,8 +267,17 @@ def main(argv: Sequence[str] | None = None) -> int:
     if args.command == "plot":
         from fastslow.experiments.figures import PlotError, plot_figure
 
+        if bool(args.runs) == bool(args.from_data):
+            parser.error("plot takes RUN_DIRS or --from-data CSV (one of them)")
         try:
-            result = plot_figure(args.runs, args.figure, args.out)
+            result = plot_figure(
+                args.runs,
+                args.figure,
+                args.out,
+                save_data=args.save_data,
+                from_data=args.from_data,
+                name=args.name,
+            )
         except (PlotError, ConfigError) as exc:
             return _fail(str(exc))
         print(result["markdown"], end="")

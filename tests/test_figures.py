@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import csv
 import json
 from pathlib import Path
 
@@ -72,6 +73,17 @@ def test_figure5_curves_and_iqm_table(root: str, tmp_path: Path) -> None:
         assert (tmp_path / "plots" / f).stat().st_size > 0
 
 
+def _replots_the_same(data: Path, figure: int, out: dict, agents: set[str]) -> None:
+    """The CSV has the documented columns and agent ids, and replots the same table."""
+    with data.open() as f:
+        table = list(csv.DictReader(f))
+    assert list(table[0])[:6] == ["figure", "agent", "gravity", "seed", "step", "eval_return"]
+    assert {r["agent"] for r in table} == agents
+    again = plot_figure([], figure, data.parent / "replot", from_data=data)
+    assert again["table"] == out["table"]
+    assert (data.parent / "replot" / f"fig{figure}.png").stat().st_size > 0
+
+
 def test_figure7_aligns_on_the_change_and_scores_the_window(root: str, tmp_path: Path) -> None:
     comb = f"{root}/recipes/paper/fig7_combined_reduced.yaml"
     sac = f"{root}/recipes/paper/fig7_sac_reduced.yaml"
@@ -82,7 +94,10 @@ def test_figure7_aligns_on_the_change_and_scores_the_window(root: str, tmp_path:
             modes = {9750: "fast", 10250: "slow", 10750: "slow", 11250: "fast"}
             _fake_run(tmp_path / "c", f"g{g}-s{seed}", comb, ov, evals, modes)
             _fake_run(tmp_path / "s", f"g{g}-s{seed}", sac, ov, {10500: 0.0, 11000: 4.0})
-    out = plot_figure([tmp_path / "c", tmp_path / "s"], 7, tmp_path / "plots")
+    out = plot_figure(
+        [tmp_path / "c", tmp_path / "s"], 7, tmp_path / "plots", save_data=tmp_path / "fig7.csv"
+    )
+    _replots_the_same(tmp_path / "fig7.csv", 7, out, {"combined", "sac"})
     rows = {(r["agent"], r["gravity"]): r for r in out["table"]}
     assert set(rows) == {(a, g) for a in ("combined (fast-slow)", "SAC") for g in (6.81, 12.81)}
     comb_row = rows[("combined (fast-slow)", 6.81)]
@@ -103,7 +118,8 @@ def test_figure8_reads_the_model_error_probes(root: str, tmp_path: Path) -> None
             },
         }
         (path / "model_error.json").write_text(json.dumps(data))
-    out = plot_figure([tmp_path], 8, tmp_path / "plots")
+    out = plot_figure([tmp_path], 8, tmp_path / "plots", save_data=tmp_path / "d" / "fig8.csv")
+    _replots_the_same(tmp_path / "d" / "fig8.csv", 8, out, {"sac_actions", "random_actions"})
     rows = {r["agent"]: r for r in out["table"]}
     assert rows["random actions"]["rmse"]["iqm"] == pytest.approx(0.55)
     assert rows["random actions"]["reward_bias"]["iqm"] == pytest.approx(-0.3)
@@ -129,6 +145,11 @@ def test_empty_or_mixed_directories_are_clear_errors(root: str, tmp_path: Path) 
         plot_figure([tmp_path / "envs" / "a"], 7, tmp_path / "plots")
     assert not (tmp_path / "plots").exists()  # nothing written on an error
     assert main(["plot", str(tmp_path / "empty"), "--figure", "5"]) == 2
+    with pytest.raises(PlotError, match="no such file"):
+        plot_figure([], 5, tmp_path / "plots", from_data=tmp_path / "nope.csv")
+    (tmp_path / "bad.csv").write_text("a,b\n1,2\n")
+    with pytest.raises(PlotError, match="not a figure data file"):
+        plot_figure([], 5, tmp_path / "plots", from_data=tmp_path / "bad.csv")
 
 
 def test_iqm_and_bootstrap_interval() -> None:

@@ -69,11 +69,18 @@ class RunInfo:
     gravity: float
     change: int | None
     rows: list[dict[str, Any]] = field(repr=False)
+    model_error: dict[str, Any] | None = field(default=None, repr=False)
 
     @property
     def seed(self) -> int:
         """``run.seed``."""
         return self.cfg.run.seed
+
+    def model_error_data(self) -> dict[str, Any]:
+        """The Fig. 8 probe's numbers (``model_error.json``, or the data file's)."""
+        if self.model_error is None:
+            self.model_error = json.loads((self.path / "model_error.json").read_text())
+        return self.model_error
 
 
 def _agent_label(path: Path, cfg: Config) -> str:
@@ -82,7 +89,7 @@ def _agent_label(path: Path, cfg: Config) -> str:
     except (OSError, ValueError):
         recipe = None
     stem = Path(recipe).stem if recipe else cfg.agent.kind
-    core = stem.removesuffix("_reduced")
+    core = stem.removesuffix("_reduced").removesuffix("_cpu")
     if core.startswith("fig") and "_" in core:
         core = core.split("_", 1)[1]
     label = LABELS.get(core, core)
@@ -272,7 +279,7 @@ def _table(runs: list[RunInfo], figure: int) -> list[dict[str, Any]]:
 
 def _model_error_table(runs: list[RunInfo]) -> list[dict[str, Any]]:
     rows = []
-    data = [json.loads((r.path / "model_error.json").read_text()) for r in runs]
+    data = [r.model_error_data() for r in runs]
     for source in ("sac", "random"):
         row: dict[str, Any] = {
             "agent": f"{source} actions",
@@ -306,15 +313,27 @@ def _markdown(rows: list[dict[str, Any]]) -> str:
 
 # ------------------------------------------------------------------------ figures
 def plot_figure(
-    paths: Sequence[str | Path], figure: int, out: str | Path = "plots", *, echo: Any = print
+    paths: Sequence[str | Path],
+    figure: int,
+    out: str | Path = "plots",
+    *,
+    echo: Any = print,
+    save_data: str | Path | None = None,
+    from_data: str | Path | None = None,
+    name: str | None = None,
 ) -> dict[str, Any]:
-    """Make one of the paper's figures and its table from run directories.
+    """Make one of the paper's figures and its table from run directories (or a CSV).
 
     Args:
-        paths: Run directories, or directories of runs (a sweep's).
+        paths: Run directories, or directories of runs (a sweep's); ignored with
+            ``from_data``.
         figure: 5, 6, 7 or 8.
-        out: Directory for ``figN.png``, ``figN.pdf``, ``figN.md`` and ``figN.json``.
+        out: Directory for ``<name>.png``, ``.pdf``, ``.md`` and ``.json``.
         echo: Where notes go.
+        save_data: Also write the runs' evaluations there as CSV
+            (:func:`fastslow.experiments.data.write_data`).
+        from_data: Plot from such a CSV instead of run directories.
+        name: The files' and data set's name (default ``fig<figure>``; e.g. ``sac50k``).
 
     Returns:
         ``{"files": [...], "table": rows, "markdown": str}``.
@@ -327,7 +346,16 @@ def plot_figure(
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    runs = collect_runs(paths, figure, echo=echo)
+    from fastslow.experiments.data import read_data, write_data
+
+    name = name or f"fig{figure}"
+    if from_data is not None:
+        runs = read_data(from_data)
+        kinds = {r.cfg.agent.kind for r in runs} - FIGURE_KINDS[figure]
+        if kinds:
+            raise PlotError(f"{from_data}: holds agent kinds {sorted(kinds)}, not Fig. {figure}'s")
+    else:
+        runs = collect_runs(paths, figure, echo=echo)
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     env = runs[0].cfg.env.name
@@ -378,7 +406,7 @@ def plot_figure(
         axes[0][0].set_ylabel(f"eval return ({steps}-step episode)")
         fig.suptitle(f"Fig. {figure}: {env} after a gravity change (mean ± 2σ over seeds)")
     else:
-        data = [json.loads((r.path / "model_error.json").read_text()) for r in runs]
+        data = [r.model_error_data() for r in runs]
         dims = data[0]["dims"]
         fig, axes = plt.subplots(2, 1, figsize=(max(7, 0.5 * len(dims)), 6), sharex=True)
         xs = np.arange(len(dims))
@@ -396,13 +424,15 @@ def plot_figure(
     fig.tight_layout()
     files = []
     for ext in ("png", "pdf"):
-        path = out / f"fig{figure}.{ext}"
-        fig.savefig(path)
+        path = out / f"{name}.{ext}"
+        fig.savefig(path, metadata={"CreationDate": None} if ext == "pdf" else None)
         files.append(path)
     plt.close(fig)
     table = _model_error_table(runs) if figure == 8 else _table(runs, figure)
     md = _markdown(table)
-    (out / f"fig{figure}.md").write_text(md, encoding="utf-8")
-    (out / f"fig{figure}.json").write_text(json.dumps(table, indent=1) + "\n", encoding="utf-8")
-    files += [out / f"fig{figure}.md", out / f"fig{figure}.json"]
+    (out / f"{name}.md").write_text(md, encoding="utf-8")
+    (out / f"{name}.json").write_text(json.dumps(table, indent=1) + "\n", encoding="utf-8")
+    files += [out / f"{name}.md", out / f"{name}.json"]
+    if save_data is not None:
+        files.append(write_data(runs, name, save_data))
     return {"files": files, "table": table, "markdown": md}

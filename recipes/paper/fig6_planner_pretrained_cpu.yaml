@@ -1,0 +1,35 @@
+# Fig. 6, plain CEM (iCEM, no SAC prior) on the SAC-pretrained model after a gravity
+# change, at the CPU scale. Starts from fig5_sac_cpu.yaml's end (model and D_real):
+#   fastslow sweep recipes/paper/fig6_planner_pretrained_cpu.yaml --seeds 0 1 2 \
+#       --threads 1 --grid env.shifts.0.gravity=6.81,12.81
+# 5,000 planner steps after the change (the paper: 10,000); the planner of every
+# CPU-scale recipe; 5 evaluation episodes every 500 steps.
+# Measured wall clock: see docs/results.md (CPU-scale protocol).
+env:
+  name: HalfCheetah-v5
+  max_episode_steps: 250
+  shifts:
+    - at_step: 30000
+      gravity: 6.81
+agent:
+  kind: planner
+  total_steps: 35000
+  eval_every: 500
+  eval_episodes: 5
+  random_steps: 0
+model:
+  max_epochs: 100
+planner:
+  prior: zero
+  horizon: 15
+  population: 64
+  elites: 8
+  iterations: 3
+  noise_beta: 2.0
+  population_decay: 1.25
+  keep_elites: 0.3
+checkpoint:
+  every: 2500
+run:
+  seed: 0
+  init_from: runs/fig5_sac_cpu/s{seed}

@@ -1,0 +1,33 @@
+# Fig. 6, SAC adapting to a gravity change, at the CPU scale. Starts from the end of the
+# CPU-scale pretraining (fig5_sac_cpu.yaml) of the same seed:
+#   fastslow sweep recipes/paper/fig6_sac_cpu.yaml --seeds 0 1 2 --threads 1 \
+#       --grid env.shifts.0.gravity=6.81,12.81
+# Two gravities (one below 9.81, one above; the paper shows four) and 5,000 real steps
+# after the change instead of 10,000, with the paper's model-only burn-in scaled with
+# it: 1,250 steps instead of 2,500 (sac.retrain_delay). 5 evaluation episodes every
+# 500 steps (the paper: 10 every 2,500; its window has 4 evaluations, ours 10).
+# Measured wall clock: see docs/results.md (CPU-scale protocol).
+env:
+  name: HalfCheetah-v5
+  max_episode_steps: 250
+  shifts:
+    - at_step: 30000
+      gravity: 6.81
+agent:
+  kind: sac
+  total_steps: 35000
+  eval_every: 500
+  eval_episodes: 5
+  random_steps: 5000
+model:
+  max_epochs: 100
+sac:
+  updates_per_step: 2
+  rollouts_initial: 10000
+  rollouts_per_epoch: 5000
+  retrain_delay: 1250
+checkpoint:
+  every: 2500
+run:
+  seed: 0
+  init_from: runs/fig5_sac_cpu/s{seed}

@@ -1,0 +1,45 @@
+# Fig. 6, the SAC-adjusted planner after a gravity change, at the CPU scale: iCEM whose
+# sampling mean is the pretrained SAC policy's sequence on the model (Sec. IV-C),
+# acting for the whole window, SAC not trained. Starts from fig5_sac_cpu.yaml's end:
+#   fastslow sweep recipes/paper/fig6_sac_planner_cpu.yaml --seeds 0 1 2 \
+#       --threads 1 --grid env.shifts.0.gravity=6.81,12.81
+# 5,000 steps after the change (the first episode SAC's, while the oracle flags it);
+# 5 evaluation episodes every 500 steps.
+# Measured wall clock: see docs/results.md (CPU-scale protocol).
+env:
+  name: HalfCheetah-v5
+  max_episode_steps: 250
+  shifts:
+    - at_step: 30000
+      gravity: 6.81
+agent:
+  kind: fast_slow
+  total_steps: 35000
+  eval_every: 500
+  eval_episodes: 5
+  random_steps: 5000
+model:
+  max_epochs: 100
+sac:
+  updates_per_step: 2
+  rollouts_initial: 10000
+  rollouts_per_epoch: 5000
+planner:
+  prior: sac
+  horizon: 15
+  population: 64
+  elites: 8
+  iterations: 3
+  noise_beta: 2.0
+  population_decay: 1.25
+  keep_elites: 0.3
+switching:
+  detector: oracle
+  planner_steps: 100000       # never back to SAC within the window
+  sac_burn_in: 100000         # SAC is not trained within the window
+  switch_back: [budget]
+checkpoint:
+  every: 2500
+run:
+  seed: 0
+  init_from: runs/fig5_sac_cpu/s{seed}

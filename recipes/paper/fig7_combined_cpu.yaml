@@ -1,0 +1,47 @@
+# Fig. 7, the combined (fast-slow) agent after a gravity change, at the CPU scale. Six
+# seeds (the paper's count), each from the CPU-scale pretraining of its seed:
+#   fastslow sweep recipes/paper/fig5_sac_cpu.yaml --seeds 0 1 2 3 4 5 --threads 1
+#   fastslow sweep recipes/paper/fig7_combined_cpu.yaml --seeds 0 1 2 3 4 5 \
+#       --threads 1 --grid env.shifts.0.gravity=4.81,6.81,12.81,14.81
+# The paper's protocol scaled by 1/4 after the change: 5,000 steps instead of 20,000,
+# the SAC-adjusted planner acting for 2,500 (paper 10,000), SAC training again from 750
+# steps after the change (paper 2,500; 625 scaled, rounded up to the episode), then SAC
+# acting. 5 evaluation episodes every 500 steps (the paper: 10 every 2,500).
+# Measured wall clock: see docs/results.md (CPU-scale protocol).
+env:
+  name: HalfCheetah-v5
+  max_episode_steps: 250
+  shifts:
+    - at_step: 30000
+      gravity: 6.81
+agent:
+  kind: fast_slow
+  total_steps: 35000
+  eval_every: 500
+  eval_episodes: 5
+  random_steps: 5000
+model:
+  max_epochs: 100
+sac:
+  updates_per_step: 2
+  rollouts_initial: 10000
+  rollouts_per_epoch: 5000
+planner:
+  prior: sac
+  horizon: 15
+  population: 64
+  elites: 8
+  iterations: 3
+  noise_beta: 2.0
+  population_decay: 1.25
+  keep_elites: 0.3
+switching:
+  detector: oracle
+  planner_steps: 2500
+  sac_burn_in: 750
+  switch_back: [budget]
+checkpoint:
+  every: 2500
+run:
+  seed: 0
+  init_from: runs/fig5_sac_cpu/s{seed}

@@ -1,0 +1,29 @@
+# Fig. 7, the SAC-only comparison at the CPU scale: the protocol of
+# fig7_combined_cpu.yaml (same pretraining, same change) with MBPO SAC acting and
+# training throughout. Three seeds (the paper's count):
+#   fastslow sweep recipes/paper/fig7_sac_cpu.yaml --seeds 0 1 2 --threads 1 \
+#       --grid env.shifts.0.gravity=4.81,6.81,12.81,14.81
+# Measured wall clock: see docs/results.md (CPU-scale protocol).
+env:
+  name: HalfCheetah-v5
+  max_episode_steps: 250
+  shifts:
+    - at_step: 30000
+      gravity: 6.81
+agent:
+  kind: sac
+  total_steps: 35000
+  eval_every: 500
+  eval_episodes: 5
+  random_steps: 5000
+model:
+  max_epochs: 100
+sac:
+  updates_per_step: 2
+  rollouts_initial: 10000
+  rollouts_per_epoch: 5000
+checkpoint:
+  every: 2500
+run:
+  seed: 0
+  init_from: runs/fig5_sac_cpu/s{seed}

@@ -1,0 +1,21 @@
+# Fig. 8 at the CPU scale: the model-error probe on the model and SAC policy at the end
+# of the CPU-scale pretraining (fig5_sac_cpu.yaml), 10 SAC-action and 10 random-action
+# episodes per seed.
+#   fastslow sweep recipes/paper/fig8_model_error_cpu.yaml --seeds 0 1 2 --threads 1
+# Measured wall clock: see docs/results.md (CPU-scale protocol).
+env:
+  name: HalfCheetah-v5
+  max_episode_steps: 250
+agent:
+  kind: model_error
+  total_steps: 30000
+  eval_episodes: 10
+model:
+  max_epochs: 100
+sac:
+  updates_per_step: 2
+  rollouts_initial: 10000
+  rollouts_per_epoch: 5000
+run:
+  seed: 0
+  init_from: runs/fig5_sac_cpu/s{seed}
