@@ -175,6 +175,13 @@ class AgentConfig:
         2_500, help="Real-env steps between evaluations.", paper="Sec. IV-D: 2,500", ge=1
     )
     eval_episodes: int = _f(10, help="Episodes per evaluation.", paper="Sec. IV-D: 10", ge=1)
+    planner_eval_batch: int = _f(
+        5,
+        help="Evaluation episodes of a planner policy run at once, as one batched env "
+        "(one planning call per step for all of them); 1: one episode at a time. SAC "
+        "evaluations always run one at a time.",
+        ge=1,
+    )
     random_steps: int = _f(
         7_500,
         help="Random-action burn-in steps before the model and SAC train.",

@@ -147,7 +147,7 @@ def test_planner_policy_resets_on_is_init() -> None:
     assert opt.warm_mean is not None
     calls = []
     original = opt.reset
-    opt.reset = lambda: (calls.append(1), original())[1]
+    opt.reset = lambda envs=None: (calls.append(1), original(envs))[1]
     policy(td(False))
     assert calls == []
     policy(td(True))
@@ -224,18 +224,31 @@ def test_model_return_ranks_sequences_and_bf16_agrees() -> None:
 
 def test_planner_on_a_learned_model_picks_the_optimal_action() -> None:
     model = step_model()
-    for prior in (ZeroPrior(), PolicyPrior(model, lambda o: -o.clamp(-1, 1), horizon=3)):
+    priors = (ZeroPrior(), PolicyPrior(model, lambda o: -o.clamp(-1, 1), horizon=3))
+    for prior, bound in zip(priors, (-0.75, -0.9), strict=True):
         opt = CEMOptimizer(
             3, *bounds(1), population=200, elites=20, iterations=5, generator=gen(), **ICEM
         )
         policy = PlannerPolicy(opt, ModelReturn(model, particles=2), prior)
-        td = policy(
-            TensorDict(
-                {keys.OBSERVATION: torch.ones(1), keys.IS_INIT: torch.ones(1, dtype=torch.bool)}, []
+        # five plans from x = 1 (fresh episodes: new draws). Measured over 8 draws:
+        # plain iCEM -0.77..-0.85 (median -0.80; -0.79..-0.82 on the model fitted with a
+        # redrawn holdout: the objective is flat, a first action of -0.8 and a second of
+        # -0.2 score nearly as well), the SAC prior -0.92..-0.99.
+        plans = [
+            policy(
+                TensorDict(
+                    {
+                        keys.OBSERVATION: torch.ones(1),
+                        keys.IS_INIT: torch.ones(1, dtype=torch.bool),
+                    },
+                    [],
+                )
             )
-        )
-        assert td[keys.ACTION].item() < -0.8
-        assert td[PlannerPolicy.RETURN].item() > -1.0
+            for _ in range(5)
+        ]
+        actions = torch.tensor([td[keys.ACTION].item() for td in plans])
+        assert actions.median() < bound, actions
+        assert all(td[PlannerPolicy.RETURN].item() > -1.0 for td in plans)
 
 
 def test_planner_policy_runs_in_a_torchrl_collector() -> None:
@@ -269,3 +282,81 @@ def test_bad_input_is_named() -> None:
         CEMOptimizer(4, *bounds(1), population=8, elites=2).optimize(
             lambda a: a.sum((1, 2)), prior_mean=torch.zeros(3, 1)
         )
+
+
+def _batch_planner(model, seed: int, prior=None) -> PlannerPolicy:
+    opt = CEMOptimizer(
+        5, *bounds(1), population=32, elites=4, iterations=3, generator=gen(seed), **ICEM
+    )
+    return PlannerPolicy(opt, ModelReturn(model, deterministic=True), prior)
+
+
+def test_a_batch_of_envs_plans_each_env_as_it_would_alone() -> None:
+    """One batched optimization; per-env warm starts, kept elites, resets and RNGs."""
+    torch.manual_seed(0)
+    model = GaussianEnsemble(3, 1, members=3, elites=2, hidden_size=16)
+    for prior in (None, PolicyPrior(model, lambda o: torch.tanh(o[:, :1]), horizon=5)):
+        batched = _batch_planner(model, 0, prior)
+        stride = CEMOptimizer.ENV_SEED_STRIDE
+        alone = [_batch_planner(model, stride * i, prior) for i in range(2)]
+        obs = torch.randn(4, 2, 3)
+        inits = torch.tensor([[True, True], [False, False], [False, True], [False, False]])
+        for t in range(4):  # env 1 starts a new episode at t = 2, env 0 does not
+            td = TensorDict({keys.OBSERVATION: obs[t], keys.IS_INIT: inits[t, :, None]}, [2])
+            out = batched(td)
+            for i in range(2):
+                one = alone[i](
+                    TensorDict(
+                        {keys.OBSERVATION: obs[t, i], keys.IS_INIT: inits[t, i].reshape(1)}, []
+                    )
+                )
+                assert torch.allclose(out[keys.ACTION][i], one[keys.ACTION], atol=1e-5), (t, i)
+                assert torch.allclose(
+                    out[PlannerPolicy.RETURN][i], one[PlannerPolicy.RETURN], atol=1e-5
+                )
+        assert batched.optimizer.kept_elites is not None  # iCEM kept elites per env
+        state = batched.optimizer.state_dict()
+        assert len(state["generators"]) == len(state["means"]) == 2
+
+
+def test_fast_slow_policy_plans_a_serial_env_of_two_per_env() -> None:
+    """The fast-slow policy in slow mode on a TorchRL SerialEnv of 2: each env's plan is
+    the plan of a single-env planner with that env's seed."""
+    from torchrl.envs import SerialEnv
+
+    from fastslow.config import EnvConfig
+    from fastslow.envs import make_env
+    from fastslow.sac import make_sac
+    from fastslow.switching import FastSlowPolicy
+
+    cfg = EnvConfig(name="fastslow/PointMass-v0", max_episode_steps=20)
+    env = SerialEnv(2, lambda: make_env(cfg))
+    env.set_seed(0)
+    torch.manual_seed(0)
+    obs_dim = env.observation_spec[keys.OBSERVATION].shape[-1]
+    low, high = env.action_spec.space.low[0].float(), env.action_spec.space.high[0].float()
+    model = GaussianEnsemble(obs_dim, low.numel(), members=3, elites=2, hidden_size=16)
+    sac = make_sac(obs_dim, low, high, hidden_size=16)
+
+    def planner(seed: int) -> PlannerPolicy:
+        opt = CEMOptimizer(
+            5, low, high, population=32, elites=4, iterations=2, generator=gen(seed), **ICEM
+        )
+        prior = PolicyPrior(model, sac.act, horizon=5)
+        return PlannerPolicy(opt, ModelReturn(model, deterministic=True), prior)
+
+    policy = FastSlowPolicy(sac.fast_actor, planner(0), mode="slow")
+    alone = [planner(CEMOptimizer.ENV_SEED_STRIDE * i) for i in range(2)]
+    rollout = env.rollout(6, policy, break_when_any_done=False)
+    assert rollout.batch_size == (2, 6) and (rollout[keys.MODE] == 1).all()
+    for i in range(2):
+        for t in range(6):
+            step = rollout[i, t]
+            one = alone[i](
+                TensorDict(
+                    {keys.OBSERVATION: step[keys.OBSERVATION], keys.IS_INIT: step[keys.IS_INIT]},
+                    [],
+                )
+            )
+            assert torch.allclose(step[keys.ACTION], one[keys.ACTION], atol=1e-5), (i, t)
+    env.close()

@@ -6,7 +6,7 @@ import copy
 import time
 from collections.abc import Iterator
 from contextlib import contextmanager
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import Any
 
 import torch
@@ -14,10 +14,10 @@ from tensordict import TensorDictBase
 from tensordict.nn import TensorDictModuleBase
 from torchrl.collectors import Collector
 from torchrl.data import LazyTensorStorage, TensorDictReplayBuffer
-from torchrl.envs import TransformedEnv
+from torchrl.envs import SerialEnv, TransformedEnv
 
 from fastslow import keys
-from fastslow.agents.evaluate import evaluate
+from fastslow.agents.evaluate import evaluate, evaluate_batch
 from fastslow.config import Config, EnvConfig
 from fastslow.envs import DynamicsShift, make_env
 from fastslow.experiments.context import RunContext
@@ -45,13 +45,32 @@ class RealEnvs:
     eval_env: TransformedEnv
     shift: DynamicsShift
     eval_shift: DynamicsShift
+    #: Evaluation envs run as one batch (``agent.planner_eval_batch``), seeded
+    #: ``seed + EVAL_SEED_OFFSET + 1 + i``; built by :meth:`batch_eval_env`.
+    batch_envs: list[TransformedEnv] = field(default_factory=list)
+    _batch_env: SerialEnv | None = None
 
     @classmethod
     def make(cls, cfg: Config) -> RealEnvs:
-        """Both envs of a recipe, seeded from ``run.seed``."""
+        """Both envs of a recipe (and, for batched planner evaluation, its eval batch)."""
         env = make_env(cfg.env, seed=cfg.run.seed)
         eval_env = make_env(cfg.env, seed=cfg.run.seed + EVAL_SEED_OFFSET, schedule=False)
-        return cls(env, eval_env, env.transform[-1], eval_env.transform[-1])
+        envs = cls(env, eval_env, env.transform[-1], eval_env.transform[-1])
+        n = min(cfg.agent.planner_eval_batch, cfg.agent.eval_episodes)
+        if n > 1 and cfg.agent.kind in ("planner", "fast_slow"):
+            envs.batch_envs = [
+                make_env(cfg.env, seed=cfg.run.seed + EVAL_SEED_OFFSET + 1 + i, schedule=False)
+                for i in range(n)
+            ]
+        return envs
+
+    def batch_eval_env(self) -> SerialEnv:
+        """The batched evaluation env (a TorchRL ``SerialEnv`` over :attr:`batch_envs`)."""
+        if self._batch_env is None:
+            self._batch_env = SerialEnv(
+                len(self.batch_envs), [(lambda e=e: e) for e in self.batch_envs]
+            )
+        return self._batch_env
 
     def collector(self, cfg: Config, policy: Any, *, burn_in: bool = True) -> Collector:
         """A TorchRL collector on the training env: one episode per batch.
@@ -94,6 +113,10 @@ class RealEnvs:
             "env": self.env.transform.state_dict(),
             "eval_env": self.eval_env.transform.state_dict(),
             "eval_rng": copy.deepcopy(gym_eval.np_random.bit_generator.state),
+            "batch_eval_rngs": [
+                copy.deepcopy(e.transform[-1].simulator.np_random.bit_generator.state)
+                for e in self.batch_envs
+            ],
         }
 
     def load_state_dict(self, state: dict[str, Any]) -> None:
@@ -102,6 +125,8 @@ class RealEnvs:
         self.eval_env.transform.load_state_dict(state["eval_env"])
         self.shift.rewind_reset_rng()
         self.eval_shift.simulator.np_random.bit_generator.state = copy.deepcopy(state["eval_rng"])
+        for e, rng in zip(self.batch_envs, state.get("batch_eval_rngs", []), strict=False):
+            e.transform[-1].simulator.np_random.bit_generator.state = copy.deepcopy(rng)
 
     @property
     def bounds(self) -> tuple[torch.Tensor, torch.Tensor]:
@@ -110,16 +135,32 @@ class RealEnvs:
         return space.low.float(), space.high.float()
 
     def evaluate(
-        self, ctx: RunContext, policy: Any, step: int, extra: dict[str, Any] | None = None
+        self,
+        ctx: RunContext,
+        policy: Any,
+        step: int,
+        extra: dict[str, Any] | None = None,
+        *,
+        batched: bool = False,
     ) -> dict[str, Any]:
-        """Evaluate under the training env's current physics and log ``eval/…``."""
+        """Evaluate under the training env's current physics and log ``eval/…``.
+
+        Args:
+            ctx: The run's context.
+            policy: The policy to evaluate.
+            step: The real step to log at.
+            extra: More metrics for the line.
+            batched: Run the episodes on the batched eval env (planner policies, when
+                ``agent.planner_eval_batch > 1``): one planning call per step for all.
+        """
         self.eval_shift.set_values(self.shift.values)
-        out = evaluate(
-            self.eval_env,
-            policy,
-            episodes=ctx.cfg.agent.eval_episodes,
-            max_steps=ctx.cfg.env.max_episode_steps,
-        )
+        kw = {"episodes": ctx.cfg.agent.eval_episodes, "max_steps": ctx.cfg.env.max_episode_steps}
+        if batched and self.batch_envs:
+            for e in self.batch_envs:
+                e.transform[-1].set_values(self.shift.values)
+            out = evaluate_batch(self.batch_eval_env(), policy, **kw)
+        else:
+            out = evaluate(self.eval_env, policy, **kw)
         metrics: dict[str, Any] = {f"eval/{k}": v for k, v in out.items()}
         metrics.update(extra or {})
         metrics.update({f"eval/{k}": v for k, v in self.eval_shift.values.items()})
@@ -237,6 +278,7 @@ class EpisodeLog:
         *,
         eval_policy: Any,
         eval_extra: dict[str, Any] | None = None,
+        eval_batched: bool = False,
     ) -> dict[str, Any] | None:
         """Evaluate if due, write the metrics line, advance the progress bar.
 
@@ -248,7 +290,9 @@ class EpisodeLog:
         ran = None
         if step >= self.next_eval or step >= cfg.agent.total_steps:
             with self.timed("eval"):
-                ran = self.envs.evaluate(self.ctx, eval_policy, step, extra=eval_extra)
+                ran = self.envs.evaluate(
+                    self.ctx, eval_policy, step, extra=eval_extra, batched=eval_batched
+                )
             self.last_eval = ran
             while self.next_eval <= step:
                 self.next_eval += cfg.agent.eval_every

@@ -174,6 +174,7 @@ def run_fast_slow(ctx: RunContext) -> dict[str, Any]:
                 metrics,
                 eval_policy=sac.fast_actor if policy.mode == "fast" else eval_slow,
                 eval_extra={"eval/mode": policy.mode},
+                eval_batched=policy.mode == "slow",
             )
             if evaluated is not None:
                 if policy.mode == "fast":

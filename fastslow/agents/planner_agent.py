@@ -84,7 +84,7 @@ def run_planner(ctx: RunContext) -> dict[str, Any]:
                 )
                 metrics.update(trainer.fit(data, weights, generator=fit_rng).metrics())
             loop.fitted = True
-            log.finish(step, batch.numel(), metrics, eval_policy=eval_planner)
+            log.finish(step, batch.numel(), metrics, eval_policy=eval_planner, eval_batched=True)
             ctx.checkpoints.after_batch(step, batch, parts, collector)
     finally:
         collector.shutdown()

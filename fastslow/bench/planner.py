@@ -287,4 +287,67 @@ def run(quick: bool = False) -> list[Result]:
             f"ours: iCEM population {best_pop}, {'bfloat16' if use16 else 'float32'}",
         )
     )
+    results.append(_eval_batched(data, quick))
     return results
+
+
+def _eval_batched(data: TensorDict, quick: bool, n: int = 3) -> Result:
+    """``planner/eval_batched``: ``n`` evaluation episodes as one batched env vs in turn.
+
+    The CPU-scale recipes' planner (iCEM 64 x 15 x 3, sampled, on the 7-member 2 x 200
+    ensemble's 5 elites) evaluates ``n`` HalfCheetah episodes: one at a time on one env
+    (:func:`~fastslow.agents.evaluate.evaluate`, as before batching) and all at once on
+    a TorchRL ``SerialEnv`` of ``n`` (:func:`~fastslow.agents.evaluate.evaluate_batch`,
+    one planning call per step for all), same episode length, timed back to back.
+    """
+    import time
+
+    from torchrl.envs import SerialEnv
+
+    from fastslow.agents.evaluate import evaluate, evaluate_batch
+    from fastslow.config import EnvConfig
+    from fastslow.envs import make_env
+    from fastslow.planners import PlannerPolicy
+
+    steps = 20 if quick else 250
+    torch.manual_seed(0)
+    model = GaussianEnsemble(OBS, ACT, members=7, elites=5)
+    EnsembleTrainer(model, max_epochs=2 if quick else 10).fit(
+        data, generator=torch.Generator().manual_seed(0)
+    )
+
+    def policy() -> PlannerPolicy:
+        opt = CEMOptimizer(
+            15,
+            -torch.ones(ACT),
+            torch.ones(ACT),
+            population=64,
+            elites=8,
+            iterations=3,
+            noise_beta=2.0,
+            population_decay=1.25,
+            keep_elites=0.3,
+            generator=torch.Generator().manual_seed(0),
+        )
+        return PlannerPolicy(opt, ModelReturn(model))
+
+    cfg = EnvConfig(max_episode_steps=steps)
+    one = make_env(cfg, seed=0, schedule=False)
+    envs = [make_env(cfg, seed=1 + i, schedule=False) for i in range(n)]
+    batch = SerialEnv(n, [(lambda e=e: e) for e in envs])
+    start = time.perf_counter()
+    evaluate(one, policy(), episodes=n, max_steps=steps)
+    alone = time.perf_counter() - start
+    start = time.perf_counter()
+    evaluate_batch(batch, policy(), episodes=n, max_steps=steps)
+    together = time.perf_counter() - start
+    return Result(
+        "planner/eval_batched",
+        "s per evaluation",
+        together,
+        alone,
+        f"{n} episodes one at a time (one env)",
+        alone / together,
+        f"{n} HalfCheetah episodes of {steps} steps, iCEM 64 x 15 x 3 on 5 elites; ours: "
+        f"a SerialEnv of {n}, one batched plan per step",
+    )

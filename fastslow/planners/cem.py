@@ -24,7 +24,7 @@ from __future__ import annotations
 import math
 from collections.abc import Callable
 from dataclasses import dataclass
-from typing import Literal
+from typing import Any, Literal
 
 import torch
 from torch import Tensor
@@ -32,6 +32,8 @@ from torch import Tensor
 __all__ = ["CEMOptimizer", "PlanResult", "colored_noise"]
 
 Objective = Callable[[Tensor], Tensor]
+#: Candidates ``[E, P, H, A]`` of a batch of envs -> values ``[E, P]``.
+BatchObjective = Callable[[Tensor], Tensor]
 
 
 def colored_noise(
@@ -127,7 +129,8 @@ class CEMOptimizer:
         generator: RNG for sampling.
 
     Examples:
-        >>> opt = CEMOptimizer(5, -torch.ones(2), torch.ones(2), population=200, elites=20)
+        >>> opt = CEMOptimizer(5, -torch.ones(2), torch.ones(2), population=200, elites=20,
+        ...                    generator=torch.Generator().manual_seed(0))
         >>> target = torch.full((5, 2), 0.3)
         >>> plan = opt.optimize(lambda a: -((a - target) ** 2).sum((1, 2)))
         >>> bool((plan.actions - target).abs().max() < 0.05)
@@ -170,46 +173,86 @@ class CEMOptimizer:
         self.population, self.elites, self.iterations = population, elites, iterations
         self.momentum, self.noise_beta = momentum, noise_beta
         self.population_decay, self.keep_elites = population_decay, keep_elites
-        self.warm_start, self.result, self.generator = warm_start, result, generator
+        self.warm_start, self.result = warm_start, result
         half = (self.high - self.low) / 2
         self.init_std = init_std * half
         self.min_std = min_std * half
-        self._mean: Tensor | None = None
-        self._kept: Tensor | None = None
+        #: One RNG per env of a batch; env 0's is ``generator``, env ``i``'s is seeded
+        #: ``generator.initial_seed() + ENV_SEED_STRIDE * i`` (see :meth:`_ensure_envs`).
+        self.generators: list[torch.Generator | None] = [generator]
+        self._mean: list[Tensor | None] = [None]
+        self._kept: list[Tensor | None] = [None]
+
+    #: Seed distance between the RNGs of consecutive envs of a batch.
+    ENV_SEED_STRIDE = 7919
+
+    @property
+    def generator(self) -> torch.Generator | None:
+        """Env 0's RNG (the only one when planning one env at a time)."""
+        return self.generators[0]
 
     # ------------------------------------------------------------------------ state
-    def reset(self) -> None:
-        """Forget the warm-start mean and kept elites (call at episode start)."""
-        self._mean = None
-        self._kept = None
+    def _ensure_envs(self, n: int) -> None:
+        """Per-env state (warm start, kept elites, RNG) for a batch of ``n`` envs."""
+        while len(self.generators) < n:
+            base = self.generators[0]
+            gen = None
+            if base is not None:
+                seed = base.initial_seed() + self.ENV_SEED_STRIDE * len(self.generators)
+                gen = torch.Generator(base.device).manual_seed(seed)
+            self.generators.append(gen)
+            self._mean.append(None)
+            self._kept.append(None)
 
-    def state_dict(self) -> dict[str, Tensor | None]:
-        """The RNG state, warm-start mean and kept elites (for checkpoints)."""
+    def reset(self, envs: Tensor | None = None) -> None:
+        """Forget the warm-start mean and kept elites (call at episode start).
+
+        Args:
+            envs: ``[E]`` bool, the envs of a batch that start an episode; ``None``: all.
+        """
+        for i in range(len(self._mean)):
+            if envs is None or (i < envs.numel() and bool(envs[i])):
+                self._mean[i] = None
+                self._kept[i] = None
+
+    def state_dict(self) -> dict[str, Any]:
+        """The RNG states, warm-start means and kept elites, per env (for checkpoints)."""
         return {
-            "generator": None if self.generator is None else self.generator.get_state(),
-            "mean": self._mean,
-            "kept": self._kept,
+            "generators": [None if g is None else g.get_state() for g in self.generators],
+            "means": list(self._mean),
+            "kept": list(self._kept),
         }
 
-    def load_state_dict(self, state: dict[str, Tensor | None]) -> None:
-        """Restore :meth:`state_dict`."""
-        if state["generator"] is not None:
-            if self.generator is None:
+    def load_state_dict(self, state: dict[str, Any]) -> None:
+        """Restore :meth:`state_dict` (also the single-env format of earlier versions)."""
+        if "generator" in state:  # one env: {"generator", "mean", "kept"}
+            state = {
+                "generators": [state["generator"]],
+                "means": [state["mean"]],
+                "kept": [state["kept"]],
+            }
+        gens = state["generators"]
+        self._ensure_envs(len(gens))
+        for i, g in enumerate(gens):
+            if g is None:
+                continue
+            if self.generators[i] is None:
                 raise ValueError(
                     "CEMOptimizer.load_state_dict: the state has an RNG; this optimizer has none"
                 )
-            self.generator.set_state(state["generator"])
-        self._mean, self._kept = state["mean"], state["kept"]
+            self.generators[i].set_state(g)  # type: ignore[union-attr]
+        self._mean = list(state["means"]) + self._mean[len(gens) :]
+        self._kept = list(state["kept"]) + self._kept[len(gens) :]
 
     @property
     def warm_mean(self) -> Tensor | None:
-        """The mean the next step will start from (``None`` after a reset)."""
-        return self._mean
+        """The mean env 0's next step will start from (``None`` after a reset)."""
+        return self._mean[0]
 
     @property
     def kept_elites(self) -> Tensor | None:
-        """The elites carried into the next step (``None`` after a reset)."""
-        return self._kept
+        """The elites carried into env 0's next step (``None`` after a reset)."""
+        return self._kept[0]
 
     def _center(self) -> Tensor:
         return (self.low + self.high) / 2
@@ -218,12 +261,12 @@ class CEMOptimizer:
         """Drop the first step, append ``fill`` ``[..., A]`` at the end."""
         return torch.cat([seq[..., 1:, :], fill.expand(*seq.shape[:-2], 1, self.action_dim)], -2)
 
-    def _sample(self, n: int, mean: Tensor, std: Tensor) -> Tensor:
+    def _sample(self, n: int, mean: Tensor, std: Tensor, env: int = 0) -> Tensor:
         noise = colored_noise(
             self.noise_beta,
             (n, self.action_dim),
             self.horizon,
-            generator=self.generator,
+            generator=self.generators[env],
             device=mean.device,
         ).transpose(1, 2)
         return torch.clamp(mean + std * noise, self.low, self.high)
@@ -236,7 +279,7 @@ class CEMOptimizer:
         prior_mean: Tensor | None = None,
         prior_samples: Tensor | None = None,
     ) -> PlanResult:
-        """Run one planning step.
+        """Run one planning step for one env (env 0 of :meth:`optimize_batch`).
 
         Args:
             objective: Maps candidates ``[P, H, A]`` to values ``[P]`` (higher is better).
@@ -251,59 +294,131 @@ class CEMOptimizer:
             call.
         """
         h, a = self.horizon, self.action_dim
+        if prior_mean is not None and prior_mean.shape != (h, a):
+            raise ValueError(
+                f"CEMOptimizer.optimize: prior_mean must be [{h}, {a}], got "
+                f"{tuple(prior_mean.shape)}"
+            )
+        return self.optimize_batch(
+            lambda c: objective(c[0]).reshape(1, -1),
+            1,
+            prior_mean=None if prior_mean is None else prior_mean[None],
+            prior_samples=None if prior_samples is None else prior_samples[None],
+        )[0]
+
+    def optimize_batch(
+        self,
+        objective: BatchObjective,
+        envs: int,
+        *,
+        prior_mean: Tensor | None = None,
+        prior_samples: Tensor | None = None,
+    ) -> list[PlanResult]:
+        """Run one planning step for each of ``envs`` envs in one batched optimization.
+
+        Each env keeps its own warm start, kept elites and RNG, so env ``i`` plans
+        exactly as it would alone with its RNG (given an objective that scores each
+        env's candidates independently). Envs whose kept elites were reset get padding
+        candidates that can never be elites, so every env's candidate set is its own.
+
+        Args:
+            objective: Maps candidates ``[E, P, H, A]`` to values ``[E, P]``.
+            envs: ``E``.
+            prior_mean: ``[E, H, A]`` sampling means to start from (see :meth:`optimize`).
+            prior_samples: ``[E, K, H, A]`` extra first-iteration candidates.
+
+        Returns:
+            One plan per env.
+        """
+        h, a, e = self.horizon, self.action_dim, envs
+        self._ensure_envs(e)
         if prior_mean is not None:
-            if prior_mean.shape != (h, a):
+            if prior_mean.shape != (e, h, a):
                 raise ValueError(
-                    f"CEMOptimizer.optimize: prior_mean must be [{h}, {a}], got "
+                    f"CEMOptimizer.optimize_batch: prior_mean must be [{e}, {h}, {a}], got "
                     f"{tuple(prior_mean.shape)}"
                 )
             mean = torch.clamp(prior_mean.float(), self.low, self.high)
-        elif self.warm_start and self._mean is not None:
-            mean = self._mean
         else:
-            mean = self._center().expand(h, a).clone()
-        std = self.init_std.expand(h, a).clone()
-        kept = self._kept
-        best_value, best_seq = -math.inf, mean
-        evaluations = 0
-        elite_values = torch.zeros(0)
+            center = self._center().expand(h, a)
+            mean = torch.stack(
+                [m if self.warm_start and m is not None else center.clone() for m in self._mean[:e]]
+            )
+        std = self.init_std.expand(e, h, a).clone()
+        kept_list = self._kept[:e]
+        n_kept = max((k.shape[0] for k in kept_list if k is not None), default=0)
+        kept: Tensor | None = None
+        pad = torch.zeros(e, dtype=torch.long)
+        if n_kept:
+            fill = torch.zeros(n_kept, h, a)
+            kept = torch.stack([k if k is not None else fill for k in kept_list])
+            pad = torch.tensor([0 if k is not None else n_kept for k in kept_list])
+        best_value = torch.full((e,), -math.inf)
+        best_seq = mean.clone()
+        evaluations = [0] * e
+        elite_values = torch.zeros(e, 0)
         for i in range(self.iterations):
             n = max(int(self.population * self.population_decay ** (-i)), 2 * self.elites)
-            cands = self._sample(n, mean, std)
-            first = [prior_samples, mean[None] if prior_mean is not None else None]
+            cands = torch.stack([self._sample(n, mean[j], std[j], j) for j in range(e)])
+            first = [prior_samples, mean[:, None] if prior_mean is not None else None]
             extra = [c for c in (kept, *(first if i == 0 else ())) if c is not None]
             if extra:
-                cands = torch.cat([cands, *(torch.clamp(e, self.low, self.high) for e in extra)], 0)
+                cands = torch.cat([cands, *(torch.clamp(x, self.low, self.high) for x in extra)], 1)
             if i == self.iterations - 1:
-                cands = torch.cat([cands, mean[None]], 0)  # iCEM: the mean is a candidate
-            values = objective(cands).reshape(-1).float()
-            if values.shape[0] != cands.shape[0]:
+                cands = torch.cat([cands, mean[:, None]], 1)  # iCEM: the mean is a candidate
+            values = objective(cands).reshape(e, -1).float()
+            if values.shape[1] != cands.shape[1]:
                 raise ValueError(
-                    f"CEMOptimizer: the objective returned {values.shape[0]} "
-                    f"values for {cands.shape[0]} candidates"
+                    f"CEMOptimizer: the objective returned {values.shape[1]} "
+                    f"values for {cands.shape[1]} candidates"
                 )
             values = torch.nan_to_num(values, nan=-math.inf)
-            evaluations += cands.shape[0]
-            k = min(self.elites, cands.shape[0])
-            elite_values, idx = values.topk(k)
-            elite = cands[idx]
-            if float(elite_values[0]) > best_value:
-                best_value, best_seq = float(elite_values[0]), elite[0]
-            new_mean, new_std = elite.mean(0), elite.std(0, unbiased=False)
+            real = torch.full((e,), cands.shape[1]) - (pad if kept is not None else 0)
+            if kept is not None and bool(pad.any()):
+                # padding (kept elites an env does not have) can never be an elite: it
+                # sits in the kept slot, so move it to the end and mask it out
+                order = torch.arange(cands.shape[1])
+                perms = []
+                for j in range(e):
+                    if pad[j]:
+                        slot = (order >= n) & (order < n + n_kept)
+                        perms.append(torch.cat([order[~slot], order[slot]]))
+                    else:
+                        perms.append(order)
+                perm = torch.stack(perms)
+                cands = torch.gather(cands, 1, perm[:, :, None, None].expand_as(cands))
+                values = torch.gather(values, 1, perm)
+                values[torch.arange(cands.shape[1])[None] >= real[:, None]] = -math.inf
+            for j in range(e):
+                evaluations[j] += int(real[j])
+            k = min(self.elites, int(real.min()))
+            elite_values, idx = values.topk(k, dim=1)
+            elite = torch.gather(cands, 1, idx[:, :, None, None].expand(e, k, h, a))
+            better = elite_values[:, 0] > best_value
+            best_value = torch.where(better, elite_values[:, 0], best_value)
+            best_seq = torch.where(better[:, None, None], elite[:, 0], best_seq)
+            new_mean, new_std = elite.mean(1), elite.std(1, unbiased=False)
             mean = self.momentum * mean + (1 - self.momentum) * new_mean
             std = torch.maximum(self.momentum * std + (1 - self.momentum) * new_std, self.min_std)
             n_keep = round(self.keep_elites * k)
-            kept = elite[:n_keep] if n_keep else None
+            kept = elite[:, :n_keep] if n_keep else None
+            pad = torch.zeros(e, dtype=torch.long)
+            n_kept = n_keep
         plan = best_seq if self.result == "best" else mean
-        value = best_value if self.result == "best" else float(elite_values.mean())
-        # Warm start for the next step: shift by one, refill the last step.
         fill = self._center()
-        self._mean = self._shift(mean, fill)
-        self._kept = None if kept is None else self._shift(kept, fill)
-        return PlanResult(
-            actions=plan.clone(),
-            value=value,
-            iterations=self.iterations,
-            elite_std=float(std.mean()),
-            evaluations=evaluations,
-        )
+        results = []
+        for j in range(e):
+            value = float(best_value[j]) if self.result == "best" else float(elite_values[j].mean())
+            # Warm start for the next step: shift by one, refill the last step.
+            self._mean[j] = self._shift(mean[j], fill)
+            self._kept[j] = None if kept is None else self._shift(kept[j], fill)
+            results.append(
+                PlanResult(
+                    actions=plan[j].clone(),
+                    value=value,
+                    iterations=self.iterations,
+                    elite_std=float(std[j].mean()),
+                    evaluations=evaluations[j],
+                )
+            )
+        return results

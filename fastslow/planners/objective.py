@@ -125,17 +125,33 @@ class ModelReturn:
 
     @torch.no_grad()
     def __call__(self, obs: Tensor, actions: Tensor) -> Tensor:
-        """Returns ``[P]`` of candidates ``actions [P, H, A]`` from ``obs [obs_dim]``."""
-        p, h, a = actions.shape
-        if obs.shape != (self.model.obs_dim,):
+        """Returns of candidate sequences from start states.
+
+        Args:
+            obs: ``[obs_dim]`` one start state, or ``[E, obs_dim]`` one per env.
+            actions: ``[P, H, A]`` candidates (one state), or ``[E, P, H, A]``.
+
+        Returns:
+            ``[P]``, or ``[E, P]``: each candidate's return from its env's state. A batch
+            of envs runs as one rollout (``E * P * k`` particles per member).
+        """
+        batched = obs.dim() == 2
+        if obs.shape[-1:] != (self.model.obs_dim,) or obs.dim() not in (1, 2):
             raise ValueError(
-                f"ModelReturn: expected obs [{self.model.obs_dim}], got {tuple(obs.shape)}"
+                f"ModelReturn: expected obs [{self.model.obs_dim}] or [E, "
+                f"{self.model.obs_dim}], got {tuple(obs.shape)}"
             )
+        obs_b = obs[None] if not batched else obs
+        acts_b = actions[None] if not batched else actions
+        e, p, h, a = acts_b.shape
+        if obs_b.shape[0] != e:
+            raise ValueError(f"ModelReturn: {obs_b.shape[0]} start states for {e} envs' candidates")
         members = self.members()
         m, k = members.numel(), self.particles
-        acts = actions.unsqueeze(0).expand(m, p, h, a)
+        acts = acts_b.reshape(e * p, h, a).unsqueeze(0).expand(m, e * p, h, a)
         if k > 1:
             acts = acts.repeat_interleave(k, dim=1)
-        start = obs.float().expand(m, p * k, obs.shape[-1])
+        start = obs_b.float().repeat_interleave(p * k, dim=0).expand(m, e * p * k, obs.shape[-1])
         ret = self._rollout(self.network(), start, acts, None)  # the snapshot's members
-        return ret.reshape(m, p, k).mean((0, 2))
+        out = ret.reshape(m, e, p, k).mean((0, 3))
+        return out if batched else out[0]

@@ -18,10 +18,15 @@ __all__ = ["PlannerPolicy"]
 class PlannerPolicy(TensorDictModuleBase):
     """Reads ``observation`` (and ``is_init``); writes ``action`` and planning diagnostics.
 
-    On ``is_init`` (the first step of an episode) the optimizer's warm start and kept
-    elites are reset. Writes ``("planner", "return")`` (the planned return on the
-    model), ``("planner", "iterations")`` and ``("planner", "elite_std")``. A batch of
-    environments is planned one at a time.
+    On ``is_init`` (the first step of an episode) that env's warm start and kept elites
+    are reset. Writes ``("planner", "return")`` (the planned return on the model),
+    ``("planner", "iterations")`` and ``("planner", "elite_std")``. A batch of
+    environments (a TorchRL ``SerialEnv``/``ParallelEnv``, or several evaluation
+    episodes at once) is planned in one batched optimization: one model rollout for all
+    envs' candidates, while each env keeps its own warm start, kept elites and sampling
+    RNG (:meth:`CEMOptimizer.optimize_batch
+    <fastslow.planners.CEMOptimizer.optimize_batch>`), so that with the model's mean
+    propagation each env plans exactly as it would alone.
 
     Args:
         optimizer: The CEM/iCEM optimizer.
@@ -63,17 +68,37 @@ class PlannerPolicy(TensorDictModuleBase):
 
     def plan_one(self, obs: torch.Tensor, is_init: bool) -> tuple[torch.Tensor, list[float]]:
         """Plan from one observation; returns the action and the diagnostics."""
-        if is_init:
-            self.optimizer.reset()
-        plan = self.optimizer.optimize(
+        actions, diags = self.plan(obs[None], torch.tensor([is_init]))
+        return actions[0], diags[0].tolist()
+
+    def plan(self, obs: torch.Tensor, is_init: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        """Plan for a batch of envs at once.
+
+        Args:
+            obs: ``[E, obs_dim]`` observations.
+            is_init: ``[E]`` bool: which envs start an episode (their state is reset).
+
+        Returns:
+            ``(actions [E, A], diagnostics [E, 3])`` (planned return, iterations, std).
+        """
+        if bool(is_init.any()):
+            self.optimizer.reset(is_init.reshape(-1).cpu())
+        e = obs.shape[0]
+        prior = self.prior(obs)
+        plans = self.optimizer.optimize_batch(
             lambda a: self.objective(obs, a),
-            prior_mean=self.prior(obs),
+            e,
+            prior_mean=prior,
             prior_samples=self.prior.samples(obs),
         )
-        return plan.actions[0], [plan.value, float(plan.iterations), plan.elite_std]
+        actions = torch.stack([p.actions[0] for p in plans])
+        diags = torch.tensor(
+            [[p.value, float(p.iterations), p.elite_std] for p in plans], dtype=torch.float32
+        )
+        return actions, diags
 
     def forward(self, tensordict: TensorDictBase) -> TensorDictBase:
-        """Plan an action for every row of the TensorDict."""
+        """Plan an action for every row of the TensorDict (all rows at once)."""
         obs = check_tensor(
             "PlannerPolicy",
             keys.OBSERVATION,
@@ -83,20 +108,16 @@ class PlannerPolicy(TensorDictModuleBase):
         init = tensordict.get(keys.IS_INIT, None)
         batch = obs.shape[:-1]
         flat_obs = obs.reshape(-1, obs.shape[-1])
+        if flat_obs.shape[0] > 1 and init is None:
+            raise ValueError("PlannerPolicy: a batch of envs needs 'is_init' to reset per env")
         flat_init = (
             torch.ones(flat_obs.shape[0], dtype=torch.bool)
             if init is None
             else init.reshape(-1).cpu()
         )
-        if flat_obs.shape[0] > 1 and init is None:
-            raise ValueError("PlannerPolicy: a batch of envs needs 'is_init' to reset per env")
-        actions, diags = [], []
-        for i in range(flat_obs.shape[0]):
-            a, d = self.plan_one(flat_obs[i], bool(flat_init[i]))
-            actions.append(a)
-            diags.append(d)
-        action = torch.stack(actions).reshape(*batch, -1).to(obs.device)
-        diag = torch.tensor(diags, dtype=torch.float32, device=obs.device).reshape(*batch, 3)
+        action, diag = self.plan(flat_obs, flat_init)
+        action = action.reshape(*batch, -1).to(obs.device)
+        diag = diag.reshape(*batch, 3).to(obs.device)
         tensordict.set(keys.ACTION, action)
         for j, key in enumerate((self.RETURN, self.ITERATIONS, self.ELITE_STD)):
             tensordict.set(key, diag[..., j : j + 1])

@@ -77,11 +77,20 @@ class PolicyPrior:
         return torch.stack(actions, 1)  # [N, H, A]
 
     def __call__(self, obs: Tensor) -> Tensor:
-        """``[H, A]``: the policy's sequence from ``obs [obs_dim]`` on the model's mean."""
+        """The policy's sequence on the model's mean, ``[H, A]`` (or ``[E, H, A]``).
+
+        From ``obs [obs_dim]``, or ``[E, obs_dim]`` for a batch of envs (one rollout).
+        """
+        if obs.dim() == 2:
+            return self._roll(obs.float(), self.act)
         return self._roll(obs.float()[None], self.act)[0]
 
     def samples(self, obs: Tensor) -> Tensor | None:
-        """``[num_samples, H, A]`` stochastic policy rollouts, or ``None``."""
+        """``[num_samples, H, A]`` (``[E, num_samples, H, A]``) policy rollouts, or ``None``."""
         if self.sample_fn is None or self.num_samples <= 0:
             return None
+        if obs.dim() == 2:
+            k = self.num_samples
+            seqs = self._roll(obs.float().repeat_interleave(k, dim=0), self.sample_fn)
+            return seqs.reshape(obs.shape[0], k, *seqs.shape[1:])
         return self._roll(obs.float().expand(self.num_samples, -1), self.sample_fn)
