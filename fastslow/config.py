@@ -488,7 +488,12 @@ class RunConfig:
     """Seed, device and threads."""
 
     seed: int = _f(0, help="Seeds torch, numpy, random and the envs.", ge=0)
-    device: str = _f("cpu", help="Torch device for networks and models (`cpu`, `cuda`, …).")
+    device: str = _f(
+        "cpu",
+        help="Torch device of the run. Only `cpu` runs today: the components take a "
+        "device, but the agents do not place them on one yet, so any other value is "
+        "refused at load time (an unavailable device names what is missing).",
+    )
     threads: int | None = _f(None, help="torch.set_num_threads; None keeps torch's default.", ge=1)
     init_from: str | None = _f(
         None,
@@ -507,7 +512,29 @@ class RunConfig:
                     f"expected 'cpu' or a torch device such as 'cuda:0', got {self.device!r}",
                 )
             ]
-        return []
+        if self.device == "cpu":
+            return []
+        import torch
+
+        kind = self.device.split(":")[0]
+        backend = getattr(torch, kind, None)
+        available = bool(backend is not None and backend.is_available())
+        if not available:
+            return [
+                (
+                    "device",
+                    f"{self.device!r}: no {kind} device on this machine "
+                    f"(torch.{kind}.is_available() is False); use run.device=cpu",
+                )
+            ]
+        return [
+            (
+                "device",
+                f"{self.device!r}: the agents run on the CPU only so far (the "
+                "runner does not place models, SAC and planners on another device "
+                "yet); use run.device=cpu",
+            )
+        ]
 
 
 @dataclass

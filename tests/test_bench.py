@@ -98,3 +98,53 @@ def test_paper_group_starts_the_init_from_recipes_from_the_pretraining(
     assert results["e2e/fig5_sac_reduced"].ours > 0
     # the probe's wall clock leaves the copied pretraining out
     assert results["e2e/fig8_model_error_reduced"].ours < results["e2e/fig5_sac_reduced"].ours
+
+
+def test_quick_sac_group_times_ours_against_faithful_baselines(tmp_path: Path) -> None:
+    from torchrl.objectives import SACLoss
+
+    from fastslow.bench import sac as bench_sac
+    from fastslow.sac import FastSACLoss, make_sac
+
+    report = run_suite(["sac"], quick=True, out=tmp_path / "bench.json", threads=1)
+    by_name = {r["name"]: r for r in report["results"]}
+    assert set(by_name) == {"sac/update", "sac/update_plain", "sac/nan_guard"}
+    assert all(r["ours"] > 0 and r["baseline"] > 0 for r in by_name.values())
+    assert "sota" in by_name["sac/update"]["baseline_name"]
+    # the TorchRL baseline runs TorchRL's own loss, not ours
+    low, high = -torch.ones(bench_sac.ACT), torch.ones(bench_sac.ACT)
+    sota = bench_sac._SotaUpdate(make_sac(bench_sac.OBS, low, high, loss="torchrl"))
+    assert type(sota.loss) is SACLoss and not isinstance(sota.loss, FastSACLoss)
+    # the plain baseline's actor loss leaves the critics alone: its critic gradients
+    # are those of the critic loss by itself
+    plain = bench_sac._PlainSAC()
+    batch = bench_sac._batch()
+    torch.manual_seed(0)
+    for opt in (plain.a_opt, plain.q_opt, plain.al_opt):
+        opt.param_groups[0]["lr"] = 0.0
+    plain(batch)
+    full = [p.grad.clone() for q in plain.qs for p in q.parameters()]
+    obs, act = batch["observation"], batch["action"]
+    torch.manual_seed(0)
+    with torch.no_grad():
+        na, nlogp = plain._pi(batch["next", "observation"])
+        x = torch.cat([batch["next", "observation"], na], -1)
+        alpha = plain.log_alpha.exp()
+        y = batch["next", "reward"] + 0.99 * (
+            torch.min(plain.targets[0](x), plain.targets[1](x)) - alpha * nlogp
+        )
+    for q in plain.qs:
+        q.zero_grad()
+    q_in = torch.cat([obs, act], -1)
+    sum(torch.nn.functional.mse_loss(q(q_in), y) for q in plain.qs).backward()
+    alone = [p.grad for q in plain.qs for p in q.parameters()]
+    assert all(torch.allclose(a, b, atol=1e-6) for a, b in zip(full, alone, strict=True))
+
+
+def test_batched_planner_evaluation_entry_times_both_ways() -> None:
+    from fastslow.bench.planner import _data, _eval_batched
+
+    result = _eval_batched(_data(600), quick=True)
+    assert result.name == "planner/eval_batched"
+    assert result.ours > 0 and result.baseline > 0
+    assert "3 HalfCheetah episodes of 20 steps" in result.note
