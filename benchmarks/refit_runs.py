@@ -62,7 +62,9 @@ def _rows(setting: str, run: Path) -> tuple[list[dict], dict]:
         }
         for r in fits
     ]
-    last = next(r for r in reversed(lines) if "time/model_fit_s" in r)
+    last = next((r for r in reversed(lines) if "time/model_fit_s" in r), None)
+    if last is None:  # not past its first episode yet
+        return [], {}
     errors = [r["model/episode_error"] for r in fits if "model/episode_error" in r]
     summary = {
         "kind": "summary",
@@ -91,7 +93,8 @@ def main() -> None:
         for run in _runs(sweep):
             r, s = _rows(setting, run)
             rows += r
-            summaries.append(s)
+            if s:
+                summaries.append(s)
     args.out.parent.mkdir(parents=True, exist_ok=True)
     with args.out.open("w", newline="") as f:
         writer = csv.DictWriter(f, fieldnames=COLUMNS)

@@ -121,8 +121,11 @@ def write_data(runs: list[Any], figure: str, path: str | Path) -> Path:
                 rows.append(row)
             continue
         mode = "fast" if run.cfg.agent.kind in ("sac", "fast_slow") else "slow"
+        # the acting system of the episode that ended at each step (its metrics line
+        # comes after the evaluation's)
+        modes = {r["step"]: r["agent/mode"] for r in run.rows if "agent/mode" in r}
         for r in run.rows:
-            mode = r.get("agent/mode", mode)
+            mode = modes.get(r["step"], mode)
             if "eval/return_mean" not in r:
                 continue
             rows.append(
