@@ -152,9 +152,13 @@ class MBPOLearner:
         )
         self.d_art.extend(art)
         self.rolled = True
+        reward = art[keys.NEXT, keys.REWARD]
         return {
             "mbpo/rollout_transitions": float(art.shape[0]),
-            "mbpo/rollout_reward": float(art[keys.NEXT, keys.REWARD].mean()),
+            "mbpo/rollout_reward": float(reward.mean()),
+            # outliers a mean hides: one model blow-up can wreck the critic
+            "mbpo/rollout_reward_absmax": float(reward.abs().max()),
+            "mbpo/rollout_obs_absmax": float(art[keys.NEXT, keys.OBSERVATION].abs().max()),
         }
 
     def _batch(self) -> TensorDictBase:
