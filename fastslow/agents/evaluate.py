@@ -48,6 +48,11 @@ def evaluate(
         for _ in range(episodes):
             td = env.rollout(max_steps, policy, break_when_any_done=True)
             returns.append(float(td[keys.NEXT, keys.REWARD].sum()))
+    return _stats(returns)
+
+
+def _stats(returns: list[float]) -> dict[str, float]:
+    """Mean, std, min and max of episode returns."""
     r = torch.tensor(returns, dtype=torch.float64)
     return {
         "return_mean": float(r.mean()),
@@ -98,10 +103,4 @@ def evaluate_batch(
             first = (done.cumsum(-1) - done) == 0  # steps up to and with the first done
             reward = td[keys.NEXT, keys.REWARD].reshape(*td.batch_size)
             returns.extend((reward * first).sum(-1).tolist()[: episodes - len(returns)])
-    r = torch.tensor(returns, dtype=torch.float64)
-    return {
-        "return_mean": float(r.mean()),
-        "return_std": float(r.std(unbiased=False)),
-        "return_min": float(r.min()),
-        "return_max": float(r.max()),
-    }
+    return _stats(returns)
