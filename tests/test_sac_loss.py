@@ -149,3 +149,34 @@ def test_deferred_nan_guard_names_the_window() -> None:
     update(good, metrics=False)
     with pytest.raises(FloatingPointError, match="between update 0 and 3"):
         update(good, metrics=False)
+
+
+def test_fast_loss_refuses_a_critic_loss_it_does_not_compute() -> None:
+    from tensordict.nn import NormalParamExtractor, TensorDictModule
+    from torch import nn
+    from torchrl.modules import MLP, ProbabilisticActor, TanhNormal, ValueOperator
+
+    actor = ProbabilisticActor(
+        TensorDictModule(
+            nn.Sequential(
+                MLP(
+                    in_features=OBS, out_features=2 * ACT, num_cells=[16], activation_class=nn.ReLU
+                ),
+                NormalParamExtractor(),
+            ),
+            in_keys=["observation"],
+            out_keys=["loc", "scale"],
+        ),
+        in_keys=["loc", "scale"],
+        distribution_class=TanhNormal,
+    )
+    critic = ValueOperator(
+        MLP(in_features=OBS + ACT, out_features=1, num_cells=[16], activation_class=nn.ReLU),
+        ["observation", "action"],
+    )
+    with pytest.raises(ValueError, match="loss_function='l2'"):
+        FastSACLoss(actor, critic, target_entropy=-float(ACT))  # SACLoss's smooth_l1
+    loss = FastSACLoss(actor, critic, loss_function="l2", target_entropy=-float(ACT))
+    assert loss._log_radius.shape == ()  # scalar bounds: the log-det counts per dimension
+    a, logp = loss._sample(torch.randn(4, OBS))
+    assert a.shape == (4, ACT) and logp.shape == (4,)

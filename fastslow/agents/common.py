@@ -46,7 +46,8 @@ class RealEnvs:
     shift: DynamicsShift
     eval_shift: DynamicsShift
     #: Evaluation envs run as one batch (``agent.planner_eval_batch``), seeded
-    #: ``seed + EVAL_SEED_OFFSET + 1 + i``; built by :meth:`batch_eval_env`.
+    #: ``seed + EVAL_SEED_OFFSET + 1000 (i + 1)`` (apart from every run's eval env for
+    #: seeds below 1000); built by :meth:`batch_eval_env`.
     batch_envs: list[TransformedEnv] = field(default_factory=list)
     _batch_env: SerialEnv | None = None
 
@@ -59,13 +60,21 @@ class RealEnvs:
         n = min(cfg.agent.planner_eval_batch, cfg.agent.eval_episodes)
         if n > 1 and cfg.agent.kind in ("planner", "fast_slow"):
             envs.batch_envs = [
-                make_env(cfg.env, seed=cfg.run.seed + EVAL_SEED_OFFSET + 1 + i, schedule=False)
+                make_env(
+                    cfg.env, seed=cfg.run.seed + EVAL_SEED_OFFSET + 1000 * (i + 1), schedule=False
+                )
                 for i in range(n)
             ]
         return envs
 
     def batch_eval_env(self) -> SerialEnv:
-        """The batched evaluation env (a TorchRL ``SerialEnv`` over :attr:`batch_envs`)."""
+        """The batched evaluation env (a TorchRL ``SerialEnv`` over :attr:`batch_envs`).
+
+        The sub-envs are ours (built in :meth:`make`), so their physics can mirror the
+        training env's and their reset RNGs be checkpointed. TorchRL's spec probe calls
+        each factory once and closes what it returns; for gymnasium's MuJoCo envs that
+        only frees the (unused) renderer, and the same objects then step.
+        """
         if self._batch_env is None:
             self._batch_env = SerialEnv(
                 len(self.batch_envs), [(lambda e=e: e) for e in self.batch_envs]

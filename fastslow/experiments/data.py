@@ -15,7 +15,11 @@ a stable identifier (:func:`agent_id`: ``mbpo``/``model_free`` in ``sac50k``,
 makes a number traceable: ``label`` (the plot's legend), ``mode`` (the acting system at
 that evaluation), ``change_step``, ``total_steps``, ``env``, ``episode_steps``,
 ``run`` (the run directory's name), ``commit`` (the code it ran), ``wall_clock_s`` (the
-run's wall clock) and ``eval_return_std`` (over the evaluation episodes).
+run's wall clock) and ``eval_return_std`` (over the evaluation episodes). ``mode`` is
+the system that acted in the episode that ended at that step, so a replot shades the
+planner's spans on the evaluation grid (the run directory's plot shades them per
+episode); a replot's table equals the run directories' (tested). What a data file
+does not keep (per-episode metrics, ``run.init_from``) a replot cannot show.
 """
 
 from __future__ import annotations
@@ -51,20 +55,26 @@ COLUMNS = [
 ]
 
 
-def agent_id(run: Any, figure: str) -> str:
-    """The stable agent identifier of a run in a figure's data (see the module doc)."""
+def agent_id(run: Any, figure: int, name: str = "") -> str:
+    """The stable agent identifier of a run in a figure's data (see the module doc).
+
+    Args:
+        run: The run.
+        figure: The figure it is plotted in (5-8).
+        name: The data set's name (``sac50k`` names MBPO vs model-free SAC).
+    """
     cfg = run.cfg
     kind = cfg.agent.kind
-    if figure == "sac50k":
+    if name == "sac50k":
         return "mbpo" if cfg.sac.model_based else "model_free"
     if kind == "sac":
         return "sac" if cfg.sac.model_based else "sac_model_free"
     if kind == "planner":
-        if figure == "fig6":
+        if figure == 6:
             return "planner_sac_model" if cfg.run.init_from else "planner_fresh_model"
         return "planner"
     if kind == "fast_slow":
-        return "sac_adjusted_planner" if figure == "fig6" else "combined"
+        return "sac_adjusted_planner" if figure == 6 else "combined"
     return kind
 
 
@@ -80,23 +90,26 @@ def _wall_clock(run: Any) -> float | None:
     return float(times[-1]) if times else None
 
 
-def write_data(runs: list[Any], figure: str, path: str | Path) -> Path:
+def write_data(runs: list[Any], figure: int, path: str | Path, name: str | None = None) -> Path:
     """Write the runs' evaluations (Fig. 8: model errors) as ``path`` (CSV).
 
     Args:
         runs: :class:`~fastslow.experiments.figures.RunInfo` objects.
-        figure: The data set's name: ``fig5``, ``fig6``, ``fig7``, ``fig8``, ``sac50k``.
+        figure: The figure they make (5-8): it decides the agent identifiers.
         path: The CSV file to write (its directory is made).
+        name: The data set's name, the ``figure`` column (default ``fig<figure>``;
+            ``sac50k`` for the MBPO vs model-free curve).
 
     Returns:
         The path written.
     """
+    name = name or f"fig{figure}"
     rows: list[dict[str, Any]] = []
     extra: list[str] = []
     for run in runs:
         status = _status(run.path)
         base = {
-            "figure": figure,
+            "figure": name,
             "gravity": run.gravity,
             "seed": run.seed,
             "label": run.agent,
@@ -108,7 +121,7 @@ def write_data(runs: list[Any], figure: str, path: str | Path) -> Path:
             "commit": (status.get("source") or {}).get("commit", ""),
             "wall_clock_s": _wall_clock(run) or "",
         }
-        if figure == "fig8":
+        if figure == 8:
             data = run.model_error_data()
             for source in ("sac", "random"):
                 row = {**base, "agent": f"{source}_actions", "step": "", "eval_return": ""}
@@ -131,7 +144,7 @@ def write_data(runs: list[Any], figure: str, path: str | Path) -> Path:
             rows.append(
                 {
                     **base,
-                    "agent": agent_id(run, figure),
+                    "agent": agent_id(run, figure, name),
                     "step": r["step"],
                     "eval_return": r["eval/return_mean"],
                     "eval_return_std": r.get("eval/return_std", ""),

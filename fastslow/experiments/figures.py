@@ -434,5 +434,5 @@ def plot_figure(
     (out / f"{name}.json").write_text(json.dumps(table, indent=1) + "\n", encoding="utf-8")
     files += [out / f"{name}.md", out / f"{name}.json"]
     if save_data is not None:
-        files.append(write_data(runs, name, save_data))
+        files.append(write_data(runs, figure, save_data, name=name))
     return {"files": files, "table": table, "markdown": md}

@@ -40,6 +40,8 @@ MODEL_KEYS = (
     "model.num_elites",
     "model.hidden_layers",
     "model.hidden_size",
+    "model.holdout_ratio",
+    "model.holdout_split",
 )
 SAC_KEYS = ("sac.hidden_size", "sac.hidden_layers", "sac.model_based")
 #: Parts the model-holding pretraining provides to agents that keep them separately.

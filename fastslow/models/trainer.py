@@ -201,12 +201,19 @@ class EnsembleTrainer:
 
     def state_dict(self) -> dict[str, Any]:
         """The optimizer's state and fit count (the model has its own ``state_dict``)."""
-        return {"optimizer": self.optimizer.state_dict(), "fits": self.fits}
+        return {
+            "optimizer": self.optimizer.state_dict(),
+            "fits": self.fits,
+            "split_seed": self.split_seed,
+        }
 
     def load_state_dict(self, state: dict[str, Any]) -> None:
         """Restore :meth:`state_dict` (a checkpoint without a fit count had fitted)."""
         self.optimizer.load_state_dict(state["optimizer"])
         self.fits = int(state.get("fits", 1))
+        # the holdout belongs to the data: a run that continues another's D_real keeps
+        # its split (run.init_from checks holdout_ratio and holdout_split agree)
+        self.split_seed = int(state.get("split_seed", self.split_seed))
 
     def holdout_mask(self, n: int) -> Tensor:
         """``[n]`` bool: which rows are held out, the same for row ``i`` at every ``n``.

@@ -345,15 +345,16 @@ class CEMOptimizer:
                 [m if self.warm_start and m is not None else center.clone() for m in self._mean[:e]]
             )
         std = self.init_std.expand(e, h, a).clone()
+        dev = mean.device
         kept_list = self._kept[:e]
         n_kept = max((k.shape[0] for k in kept_list if k is not None), default=0)
         kept: Tensor | None = None
-        pad = torch.zeros(e, dtype=torch.long)
+        pad = torch.zeros(e, dtype=torch.long, device=dev)
         if n_kept:
-            fill = torch.zeros(n_kept, h, a)
+            fill = torch.zeros(n_kept, h, a, device=dev)
             kept = torch.stack([k if k is not None else fill for k in kept_list])
-            pad = torch.tensor([0 if k is not None else n_kept for k in kept_list])
-        best_value = torch.full((e,), -math.inf)
+            pad = torch.tensor([0 if k is not None else n_kept for k in kept_list], device=dev)
+        best_value = torch.full((e,), -math.inf, device=dev)
         best_seq = mean.clone()
         evaluations = [0] * e
         elite_values = torch.zeros(e, 0)
@@ -373,11 +374,11 @@ class CEMOptimizer:
                     f"values for {cands.shape[1]} candidates"
                 )
             values = torch.nan_to_num(values, nan=-math.inf)
-            real = torch.full((e,), cands.shape[1]) - (pad if kept is not None else 0)
+            real = torch.full((e,), cands.shape[1], device=dev) - (pad if kept is not None else 0)
             if kept is not None and bool(pad.any()):
                 # padding (kept elites an env does not have) can never be an elite: it
                 # sits in the kept slot, so move it to the end and mask it out
-                order = torch.arange(cands.shape[1])
+                order = torch.arange(cands.shape[1], device=dev)
                 perms = []
                 for j in range(e):
                     if pad[j]:
@@ -388,7 +389,7 @@ class CEMOptimizer:
                 perm = torch.stack(perms)
                 cands = torch.gather(cands, 1, perm[:, :, None, None].expand_as(cands))
                 values = torch.gather(values, 1, perm)
-                values[torch.arange(cands.shape[1])[None] >= real[:, None]] = -math.inf
+                values[torch.arange(cands.shape[1], device=dev)[None] >= real[:, None]] = -math.inf
             for j in range(e):
                 evaluations[j] += int(real[j])
             k = min(self.elites, int(real.min()))
@@ -402,7 +403,7 @@ class CEMOptimizer:
             std = torch.maximum(self.momentum * std + (1 - self.momentum) * new_std, self.min_std)
             n_keep = round(self.keep_elites * k)
             kept = elite[:, :n_keep] if n_keep else None
-            pad = torch.zeros(e, dtype=torch.long)
+            pad = torch.zeros(e, dtype=torch.long, device=dev)
             n_kept = n_keep
         plan = best_seq if self.result == "best" else mean
         fill = self._center()

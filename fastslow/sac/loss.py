@@ -102,6 +102,12 @@ class FastSACLoss(SACLoss):
         for key in ("reduction", "skip_done_states"):
             if kwargs.get(key) not in (None, "mean", False):
                 raise ValueError(f"FastSACLoss: {key}={kwargs[key]!r} is not supported")
+        if kwargs.get("loss_function", "smooth_l1") != "l2":
+            raise ValueError(
+                "FastSACLoss: computes the squared-error critic loss only; pass "
+                f"loss_function='l2' (got {kwargs.get('loss_function', 'smooth_l1')!r}, "
+                "SACLoss's default is 'smooth_l1'), or use sac.loss=torchrl"
+            )
         super().__init__(actor_network, qvalue_network, **kwargs)
         params_module, dist_module = actor_network.module[0], actor_network.module[-1]
         if getattr(dist_module, "distribution_class", None) is not TanhNormal:
@@ -126,7 +132,7 @@ class FastSACLoss(SACLoss):
         # not persistent: the state_dict stays SACLoss's, so checkpoints load into either
         self.register_buffer("_act_center", ((high + low) / 2).to(device), persistent=False)
         self.register_buffer("_act_radius", ((high - low) / 2).to(device), persistent=False)
-        self.register_buffer("_log_radius_sum", self._act_radius.log().sum(), persistent=False)
+        self.register_buffer("_log_radius", self._act_radius.log(), persistent=False)
         q_in = list(qvalue_network.in_keys)
         if q_in != [self._obs_key, self.tensor_keys.action]:
             raise TypeError(
@@ -158,7 +164,8 @@ class FastSACLoss(SACLoss):
         action = _SafeTanh.apply(u, lim)
         if self._affine:
             action = self._act_center + self._act_radius * action
-            log_prob = log_prob - self._log_radius_sum
+            # per action dimension, also for scalar bounds
+            log_prob = log_prob - self._log_radius.expand_as(u).sum(-1)
         return action, log_prob
 
     def _critics(self, params: TensorDictBase) -> list[tuple[Tensor, Tensor]]:
@@ -207,7 +214,11 @@ class FastSACLoss(SACLoss):
         q_pi = self._q([(w.detach(), b.detach()) for w, b in q_params], obs, new_action)
         loss_actor = (alpha * log_prob - q_pi.min(0)[0]).mean()
         log_prob = log_prob.detach()
-        loss_alpha = (-self.log_alpha * (log_prob + self.target_entropy)).mean()
+        entropy_target = self.target_entropy
+        if entropy_target is None:  # as SACLoss: no entropy tuning term
+            loss_alpha = torch.zeros((), device=log_prob.device)
+        else:
+            loss_alpha = (-self.log_alpha * (log_prob + entropy_target)).mean()
         td_error = (q.detach() - target).abs().max(0)[0]
         return loss_actor, loss_qvalue, loss_alpha, alpha, -log_prob.mean(), td_error
 

@@ -90,6 +90,7 @@ class SACUpdate:
             raise ValueError(f"SACUpdate: nan_check_every must be >= 1, got {nan_check_every}")
         self.nan_check_every = nan_check_every
         self._bad: torch.Tensor | None = None  # accumulated non-finite flags (N > 1)
+        self._bad_since = 0  # the first update the flag covers
         self.count = 0
 
     def optimizers(self) -> dict[str, torch.optim.Optimizer]:
@@ -102,6 +103,10 @@ class SACUpdate:
             out = self._loss(batch)
             return {k: out[k] for k in METRICS}
         tk = self.sac.loss.tensor_keys
+        if batch.get(tk.priority_weight, None) is not None:
+            raise NotImplementedError(
+                "SACUpdate: FastSACLoss does not weight by priority; use sac.loss=torchrl"
+            )
         values = self._loss(
             batch.get(keys.OBSERVATION),
             batch.get(tk.action),
@@ -131,7 +136,10 @@ class SACUpdate:
                 self._raise(out, f"at update {self.count}; no step taken")
         else:
             bad = ~torch.isfinite(total)
-            self._bad = bad if self._bad is None else self._bad | bad
+            if self._bad is None:
+                self._bad, self._bad_since = bad, self.count
+            else:
+                self._bad = self._bad | bad
         for opt in self._opts:
             opt.zero_grad(set_to_none=True)
         total.backward()
@@ -153,7 +161,7 @@ class SACUpdate:
     def check(self) -> None:
         """Read the accumulated non-finite flag now (``nan_check_every > 1``)."""
         if self._bad is not None and bool(self._bad):
-            first = (self.count - 1) // self.nan_check_every * self.nan_check_every
+            first = self._bad_since
             self._bad = None
             raise FloatingPointError(
                 f"SACUpdate: non-finite loss between update {first} and {self.count - 1} "
