@@ -270,7 +270,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         if bool(args.runs) == bool(args.from_data):
             parser.error("plot takes RUN_DIRS or --from-data CSV (one of them)")
         try:
-            result = plot_figure(
+            plotted = plot_figure(
                 args.runs,
                 args.figure,
                 args.out,
@@ -280,8 +280,8 @@ def main(argv: Sequence[str] | None = None) -> int:
             )
         except (PlotError, ConfigError) as exc:
             return _fail(str(exc))
-        print(result["markdown"], end="")
-        print("wrote " + ", ".join(str(f) for f in result["files"]))
+        print(plotted["markdown"], end="")
+        print("wrote " + ", ".join(str(f) for f in plotted["files"]))
         return 0
     if args.command == "bench":
         from fastslow.bench import format_table, run_suite
@@ -311,6 +311,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         except ConfigError as exc:
             return _fail(str(exc))
     if args.command == "config":
+        assert cfg is not None  # `config` has no --resume, so the recipe was loaded above
         sys.stdout.write(to_yaml(cfg))
         return 0
 
@@ -328,6 +329,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     progress = False if args.no_progress else None
     try:
         if cfg is None:
+            assert resume is not None  # only --resume leaves cfg unset
             result = resume_experiment(resume, overrides=list(args.overrides), progress=progress)
         else:
             result = run_experiment(

@@ -611,7 +611,7 @@ def _type_name(tp: Any) -> str:
         )
     if origin is list:
         return f"a list of {_type_name(typing.get_args(tp)[0])}"
-    if dataclasses.is_dataclass(tp):
+    if isinstance(tp, type) and dataclasses.is_dataclass(tp):
         return f"a mapping ({tp.__name__})"
     return str(tp)
 
@@ -641,7 +641,7 @@ def _number_from_str(value: str) -> float | None:
 
 def _convert(value: Any, tp: Any, path: str) -> Any:
     origin = typing.get_origin(tp)
-    if dataclasses.is_dataclass(tp):
+    if isinstance(tp, type) and dataclasses.is_dataclass(tp):
         return _build(tp, value, path)
     if origin in (typing.Union, types.UnionType):
         args = typing.get_args(tp)
@@ -706,7 +706,7 @@ def _all_keys(cls: type, prefix: str = "") -> list[str]:
         tp = typing.get_type_hints(cls)[f.name]
         key = _join(prefix, f.name)
         out.append(key)
-        if dataclasses.is_dataclass(tp):
+        if isinstance(tp, type) and dataclasses.is_dataclass(tp):
             out.extend(_all_keys(tp, key))
     return out
 
@@ -967,7 +967,7 @@ def _tp_text(tp: Any) -> str:
         return " \\| ".join("null" if a is type(None) else _tp_text(a) for a in typing.get_args(tp))
     if origin is list:
         return f"list[{_tp_text(typing.get_args(tp)[0])}]"
-    if dataclasses.is_dataclass(tp):
+    if isinstance(tp, type) and dataclasses.is_dataclass(tp):
         return tp.__name__
     return getattr(tp, "__name__", str(tp))
 
@@ -1002,7 +1002,7 @@ def reference_markdown() -> str:
         lines.append("")
         lines.append("| key | type | default | bounds | meaning | paper |")
         lines.append("| --- | --- | --- | --- | --- | --- |")
-        nested = []
+        nested: list[tuple[type, str]] = []
         for f in dataclasses.fields(cls):
             tp = hints[f.name]
             key = _join(prefix, f.name)
@@ -1015,7 +1015,7 @@ def reference_markdown() -> str:
                 f.metadata.get("paper") or "",
             ]
             lines.append("| " + " | ".join(row) + " |")
-            if dataclasses.is_dataclass(tp):
+            if isinstance(tp, type) and dataclasses.is_dataclass(tp):
                 nested.append((tp, key))
             elif typing.get_origin(tp) is list and dataclasses.is_dataclass(typing.get_args(tp)[0]):
                 nested.append((typing.get_args(tp)[0], key + "[]"))

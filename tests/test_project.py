@@ -1,5 +1,6 @@
 """The project's own files: lint, docs build, docs in step with the code, README commands."""
 
+import importlib.util
 import re
 import shutil
 import subprocess
@@ -28,6 +29,14 @@ def test_ruff_is_clean() -> None:
     out = subprocess.run(
         [tool("ruff"), "check", "--no-cache", str(ROOT)], capture_output=True, text=True
     )
+    assert out.returncode == 0, out.stdout + out.stderr
+
+
+def test_type_checker_is_clean() -> None:
+    if importlib.util.find_spec("mypy") is None:
+        pytest.fail("mypy is not installed: install the test extra (pip install -e '.[test]')")
+    # A bare `mypy` in the root reads [tool.mypy] in pyproject.toml: fastslow/, zero errors.
+    out = subprocess.run([sys.executable, "-m", "mypy"], cwd=ROOT, capture_output=True, text=True)
     assert out.returncode == 0, out.stdout + out.stderr
 
 

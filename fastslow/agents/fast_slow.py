@@ -136,6 +136,7 @@ def run_fast_slow(ctx: RunContext) -> dict[str, Any]:
                     with log.timed("sac_update"):
                         metrics.update(learner.train_sac(cfg.sac.updates_per_step * batch.numel()))
                 if detected:  # change in dynamics detected: think slow from now on
+                    assert s.change_step is not None  # set above when `detected`
                     policy.mode = "slow"
                     s.phase = SlowPhase(
                         change_step=s.change_step,

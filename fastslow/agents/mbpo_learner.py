@@ -177,4 +177,7 @@ class MBPOLearner:
             metrics = self.update(self._batch(), metrics=i == updates - 1)
         if self.update.nan_check_every > 1:
             self.update.check()
-        return metrics if updates else {}
+        if not updates:
+            return {}
+        assert metrics is not None  # the last update ran with metrics=True
+        return metrics

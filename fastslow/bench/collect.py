@@ -27,7 +27,7 @@ from fastslow.sac import FastActor
 __all__ = ["run"]
 
 
-def _ours(cfg: Config, steps: int) -> tuple[float, object]:
+def _ours(cfg: Config, steps: int) -> tuple[float, FastActor]:
     from fastslow.agents.common import EpisodeLog, RealEnvs
     from fastslow.agents.mbpo_learner import MBPOLearner
     from fastslow.experiments import MetricsLogger, Progress, RunContext, RunDir

@@ -113,9 +113,17 @@ def _bench(label: str, layers: int, quick: bool) -> list[Result]:
             loss.backward()
             opt.step()
 
+    def ours_steps() -> None:
+        for _ in range(20):
+            ours_step()
+
+    def loop_steps() -> None:
+        for _ in range(20):
+            loop_step()
+
     work = model.members * bs * 20
-    ours = per_second(work, lambda: [ours_step() for _ in range(20)], repeat=repeat)
-    base = per_second(work, lambda: [loop_step() for _ in range(20)], repeat=repeat)
+    ours = per_second(work, ours_steps, repeat=repeat)
+    base = per_second(work, loop_steps, repeat=repeat)
     results.append(
         Result(
             f"model/train[{label}]",

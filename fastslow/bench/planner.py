@@ -43,9 +43,9 @@ def _data(steps: int, seed: int = 0) -> TensorDict:
     obs, _ = env.reset(seed=seed)
     rows = []
     for t in range(steps):
-        a = rng.uniform(-1, 1, size=ACT)
-        nxt, r, _, _, _ = env.step(a)
-        rows.append((obs, a, nxt, [r]))
+        act = rng.uniform(-1, 1, size=ACT)
+        nxt, r, _, _, _ = env.step(act)
+        rows.append((obs, act, nxt, [r]))
         obs = nxt if (t + 1) % 250 else env.reset()[0]
     o, a, n, r = (torch.tensor(np.array(x), dtype=torch.float32) for x in zip(*rows, strict=True))
     return TensorDict(

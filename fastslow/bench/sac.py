@@ -94,7 +94,9 @@ class _PlainSAC:
         return a, logp
 
     def _q(self, q: nn.Sequential, x: torch.Tensor, detach: bool = False) -> torch.Tensor:
-        w = [(m.weight, m.bias) for m in q if isinstance(m, nn.Linear)]
+        w: list[tuple[torch.Tensor, torch.Tensor]] = [
+            (m.weight, m.bias) for m in q if isinstance(m, nn.Linear)
+        ]
         if detach:  # the actor loss does not train the critics
             w = [(a.detach(), b.detach()) for a, b in w]
         for i, (a, b) in enumerate(w):

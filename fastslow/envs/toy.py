@@ -21,7 +21,7 @@ simple on purpose.
 from __future__ import annotations
 
 import math
-from typing import Any, ClassVar
+from typing import Any
 
 import gymnasium as gym
 import numpy as np
@@ -48,7 +48,8 @@ class PointMassEnv(gym.Env):
         (True, False)
     """
 
-    metadata: ClassVar[dict[str, Any]] = {"render_modes": []}
+    # gym.Env declares ``metadata`` an instance variable: a ClassVar here clashes with it.
+    metadata: dict[str, Any] = {"render_modes": []}  # noqa: RUF012
     SLOPE = 0.1
     DAMPING = 0.5
     WALL = 3.0
@@ -71,6 +72,8 @@ class PointMassEnv(gym.Env):
     def step(self, action: np.ndarray) -> tuple[np.ndarray, float, bool, bool, dict[str, Any]]:
         """One semi-implicit Euler step."""
         a = float(np.clip(np.asarray(action, dtype=np.float64).reshape(-1)[0], -1.0, 1.0))
+        x: float
+        v: float
         x, v = self._state
         v = v + self.dt * (2.0 * a - self.gravity * math.sin(self.SLOPE) - self.DAMPING * v)
         x = x + self.dt * v

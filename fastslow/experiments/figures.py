@@ -139,13 +139,18 @@ def collect_runs(paths: Sequence[str | Path], figure: int, *, echo: Any = print)
         shifts = [  # the changes that happened within the run
             s for s in cfg.env.shifts if s.gravity is not None and s.at_step < cfg.agent.total_steps
         ]
+        gravity, change = 9.81, None
+        if shifts:
+            last = shifts[-1]
+            assert last.gravity is not None  # the filter above keeps gravity changes only
+            gravity, change = last.gravity, last.at_step
         runs.append(
             RunInfo(
                 path=path,
                 cfg=cfg,
                 agent=_agent_label(path, cfg),
-                gravity=shifts[-1].gravity if shifts else 9.81,
-                change=shifts[-1].at_step if shifts else None,
+                gravity=gravity,
+                change=change,
                 rows=read_metrics(path),
             )
         )

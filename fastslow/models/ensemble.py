@@ -15,7 +15,8 @@ from __future__ import annotations
 
 import itertools
 import math
-from typing import Literal
+from collections.abc import Sequence
+from typing import Literal, cast
 
 import torch
 import torch.nn.functional as F
@@ -90,6 +91,13 @@ class GaussianEnsemble(nn.Module):
 
     #: Rows per member above which a no-grad forward pass is chunked.
     infer_chunk_rows: int = 2048
+
+    # Registered buffers (set in ``__init__``), declared so type checkers see tensors.
+    in_mean: Tensor
+    in_std: Tensor
+    out_mean: Tensor
+    out_std: Tensor
+    elite_idx: Tensor
 
     def __init__(
         self,
@@ -234,7 +242,8 @@ class GaussianEnsemble(nn.Module):
                     members=n,
                     elites=n,
                     hidden_layers=len(self.layers),
-                    hidden_size=self.layers[0].out_features,
+                    # cast: ``layers`` holds only EnsembleLinear (built in __init__).
+                    hidden_size=cast(EnsembleLinear, self.layers[0]).out_features,
                 ).to(self.elite_idx.device)
         for mine, theirs in zip([*twin.layers, twin.head], [*self.layers, self.head], strict=True):
             mine.weight.copy_(theirs.weight[idx])
@@ -433,12 +442,14 @@ class FoldedMeanModel:
     ) -> None:
         self.obs_dim = model.obs_dim
         self.members = model.members if members is None else int(members.numel())
-        first = model.layers[0]
+        # cast: ``layers`` holds only EnsembleLinear (built in GaussianEnsemble.__init__).
+        layers = cast(Sequence[EnsembleLinear], model.layers)
+        first = layers[0]
         scale = (1.0 / model.in_std)[None, :, None]
         w1 = first.weight * scale
         b1 = first.bias - torch.matmul((model.in_mean / model.in_std)[None, None, :], first.weight)
-        self.weights = [w1] + [lyr.weight.clone() for lyr in model.layers[1:]]
-        self.biases = [b1] + [lyr.bias.clone() for lyr in model.layers[1:]]
+        self.weights = [w1] + [lyr.weight.clone() for lyr in layers[1:]]
+        self.biases = [b1] + [lyr.bias.clone() for lyr in layers[1:]]
         out = model.out_dim
         self.head_w = (model.head.weight[..., :out] * model.out_std).contiguous()
         self.head_b = model.head.bias[..., :out] * model.out_std + model.out_mean

@@ -54,6 +54,7 @@ def recency_weights(
     if scheme == "uniform" or (scheme == "after_change" and change_step is None):
         w = torch.ones_like(t)
     elif scheme == "after_change":
+        assert change_step is not None  # the first branch took the None case
         w = torch.where(t >= change_step, torch.full_like(t, new_weight), torch.ones_like(t))
     elif scheme == "exponential":
         w = torch.exp2((t - t.max()) / half_life)
