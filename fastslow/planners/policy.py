@@ -26,7 +26,9 @@ class PlannerPolicy(TensorDictModuleBase):
     envs' candidates, while each env keeps its own warm start, kept elites and sampling
     RNG (:meth:`CEMOptimizer.optimize_batch
     <fastslow.planners.CEMOptimizer.optimize_batch>`), so that with the model's mean
-    propagation each env plans exactly as it would alone.
+    propagation each env plans exactly as it would alone. Draws that are not the
+    optimizer's are taken for the whole batch at once: the model's sampling noise, and
+    the stochastic SAC samples of ``planner.prior_samples`` (global RNG).
 
     Args:
         optimizer: The CEM/iCEM optimizer.
