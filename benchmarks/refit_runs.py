@@ -101,7 +101,7 @@ def main() -> None:
         writer.writeheader()
         writer.writerows(rows + summaries)
     for setting in ("new", "today"):
-        errs = [s["episode_error"] for s in summaries if s["setting"] == setting]
+        errs = [s["episode_error"] for s in summaries if s["setting"] == setting and s["finished"]]
         errs = [e for e in errs if e != ""]
         if errs:
             sd = st.stdev(errs) if len(errs) > 1 else 0.0
