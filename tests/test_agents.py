@@ -26,15 +26,23 @@ PENDULUM = [
 def test_planner_agent_beats_random_on_pendulum(root: str, tmp_path: Path) -> None:
     cfg = load_config(
         f"{root}/recipes/paper/fig5_planner_reduced.yaml",
-        [*PENDULUM, f"logging.root_dir={tmp_path}", "logging.progress=false"],
+        [
+            *PENDULUM,
+            "agent.total_steps=2000",
+            "agent.eval_episodes=10",
+            f"logging.root_dir={tmp_path}",
+            "logging.progress=false",
+        ],
     )
     result = run_experiment(cfg, recipe="fig5_planner_reduced.yaml")
     rows = read_metrics(result.run_dir.path)
     evals = [r["eval/return_mean"] for r in rows if "eval/return_mean" in r]
-    # measured: random actions -1082 +- 214 (10 episodes); this agent -794 after 1,000 steps
-    assert evals[-1] > -950, evals
+    # measured (10 episodes): random actions -1082 +- 214; this agent -974 +- 213 after
+    # 1,000 steps (the earlier 3-episode check at 1,000 passed on lucky start states:
+    # -656 +- 2 one way, -1133 +- 282 another) and -195 +- 150 after 2,000
+    assert evals[-1] > -600, evals
     fits = [r for r in rows if "model/holdout_mse" in r]
-    assert len(fits) == 5 and fits[-1]["model/holdout_mse"] < fits[0]["model/holdout_mse"]
+    assert len(fits) == 10 and fits[-1]["model/holdout_mse"] < fits[0]["model/holdout_mse"]
     assert {r["agent/mode"] for r in rows if "agent/mode" in r} == {"random", "slow"}
 
 
