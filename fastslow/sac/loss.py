@@ -37,6 +37,8 @@ from torchrl.modules import TanhNormal
 from torchrl.objectives import SACLoss
 from torchrl.objectives.utils import ValueEstimators
 
+from fastslow import keys
+
 __all__ = ["FastSACLoss", "SACLosses"]
 
 _LOG2 = math.log(2.0)
@@ -235,9 +237,9 @@ class FastSACLoss(SACLoss):
         actor, qvalue, alpha_loss, alpha, entropy, td_error = self.losses(
             tensordict.get(self._obs_key),
             tensordict.get(tk.action),
-            tensordict.get(("next", tk.reward)),
-            tensordict.get(("next", self._obs_key)),
-            tensordict.get(("next", tk.terminated)),
+            tensordict.get((keys.NEXT, tk.reward)),
+            tensordict.get((keys.NEXT, self._obs_key)),
+            tensordict.get((keys.NEXT, tk.terminated)),
         )
         tensordict.set(tk.priority, td_error)
         return TensorDict(
