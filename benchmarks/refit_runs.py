@@ -8,7 +8,8 @@ NEW_SWEEP_DIR holds runs of a recipe with the default refits (fixed holdout,
 ``model.holdout_split=redrawn model.refit_steps=null`` (the refits before
 2026-12-15), run at the same time, one thread each (``fastslow sweep ... --threads 1``
 twice, side by side). Writes one CSV row per refit of every run (``setting, seed, step,
-episode_error, grad_steps, epochs, stopped_early``) plus one ``summary`` row per run
+episode_error, grad_steps, epochs, stopped_early, sac_loss_qvalue`` — the critic loss of
+the episode's last SAC update) plus one ``summary`` row per run
 (``model_fit_s``, ``sac_update_s``, ``wall_clock_s`` at the run's last line, its last
 step, and the mean episode error), and prints the per-setting table the docs quote:
 mean episode error over each run (mean over seeds ± their standard deviation) and the
@@ -32,6 +33,7 @@ COLUMNS = [
     "grad_steps",
     "epochs",
     "stopped_early",
+    "sac_loss_qvalue",
     "model_fit_s",
     "sac_update_s",
     "wall_clock_s",
@@ -59,6 +61,7 @@ def _rows(setting: str, run: Path) -> tuple[list[dict], dict]:
             "grad_steps": r["model/grad_steps"],
             "epochs": r["model/epochs"],
             "stopped_early": r["model/stopped_early"],
+            "sac_loss_qvalue": r.get("sac/loss_qvalue", ""),
         }
         for r in fits
     ]
