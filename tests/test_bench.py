@@ -148,3 +148,39 @@ def test_batched_planner_evaluation_entry_times_both_ways() -> None:
     assert result.name == "planner/eval_batched"
     assert result.ours > 0 and result.baseline > 0
     assert "3 HalfCheetah episodes of 20 steps" in result.note
+
+
+def test_peers_group_trains_ours_torchrl_and_sb3_on_the_same_budget(tmp_path: Path) -> None:
+    """`peers` at a tiny budget: three real trainings, equal update counts, a full header."""
+    pytest.importorskip("stable_baselines3")
+    from fastslow.bench.peers import QUICK_RANDOM, QUICK_STEPS
+
+    report = run_suite(["peers"], quick=True, out=tmp_path / "peers.json")
+    assert report["command"] == "fastslow bench --only peers --quick"
+    machine = report["machine"]
+    assert set(machine) >= {"date", "source", "cpu", "threads", "cores"}
+    by_name = {r["name"]: r for r in report["results"]}
+    assert set(by_name) == {
+        f"peers/{peer}_{what}"
+        for peer in ("torchrl_sota", "sb3")
+        for what in ("wall", "steps_per_s", "return")
+    }
+    for peer in ("torchrl_sota", "sb3"):
+        wall = by_name[f"peers/{peer}_wall"]
+        assert wall["ours"] > 0 and wall["baseline"] > 0
+        # both peers did exactly the update count ours does: one per step after the burn-in
+        assert f"the peer made {QUICK_STEPS - QUICK_RANDOM} updates" in wall["note"]
+        ret = by_name[f"peers/{peer}_return"]
+        assert all(abs(ret[k]) < 1e4 for k in ("ours", "baseline"))  # finite, HalfCheetah scale
+    # ours is one run: the same wall clock and return against both peers
+    assert by_name["peers/sb3_wall"]["ours"] == by_name["peers/torchrl_sota_wall"]["ours"]
+    assert by_name["peers/sb3_return"]["ours"] == by_name["peers/torchrl_sota_return"]["ours"]
+    assert "peers/sb3_wall" in format_table(report)
+
+
+def test_peers_group_without_sb3_fails_before_training(monkeypatch: pytest.MonkeyPatch) -> None:
+    import sys
+
+    monkeypatch.setitem(sys.modules, "stable_baselines3", None)  # import raises ImportError
+    with pytest.raises(ValueError, match=r"pip install 'fastslow\[peers\]'"):
+        run_suite(["peers"], quick=True)

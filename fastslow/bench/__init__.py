@@ -3,11 +3,14 @@
 Groups: ``model`` (batched ensemble vs a per-member loop; FLOP rate vs matmul),
 ``planner`` (ours vs TorchRL's ``CEMPlanner``; iCEM; bfloat16), ``sac`` (our update vs
 TorchRL's reference and a plain-PyTorch one), ``collect`` (our fast-mode pipeline vs a
-raw gymnasium loop), ``e2e`` (the quickstart recipe: steps/s and where the time goes)
-and ``e2e_paper`` (every reduced paper recipe: hours, so only when asked for by name
-with ``--only e2e_paper``). The result is written as JSON (``{"machine": …,
-"results": [{name, unit, ours, baseline, baseline_name, ratio}, …]}``) and printed as
-a table; ``ratio > 1`` means ours is better.
+raw gymnasium loop), ``e2e`` (the quickstart recipe: steps/s and where the time goes),
+``e2e_paper`` (every reduced paper recipe: hours, so only when asked for by name
+with ``--only e2e_paper``) and ``peers`` (model-free SAC on HalfCheetah end to end:
+ours vs TorchRL's sota-implementations loop and Stable-Baselines3; ``--only peers``,
+``pip install 'fastslow[peers]'``). The result is written as JSON (``{"machine":
+{date, source, cpu, threads, …}, "command": …, "results": [{name, unit, ours,
+baseline, baseline_name, ratio}, …]}``) and printed as a table; ``ratio > 1`` means
+ours is better.
 """
 
 from __future__ import annotations
@@ -51,6 +54,12 @@ def _e2e(quick: bool) -> list[Result]:
     return run(quick=quick)
 
 
+def _peers(quick: bool) -> list[Result]:
+    from fastslow.bench.peers import run
+
+    return run(quick=quick)
+
+
 def _e2e_paper(quick: bool) -> list[Result]:
     from fastslow.bench.e2e import run_paper
 
@@ -65,9 +74,11 @@ GROUPS: dict[str, Callable[[bool], list[Result]]] = {
     "collect": _collect,
     "e2e": _e2e,
     "e2e_paper": _e2e_paper,
+    "peers": _peers,
 }
 
-#: The groups a plain ``fastslow bench`` runs (``e2e_paper`` takes hours).
+#: The groups a plain ``fastslow bench`` runs (``e2e_paper`` takes hours, ``peers``
+#: about ten minutes and the ``peers`` extra).
 DEFAULT_GROUPS = ("model", "planner", "sac", "collect", "e2e")
 
 
@@ -105,10 +116,24 @@ def run_suite(
         torch.set_num_threads(threads)
     tune_malloc()
     results = [r for g in names for r in GROUPS[g](quick)]
-    report = {"machine": machine_info(), "quick": quick, "results": [r.as_dict() for r in results]}
+    command = " ".join(
+        ["fastslow bench --only", *names]
+        + (["--quick"] if quick else [])
+        + ([f"--threads {threads}"] if threads is not None else [])
+    )
+    report = {
+        "machine": machine_info(),
+        "command": command,
+        "quick": quick,
+        "results": [r.as_dict() for r in results],
+    }
     if out is not None:
         Path(out).write_text(json.dumps(report, indent=2) + "\n")
     return report
+
+
+def _ratio(value: float | None) -> str:
+    return f"{value:6.2f}" if value is not None else f"{'-':>6s}"
 
 
 def format_table(report: dict[str, object]) -> str:
@@ -120,7 +145,7 @@ def format_table(report: dict[str, object]) -> str:
     for r in rows:
         lines.append(
             f"{r['name']:44s} {r['ours']:12.4g} {r['baseline']:12.4g} "
-            f"{r['ratio']:6.2f}  {r['unit']} vs {r['baseline_name']}"
+            f"{_ratio(r['ratio'])}  {r['unit']} vs {r['baseline_name']}"
         )
         if r.get("profile"):
             shares = sorted(r["profile"].items(), key=lambda kv: -kv[1])

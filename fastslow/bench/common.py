@@ -7,6 +7,7 @@ machine moves both numbers together.
 
 from __future__ import annotations
 
+import datetime
 import os
 import platform
 import time
@@ -15,6 +16,8 @@ from dataclasses import asdict, dataclass
 from pathlib import Path
 
 import torch
+
+from fastslow.experiments.rundir import source_commit
 
 __all__ = ["Result", "machine_info", "matmul_gflops", "per_second", "seconds"]
 
@@ -29,7 +32,8 @@ class Result:
         ours: Our figure.
         baseline: The baseline's figure, same unit.
         baseline_name: What the baseline is.
-        ratio: Better-is-bigger ratio of ours to the baseline.
+        ratio: Better-is-bigger ratio of ours to the baseline; ``None`` where a ratio
+            means nothing (a return at or below zero).
         note: Anything a reader needs to read the figures.
         profile: For end-to-end entries, the share of wall clock per part of the loop.
     """
@@ -39,7 +43,7 @@ class Result:
     ours: float
     baseline: float
     baseline_name: str
-    ratio: float
+    ratio: float | None
     note: str = ""
     profile: dict[str, float] | None = None
 
@@ -52,8 +56,10 @@ class Result:
 
 
 def machine_info() -> dict[str, object]:
-    """Cores, torch version, threads and device of this run."""
+    """Date, source (``{commit, dirty}``), cores, CPU, torch, threads and device of this run."""
     return {
+        "date": datetime.datetime.now(datetime.timezone.utc).isoformat(timespec="seconds"),
+        "source": source_commit(),
         "cores": os.cpu_count(),
         "torch": torch.__version__,
         "threads": torch.get_num_threads(),
