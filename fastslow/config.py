@@ -576,6 +576,26 @@ class Config:
     )
 
     def _check(self) -> list[tuple[str, str]]:
+        total = self.agent.total_steps
+        burn_in = self.run.init_from is None and self.agent.kind != "random"
+        if burn_in and self.agent.random_steps > total:
+            return [
+                (
+                    "agent.random_steps",
+                    f"must be <= agent.total_steps ({total}), got {self.agent.random_steps}: "
+                    "the run would end inside its random burn-in",
+                )
+            ]
+        late = [(i, s.at_step) for i, s in enumerate(self.env.shifts) if s.at_step >= total]
+        if late:
+            i, at = late[0]
+            return [
+                (
+                    f"env.shifts[{i}].at_step",
+                    f"must be < agent.total_steps ({total}), got {at}: the shift would "
+                    "never happen; lengthen the run or drop the shift",
+                )
+            ]
         if self.agent.kind == "model_error" and self.run.init_from is None:
             return [
                 (
@@ -849,6 +869,34 @@ def apply_overrides(raw: Any, overrides: Sequence[str]) -> dict[str, Any]:
 
 
 # ------------------------------------------------------------------------------ files
+class _UniqueKeyLoader(yaml.SafeLoader):
+    """``yaml.SafeLoader`` that refuses a key given twice in one mapping.
+
+    PyYAML keeps the last of two equal keys silently, so a recipe with two ``agent:``
+    sections runs with half of what it says. Keys brought in by a ``<<`` merge may be
+    overridden, as YAML allows.
+    """
+
+    def construct_mapping(self, node: yaml.MappingNode, deep: bool = False) -> dict[Any, Any]:
+        seen: dict[Any, int] = {}
+        for key_node, _ in node.value:
+            if key_node.tag == "tag:yaml.org,2002:merge":
+                continue
+            key = self.construct_object(key_node, deep=True)
+            try:
+                first = seen.setdefault(key, key_node.start_mark.line)
+            except TypeError:  # an unhashable key: the base class reports it
+                continue
+            if first != key_node.start_mark.line:
+                raise yaml.constructor.ConstructorError(
+                    None,
+                    None,
+                    f"duplicate key {key!r} (first given at line {first + 1})",
+                    key_node.start_mark,
+                )
+        return super().construct_mapping(node, deep=deep)
+
+
 def read_recipe(path: str | Path) -> dict[str, Any]:
     """Read a recipe file into plain data, with one-line errors for missing or bad files.
 
@@ -871,7 +919,7 @@ def read_recipe(path: str | Path) -> dict[str, Any]:
     except (OSError, UnicodeDecodeError) as exc:
         raise ConfigError(f"{path}: cannot read recipe: {exc}") from None
     try:
-        raw = yaml.safe_load(text)
+        raw = yaml.load(text, Loader=_UniqueKeyLoader)  # a SafeLoader subclass
     except yaml.YAMLError as exc:
         mark = getattr(exc, "problem_mark", None)
         where = f":{mark.line + 1}:{mark.column + 1}" if mark is not None else ""
@@ -887,10 +935,11 @@ def read_recipe(path: str | Path) -> dict[str, Any]:
 def load_config(path: str | Path, overrides: Sequence[str] = ()) -> Config:
     """Load a recipe, apply dotted overrides and validate.
 
-    The file is validated on its own first, then with all overrides applied together
-    (so ``model.ensemble_size=3 model.num_elites=2`` is fine in either order). An error
-    is blamed on the file, on the override that set the offending key, or on the
-    overrides as a whole for a cross-key check.
+    The overrides are applied together to the file, and the result is validated (so
+    ``model.ensemble_size=3 model.num_elites=2`` is fine in either order, and an
+    override may repair what the file alone gets wrong). An error is blamed on the
+    override that set the offending key, on the file where the file alone fails at the
+    same key, or on the overrides as a whole for a cross-key check.
 
     Args:
         path: The recipe YAML file.
@@ -903,9 +952,8 @@ def load_config(path: str | Path, overrides: Sequence[str] = ()) -> Config:
         ConfigError: With a one-line message naming the file, the override and the key.
     """
     raw = read_recipe(path)
-    cfg = from_dict(raw, source=str(path))
     if not overrides:
-        return cfg
+        return from_dict(raw, source=str(path))
     for text in overrides:  # malformed overrides first, each by name
         try:
             apply_overrides(raw, [text])
@@ -926,12 +974,22 @@ def load_config(path: str | Path, overrides: Sequence[str] = ()) -> Config:
             or fail.path.startswith(_override_path(t) + "[")
             or _override_path(t).startswith(fail.path + ".")
         ]
-        source = (
-            f"{path} (override {blame[-1]!r})"
-            if blame
-            else f"{path} (with overrides {' '.join(overrides)})"
-        )
+        if blame:
+            source = f"{path} (override {blame[-1]!r})"
+        elif _fails_at(raw) == fail.path:  # the file's own mistake
+            source = str(path)
+        else:
+            source = f"{path} (with overrides {' '.join(overrides)})"
         raise ConfigError(f"{source}: {fail.path}: {fail.message}") from None
+
+
+def _fails_at(raw: Any) -> str | None:
+    """The key at which ``raw`` alone fails validation, or None if it is valid."""
+    try:
+        _build(Config, raw, "")
+    except _Fail as fail:
+        return fail.path
+    return None
 
 
 def _override_path(text: str) -> str:

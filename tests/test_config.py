@@ -57,6 +57,7 @@ def test_overrides_apply_in_order_and_index_lists(tmp_path: Path) -> None:
         path,
         [
             "env.shifts.0.gravity=7",
+            "agent.random_steps=500",
             "agent.total_steps=1e4",
             "agent.total_steps=2000",
             "sac.learning_rate=1e-3",
@@ -115,6 +116,30 @@ ERRORS = [
     ("agent:\n  total_steps: 5\n", ["agent.total_steps.x=1"], ["not a mapping"]),
     ("", ["agent.total_steps.x=1"], ["agent.total_steps", "expected an integer"]),
     ("env:\n  shifts: []\n", ["env.shifts.3.gravity=1"], ["list index"]),
+    # a key given twice: PyYAML kept the last one silently before
+    (
+        "agent:\n  kind: sac\nagent:\n  total_steps: 10\n",
+        [],
+        ["recipe.yaml:3:1", "duplicate key 'agent'", "first given at line 1"],
+    ),
+    ("model:\n  hidden_size: 10\n  hidden_size: 20\n", [], ["recipe.yaml:3:3", "'hidden_size'"]),
+    # cross-key checks: a budget that ends inside the burn-in, a shift that never happens
+    (
+        "agent:\n  kind: sac\n  total_steps: 100\n  random_steps: 200\n",
+        [],
+        ["agent.random_steps", "<= agent.total_steps (100)", "got 200"],
+    ),
+    (
+        "agent: {total_steps: 100, random_steps: 10}\nenv:\n  shifts:\n"
+        "    - {at_step: 100, gravity: 3}\n",
+        [],
+        ["env.shifts[0].at_step", "< agent.total_steps (100)", "never happen"],
+    ),
+    (
+        "agent: {total_steps: 100, random_steps: 10}\n",
+        ["env.shifts=[{at_step: 500, gravity: 3}]"],
+        ["(override 'env.shifts=[{at_step: 500, gravity: 3}]')", "env.shifts[0].at_step"],
+    ),
 ]
 
 
@@ -241,3 +266,13 @@ def test_overrides_are_validated_together(tmp_path: Path) -> None:
 def test_planner_agent_needs_the_zero_prior(tmp_path: Path) -> None:
     with pytest.raises(ConfigError, match=r"planner\.prior: the planner-only agent"):
         load_config(write(tmp_path, "agent: {kind: planner}\n"))
+
+
+def test_overrides_are_validated_merged_with_the_file(tmp_path: Path) -> None:
+    """An override may repair what the file alone gets wrong; a file's own mistake is its."""
+    planner = write(tmp_path, "agent: {kind: planner}\n")
+    assert load_config(planner, ["planner.prior=zero"]).planner.prior == "zero"
+    bad = write(tmp_path, "model:\n  num_elites: 9\n")
+    with pytest.raises(ConfigError) as err:
+        load_config(bad, ["run.seed=1"])
+    assert str(err.value).startswith(f"{bad}: model.num_elites: must be <=")

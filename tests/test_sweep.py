@@ -25,6 +25,7 @@ TINY = [
     "env.name=fastslow/PointMass-v0",
     "env.max_episode_steps=50",
     "agent.total_steps=100",
+    "env.shifts=[]",  # the quickstart's change at 3,500 lies beyond this budget
     "agent.eval_every=50",
     "agent.eval_episodes=1",
     "checkpoint.every=50",
@@ -42,7 +43,7 @@ def _sweep(root: str, tmp: Path, *args: str) -> int:
 def test_points_are_the_grid_times_the_seeds(root: str, tmp_path: Path) -> None:
     sweep_dir, points = plan_sweep(
         _recipe(root),
-        overrides=TINY,
+        overrides=[*TINY, "env.shifts=[{at_step: 50, gravity: 15.0}]"],
         seeds=[0, 1],
         grid=["env.shifts.0.gravity=5,15", "sac.batch_size=64,128"],
         root=tmp_path,
