@@ -2,6 +2,7 @@
 
 import json
 import tempfile
+from collections.abc import Iterator
 from pathlib import Path
 
 import pytest
@@ -9,6 +10,37 @@ import torch
 
 from fastslow.bench import format_table, run_suite
 from fastslow.cli import main
+
+#: Units where more is better (ratio ours / baseline) and less is better (baseline / ours).
+HIGHER_IS_BETTER = {"samples/s", "GFLOP/s", "steps/s", "updates/s"}
+LOWER_IS_BETTER = {"ms/action", "model evaluations", "s per evaluation"}
+
+
+def _check_entry(r: dict) -> None:
+    """Schema, positive finite figures, a ratio pointing the unit's way (> 1: ours better)."""
+    assert set(r) >= {"name", "unit", "ours", "baseline", "baseline_name", "ratio", "note"}
+    assert 0 < r["ours"] < float("inf") and 0 < r["baseline"] < float("inf"), r
+    if r["ratio"] is None:
+        assert r.get("failed") is True and r["note"].startswith("FAILED"), r
+        return
+    assert not r.get("failed")
+    assert r["unit"] in HIGHER_IS_BETTER | LOWER_IS_BETTER, r["unit"]
+    better = r["unit"] in HIGHER_IS_BETTER
+    ours_ahead = r["ours"] > r["baseline"] if better else r["ours"] < r["baseline"]
+    assert (r["ratio"] > 1) == ours_ahead, r
+    expected = r["ours"] / r["baseline"] if better else r["baseline"] / r["ours"]
+    assert r["ratio"] == pytest.approx(expected), r
+
+
+@pytest.fixture
+def one_thread() -> Iterator[None]:
+    """One torch thread (tiny ops on a loaded machine), restored afterwards."""
+    before = torch.get_num_threads()
+    torch.set_num_threads(1)
+    try:
+        yield
+    finally:
+        torch.set_num_threads(before)
 
 
 def test_quick_model_suite_writes_the_report(tmp_path: Path) -> None:
@@ -27,10 +59,31 @@ def test_quick_model_suite_writes_the_report(tmp_path: Path) -> None:
     assert any(n.startswith("model/forward[") for n in names)
     assert any(n.startswith("model/train[") for n in names)
     for r in data["results"]:
-        assert set(r) >= {"name", "unit", "ours", "baseline", "baseline_name", "ratio"}
-        assert r["ours"] > 0 and r["baseline"] > 0
-        assert r["ratio"] == pytest.approx(r["ours"] / r["baseline"])
+        _check_entry(r)
     assert "model/train" in format_table(report)
+
+
+def test_model_forward_entry_times_the_per_member_baseline() -> None:
+    """A per-member loop slowed by a known sleep per member: its rate drops, ratio > 1."""
+    import time
+
+    from torch import nn
+
+    from fastslow.bench import model as bench_model
+    from fastslow.models import GaussianEnsemble
+
+    class Sleep(nn.Module):
+        def forward(self, x: torch.Tensor) -> torch.Tensor:
+            time.sleep(0.01)
+            return x
+
+    ens = GaussianEnsemble(bench_model.OBS, bench_model.ACT, members=7, elites=5)
+    nets = [nn.Sequential(*net, Sleep()) for net in bench_model._loop_members(ens)]
+    r = bench_model._bench_forward(ens, nets, 400, "slowed", repeat=1).as_dict()
+    _check_entry(r)
+    # 7 members x 10 ms: the baseline cannot beat 7 * 400 rows / 0.07 s
+    assert r["baseline"] < 7 * 400 / 0.07
+    assert r["ratio"] > 1
 
 
 def test_unknown_group_is_a_clear_error(capsys: pytest.CaptureFixture[str]) -> None:
@@ -47,7 +100,10 @@ def test_quick_collect_and_e2e_groups_report_ratios_and_a_profile(tmp_path: Path
     collect = by_name["collect/fast_mode"]
     assert "gymnasium" in collect["baseline_name"] and collect["unit"] == "steps/s"
     e2e = by_name["e2e/quickstart"]
-    assert e2e["ratio"] == pytest.approx(e2e["ours"] / e2e["baseline"])
+    _check_entry(collect)
+    _check_entry(e2e)
+    # the recipe trains and plans between steps: it cannot step as fast as raw stepping
+    assert e2e["ours"] < e2e["baseline"] and 0 < e2e["ratio"] < 1
     shares = e2e["profile"]
     assert set(shares) == {
         "model_fit",
@@ -141,13 +197,185 @@ def test_quick_sac_group_times_ours_against_faithful_baselines(tmp_path: Path) -
     assert all(torch.allclose(a, b, atol=1e-6) for a, b in zip(full, alone, strict=True))
 
 
-def test_batched_planner_evaluation_entry_times_both_ways() -> None:
+def test_batched_planner_evaluation_entry_times_both_ways(one_thread: None) -> None:
     from fastslow.bench.planner import _data, _eval_batched
 
-    result = _eval_batched(_data(600), quick=True)
+    result = _eval_batched(_data(600), quick=True, steps=8)
     assert result.name == "planner/eval_batched"
-    assert result.ours > 0 and result.baseline > 0
-    assert "3 HalfCheetah episodes of 20 steps" in result.note
+    _check_entry(result.as_dict())
+    assert "3 HalfCheetah episodes of 8 steps" in result.note
+
+
+PLANNER_ENTRIES = {
+    "planner/cem_fp32_paper_model",
+    "planner/flops_paper_model",
+    "planner/cem_fp32_ensemble",
+    "planner/flops_ensemble",
+    "planner/bf16_ensemble",
+    "planner/bf16",
+    "planner/icem_evals",
+    "planner/equal_quality",
+    "planner/eval_batched",
+}
+
+
+def _icem_evaluations(pop: int, iterations: int) -> int:
+    """Candidates iCEM evaluates cold (decay 1.25, kept elites 0.3, the mean last)."""
+    elites = max(pop // 10, 4)
+    total = 0
+    for i in range(iterations):
+        total += max(int(pop * 1.25 ** (-i)), 2 * elites) + (round(0.3 * elites) if i else 0)
+    return total + 1
+
+
+def test_tiny_planner_group_reports_ratios_of_its_own_measurements(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch, one_thread: None
+) -> None:
+    """The planner group at TINY through the suite: schema, and figures recomputed."""
+    import re
+
+    from fastslow.bench import planner
+
+    size = planner.TINY
+    monkeypatch.setattr(planner, "QUICK", size)
+    report = run_suite(["planner"], quick=True, out=tmp_path / "bench.json", threads=1)
+    by_name = {r["name"]: r for r in report["results"]}
+    assert set(by_name) == PLANNER_ENTRIES
+    for r in by_name.values():
+        _check_entry(r)
+    # plain CEM (TorchRL's settings): every iteration's population, plus the final mean
+    plain_evals = size.iterations * size.population + 1
+    for label, members, hidden in (
+        ("paper_model", 1, 1),
+        ("ensemble", size.ensemble_members, 3),
+    ):
+        cem, flops = by_name[f"planner/cem_fp32_{label}"], by_name[f"planner/flops_{label}"]
+        assert "TorchRL CEMPlanner" in cem["baseline_name"]
+        # FLOPs of the work done: the mean half of the 18-wide head, 23-wide input,
+        # 200-wide hidden layers, every candidate on every member at every step
+        per_row = 2 * (23 * 200 + hidden * 200 * 200 + 200 * 18)
+        work = plain_evals * size.horizon * members * per_row
+        # the rate comes from the equal-work entry's own timing of ours, same run
+        assert flops["ours"] == pytest.approx(work / (cem["ours"] / 1000) / 1e9, rel=1e-9)
+        assert flops["measured"]["flops_per_plan"] == work
+    icem = by_name["planner/icem_evals"]
+    assert icem["baseline"] == plain_evals
+    eq = by_name["planner/equal_quality"]
+    for r in (icem, eq):
+        m = r["measured"]
+        if r.get("failed"):  # possible at this size; then the best reached stays below
+            assert m["best_return"] < m["target_return"]
+        else:
+            assert m["ours_return"] >= m["target_return"]
+    if not icem.get("failed"):
+        pop = int(re.search(r"iCEM population (\d+)", icem["note"]).group(1))
+        assert icem["ours"] == _icem_evaluations(pop, size.iterations)
+    # equal_quality's target is TorchRL's measured return, not our plain CEM standing in
+    assert eq["measured"]["target_return"] != icem["measured"]["target_return"]
+    assert "TorchRL's, measured" in eq["note"]
+    assert "planner/equal_quality" in format_table(report)
+
+
+def test_planner_torchrl_baseline_plans_on_our_snapshot_without_checks_or_gathers(
+    monkeypatch: pytest.MonkeyPatch, one_thread: None
+) -> None:
+    """TorchRL's CEMPlanner on the lean env: our returns, none of ModelEnv's extra work."""
+    from torchrl.modules.planners.cem import _PrecomputedActionsSequentialSetter
+
+    import fastslow.models.module as module
+    from fastslow.bench import planner
+    from fastslow.models import GaussianEnsemble
+    from fastslow.planners import ModelReturn
+
+    size = planner.TINY
+    for members in (1, 3):
+        torch.manual_seed(0)
+        model = GaussianEnsemble(planner.OBS, planner.ACT, members=members, elites=members)
+        objective = ModelReturn(model, deterministic=True)
+        net_flops = planner._flops_per_row(objective.network())
+        assert net_flops == 2 * (23 * 200 + 200 * 200 + 200 * 18)  # no log-variance half
+        obs = torch.randn(planner.OBS)
+        planner_, env = planner._torchrl(objective, size)
+        # the env rolls out what ours rolls out: equal returns for equal actions
+        acts = torch.rand(5, size.horizon, planner.ACT) * 2 - 1
+        roll = env.rollout(
+            size.horizon,
+            policy=_PrecomputedActionsSequentialSetter(acts),
+            auto_reset=False,
+            tensordict=env.start(obs).expand(5).clone(),
+            break_when_any_done=False,
+        )
+        torch.testing.assert_close(roll["next", "reward"].sum((-2, -1)), objective(obs, acts))
+
+        def banned(*args: object, **kwargs: object) -> None:
+            raise AssertionError("the baseline paid a check or a member gather")
+
+        with monkeypatch.context() as patch:
+            patch.setattr(module, "check_tensor", banned)
+            patch.setattr(GaussianEnsemble, "predict", banned)
+            patch.setattr(GaussianEnsemble, "step_members", banned)
+            seq = planner._torchrl_plan(planner_, env, obs, seed=3)
+            # the rebuilt sequence is the planner's own: its first action is what a
+            # plain call under the same seed returns
+            torch.manual_seed(3)
+            with torch.no_grad():
+                action = planner_(env.start(obs))["action"]
+        assert seq.shape == (size.horizon, planner.ACT)
+        torch.testing.assert_close(seq[0], action)
+
+
+def test_planner_group_reports_unreached_targets_as_failures_and_times_a_slowed_baseline(
+    monkeypatch: pytest.MonkeyPatch, one_thread: None
+) -> None:
+    """Targets no configuration can reach -> failed, ratio None; a slower TorchRL -> ratio > 1."""
+    import dataclasses
+    import time
+
+    from fastslow.bench import planner
+    from fastslow.bench.common import Result
+
+    unreachable = 1e9
+    cem_reference = planner._cem_reference
+
+    def cem_out_of_reach(*args: object, **kwargs: object) -> tuple[float, float]:
+        return unreachable, cem_reference(*args, **kwargs)[1]  # type: ignore[arg-type]
+
+    monkeypatch.setattr(planner, "_cem_reference", cem_out_of_reach)
+    monkeypatch.setattr(planner, "_torchrl_reference", lambda *a, **k: unreachable)
+    pause = 0.01
+    step = planner._LeanModelEnv._step
+
+    def slow_step(self, tensordict):  # type: ignore[no-untyped-def]
+        time.sleep(pause)
+        return step(self, tensordict)
+
+    monkeypatch.setattr(planner._LeanModelEnv, "_step", slow_step)
+    size = dataclasses.replace(planner.TINY, repeat=3)
+    results = {r.name: r.as_dict() for r in planner.run(size=size)}
+    for r in results.values():
+        _check_entry(r)
+    for name in ("planner/icem_evals", "planner/equal_quality"):
+        r = results[name]
+        assert r["failed"] is True and r["ratio"] is None
+        assert r["note"].startswith("FAILED")
+        # what was reached is reported, never the target
+        assert r["measured"]["target_return"] == unreachable
+        assert r["measured"]["best_return"] < 1e3
+        assert "ours_return" not in r["measured"]
+    # failing, iCEM's figure is the largest population's evaluations
+    assert results["planner/icem_evals"]["ours"] == _icem_evaluations(
+        size.icem_populations[-1], size.iterations
+    )
+    # the TorchRL timings are the slowed env's: at least one pause per model step
+    floor_ms = 1000 * pause * size.iterations * size.horizon
+    for name in ("planner/cem_fp32_paper_model", "planner/cem_fp32_ensemble"):
+        assert results[name]["baseline"] >= floor_ms
+        assert results[name]["ratio"] > 1
+    assert results["planner/equal_quality"]["baseline"] >= floor_ms
+    table = format_table({"results": list(results.values())})
+    assert "FAILED: none of" in table
+    with pytest.raises(ValueError, match="no ratio"):
+        Result("x/y", "s", 1.0, 1.0, "b", 1.0, failed=True)
 
 
 def test_peers_group_trains_ours_torchrl_and_sb3_on_the_same_budget(tmp_path: Path) -> None:

@@ -9,8 +9,9 @@ with ``--only e2e_paper``) and ``peers`` (model-free SAC on HalfCheetah end to e
 ours vs TorchRL's sota-implementations loop and Stable-Baselines3; ``--only peers``,
 ``pip install 'fastslow[peers]'``). The result is written as JSON (``{"machine":
 {date, source, cpu, threads, …}, "command": …, "results": [{name, unit, ours,
-baseline, baseline_name, ratio}, …]}``) and printed as a table; ``ratio > 1`` means
-ours is better.
+baseline, baseline_name, ratio}, …]}``, an entry with ``measured`` figures and a
+``failed`` flag where it has them) and printed as a table; ``ratio > 1`` means ours is
+better, ``None`` where no ratio means anything (a failed entry among them).
 """
 
 from __future__ import annotations
@@ -147,6 +148,8 @@ def format_table(report: dict[str, object]) -> str:
             f"{r['name']:44s} {r['ours']:12.4g} {r['baseline']:12.4g} "
             f"{_ratio(r['ratio'])}  {r['unit']} vs {r['baseline_name']}"
         )
+        if r.get("failed"):
+            lines.append(" " * 4 + str(r.get("note", "FAILED")))
         if r.get("profile"):
             shares = sorted(r["profile"].items(), key=lambda kv: -kv[1])
             lines.append(" " * 4 + "time: " + ", ".join(f"{k} {v:.0%}" for k, v in shares))

@@ -36,6 +36,12 @@ class Result:
             means nothing (a return at or below zero).
         note: Anything a reader needs to read the figures.
         profile: For end-to-end entries, the share of wall clock per part of the loop.
+        measured: The raw figures of this run that ``ours``, ``baseline`` and ``ratio``
+            come from where they are more than two timings (returns, FLOP counts), so
+            a reader or a test can recompute them.
+        failed: The entry could not measure what it names (e.g. no configuration
+            reached the target quality); then ``ratio`` is ``None`` and ``note`` says
+            what was reached instead.
     """
 
     name: str
@@ -46,12 +52,25 @@ class Result:
     ratio: float | None
     note: str = ""
     profile: dict[str, float] | None = None
+    measured: dict[str, float] | None = None
+    failed: bool = False
+
+    def __post_init__(self) -> None:
+        if self.failed and self.ratio is not None:
+            raise ValueError(f"Result {self.name}: a failed entry has no ratio")
 
     def as_dict(self) -> dict[str, object]:
-        """Plain data for JSON (``profile`` only where there is one)."""
+        """Plain data for JSON.
+
+        ``profile`` and ``measured`` appear only where there is one, ``failed`` only
+        where it is true.
+        """
         data = asdict(self)
-        if data["profile"] is None:
-            del data["profile"]
+        for key in ("profile", "measured"):
+            if data[key] is None:
+                del data[key]
+        if not data["failed"]:
+            del data["failed"]
         return data
 
 
