@@ -204,10 +204,9 @@ def _graceful_sigint(current: list[Checkpointer], bar: Progress) -> Iterator[Non
         return
 
     def handler(signum: int, frame: Any) -> None:
-        ck = current[0]
-        if ck.stop_requested:
+        if not current or current[0].stop_requested:  # no loop yet, or the second Ctrl-C
             raise KeyboardInterrupt
-        ck.stop_requested = True
+        current[0].stop_requested = True
         bar.write(
             "Ctrl-C: finishing this episode, then saving a checkpoint "
             "(press Ctrl-C again to stop now)"
