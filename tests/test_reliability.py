@@ -1,11 +1,23 @@
-"""Faults lose nothing: bad checkpoints, failed writes, non-finite losses, bad tensors."""
+"""Faults lose nothing: bad checkpoints, failed writes, non-finite losses, bad tensors.
+
+The tests after "through the CLI" run ``python -m fastslow run`` as its own process: a
+second Ctrl-C, a non-finite loss's exit, W&B online against a server that never answers.
+"""
 
 from __future__ import annotations
 
 import errno
 import json
 import os
+import re
+import signal
+import socket
+import subprocess
+import sys
+import threading
+import time
 import warnings
+from collections.abc import Callable, Iterator
 from pathlib import Path
 
 import pytest
@@ -154,6 +166,17 @@ def test_resume_falls_back_past_a_corrupted_checkpoint(root: str, tmp_path: Path
     assert load_config(run / "config.yaml").agent.total_steps == 1600
 
 
+def test_resume_from_a_mid_episode_checkpoint_warns(root: str, tmp_path: Path) -> None:
+    # InvertedPendulum under random actions falls within ~10 steps: a 200-step
+    # collector batch ends mid-episode, and so does the checkpoint taken after it.
+    cfg = _cfg(root, tmp_path, "mid", "env.name=InvertedPendulum-v5", "agent.total_steps=400")
+    run = run_experiment(cfg).run_dir.path
+    assert CheckpointStore(run / "checkpoints").load_latest()["boundary"] is False
+    with pytest.warns(UserWarning, match="step 400 was taken mid-episode.*not bit-identical"):
+        resume_experiment(run, overrides=["agent.total_steps=600"], progress=False)
+    assert json.loads((run / "run.json").read_text())["status"] == "finished"
+
+
 def test_resume_errors_are_one_line(
     root: str, tmp_path: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:
@@ -170,7 +193,8 @@ def test_resume_errors_are_one_line(
         assert message in err and err.count("\n") == 1, err
     os.remove(run / "checkpoints" / "ckpt-000000400.pt")
     assert main(["run", "--resume", str(run), "agent.total_steps=800"]) == 2
-    assert "no checkpoint" in capsys.readouterr().err
+    err = capsys.readouterr().err
+    assert f"cannot resume {run}: no checkpoint in" in err and err.count("\n") == 1, err
 
 
 # ------------------------------------------------------------------- non-finite losses
@@ -241,6 +265,39 @@ def test_rollbacks_are_bounded(root: str, tmp_path: Path, monkeypatch: pytest.Mo
         with pytest.raises(NonFiniteLossError, match="SACUpdate"):
             run_experiment(cfg)
     assert len(fired) == 3
+
+
+def test_non_finite_sac_loss_takes_no_step() -> None:
+    from fastslow.sac.networks import make_sac
+
+    sac = make_sac(3, -torch.ones(1), torch.ones(1), hidden_size=16)
+    update = SACUpdate(sac, nan_check_every=1)
+    batch = TensorDict(
+        {
+            keys.OBSERVATION: torch.randn(8, 3),
+            keys.ACTION: torch.rand(8, 1),
+            keys.NEXT: {
+                keys.OBSERVATION: torch.randn(8, 3),
+                keys.REWARD: torch.randn(8, 1),
+                keys.DONE: torch.zeros(8, 1, dtype=torch.bool),
+                keys.TERMINATED: torch.zeros(8, 1, dtype=torch.bool),
+            },
+        },
+        [8],
+    )
+    update(batch)
+    before = {k: v.clone() for k, v in sac.loss.state_dict().items()}
+
+    def adam_steps() -> list[float]:
+        return [float(st["step"]) for o in update.optimizers().values() for st in o.state.values()]
+
+    adam = adam_steps()
+    batch[keys.NEXT, keys.REWARD][3] = float("nan")
+    with pytest.raises(FloatingPointError, match=r"non-finite loss_qvalue.* at update 1; no step"):
+        update(batch)
+    after = sac.loss.state_dict()
+    assert all(torch.equal(v, after[k]) for k, v in before.items())  # targets included
+    assert update.count == 1 and adam_steps() == adam == [1.0] * len(adam)
 
 
 def test_non_finite_model_loss_stops_the_fit() -> None:
@@ -402,3 +459,280 @@ def test_resume_continues_the_same_wandb_run(root: str, tmp_path: Path) -> None:
     status = run.read_status()
     assert status["wandb_id"] == first and status["status"] == "finished"
     assert [r["step"] for r in read_metrics(run.path) if "agent/mode" in r] == [200, 400, 600, 800]
+
+
+# ------------------------------------------------------------------- through the CLI
+# Each of these runs `python -m fastslow run ...` as its own process, as a user would.
+# One torch thread: on a busy 2-core machine two threads per process oversubscribe the
+# cores and an SAC update gets ~10x slower.
+CLI_SAC = [
+    "env.name=Pendulum-v1",
+    "env.max_episode_steps=50",
+    "env.shifts=[]",
+    "agent.kind=sac",
+    "sac.model_based=false",
+    "sac.hidden_size=16",
+    "sac.batch_size=64",
+    "sac.updates_per_step=4",
+    "agent.random_steps=100",  # the first episode (steps 1-50) is random, no updates
+    "agent.eval_every=1000000",
+    "agent.eval_episodes=1",
+    "checkpoint.every=50",
+    "run.threads=1",
+]
+
+
+class _Cli:
+    """``python -m fastslow run ARGS --no-progress`` in a subprocess, stderr timed per line.
+
+    Args:
+        root: The repository root (put on ``PYTHONPATH``).
+        args: What follows ``fastslow run``.
+        env: Environment variables set on top of this process's.
+        unset: Environment variables removed.
+
+    Attributes:
+        proc: The process.
+        lines: ``(time.monotonic(), line)`` for every stderr line read so far.
+        started: ``time.monotonic()`` when the process was started.
+    """
+
+    def __init__(
+        self,
+        root: str,
+        args: list[str],
+        env: dict[str, str] | None = None,
+        unset: tuple[str, ...] = (),
+    ) -> None:
+        full = {**os.environ, "PYTHONUNBUFFERED": "1", "PYTHONPATH": root, **(env or {})}
+        self.started = time.monotonic()
+        self.proc = subprocess.Popen(
+            [sys.executable, "-m", "fastslow", "run", *args, "--no-progress"],
+            stdout=subprocess.DEVNULL,
+            stderr=subprocess.PIPE,
+            text=True,
+            env={k: v for k, v in full.items() if k not in unset},
+        )
+        self.lines: list[tuple[float, str]] = []
+        self._reader = threading.Thread(target=self._read, daemon=True)
+        self._reader.start()
+
+    def _read(self) -> None:
+        assert self.proc.stderr is not None
+        for line in self.proc.stderr:
+            self.lines.append((time.monotonic(), line))
+
+    def wait_for(self, ready: Callable[[], bool], what: str, timeout: float = 60) -> float:
+        """Poll until ``ready()`` is true; the time it first was."""
+        deadline = time.monotonic() + timeout
+        while not ready():
+            assert self.proc.poll() is None, f"exited {self.proc.returncode}: {self.err}"
+            assert time.monotonic() < deadline, f"not {what} after {timeout} s"
+            time.sleep(0.01)
+        return time.monotonic()
+
+    def wait_line(self, text: str, timeout: float = 60) -> float:
+        """Wait until a stderr line holds ``text``; the time it was read."""
+        deadline = time.monotonic() + timeout
+        while not (hit := [t for t, line in self.lines if text in line]):
+            assert self.proc.poll() is None or self._reader.is_alive(), self.err
+            assert time.monotonic() < deadline, f"no {text!r} on stderr after {timeout} s"
+            time.sleep(0.01)
+        return hit[0]
+
+    def finish(self, timeout: float) -> float:
+        """Wait for the exit (at most ``timeout`` s); the time it exited."""
+        self.proc.wait(timeout=timeout)
+        ended = time.monotonic()
+        self._reader.join(timeout=10)
+        return ended
+
+    @property
+    def err(self) -> str:
+        """Everything read from stderr so far."""
+        return "".join(line for _, line in self.lines)
+
+
+def _status(run: Path) -> dict:
+    """``run.json`` (written atomically), or ``{}`` before it exists."""
+    try:
+        return json.loads((run / "run.json").read_text())
+    except FileNotFoundError:
+        return {}
+
+
+@pytest.fixture
+def one_torch_thread() -> Iterator[None]:
+    """Restore torch's thread count after an in-process run that set ``run.threads``."""
+    threads = torch.get_num_threads()
+    yield
+    torch.set_num_threads(threads)
+
+
+def test_second_ctrl_c_stops_at_once_with_the_last_checkpoint_intact(
+    root: str, tmp_path: Path, one_torch_thread: None
+) -> None:
+    run = tmp_path / "twice"
+    cli = _Cli(
+        root,
+        [
+            f"{root}/recipes/quickstart.yaml",
+            *CLI_SAC,
+            "sac.updates_per_step=8",
+            "agent.total_steps=1000000",
+            f"logging.root_dir={tmp_path}",
+            "logging.run_name=twice",
+        ],
+    )
+    # The step-50 checkpoint is saved (run.json names it, the save's last act). A Ctrl-C
+    # now would still land in that episode's end (and stop the run there, rightly);
+    # 0.1 s later the run is in its second episode, which collects 50 steps and then
+    # trains 400 SAC updates (seconds on this machine).
+    cli.wait_for(lambda: _status(run).get("checkpoint_step") == 50, "checkpointed at 50")
+    time.sleep(0.1)
+    cli.proc.send_signal(signal.SIGINT)
+    cli.wait_line("finishing this episode", timeout=10)  # the first Ctrl-C was heard
+    time.sleep(0.05)
+    # The first Ctrl-C did not stop the run: it is finishing its episode.
+    assert "fastslow: interrupted" not in cli.err and cli.proc.poll() is None, cli.err
+    cli.proc.send_signal(signal.SIGINT)
+    second = time.monotonic()
+    ended = cli.finish(timeout=10)
+    said = cli.wait_line("fastslow: interrupted", timeout=1)
+    print(f"'interrupted' {said - second:.2f} s, exit {ended - second:.2f} s after Ctrl-C 2")
+    assert ended - second < 10, f"{ended - second:.1f} s after the second Ctrl-C"
+    assert cli.proc.returncode == 130, cli.err
+    assert "Traceback" not in cli.err and "fastslow: interrupted" in cli.err
+    # It stopped at once: the episode was not finished and no new checkpoint written.
+    store = CheckpointStore(run / "checkpoints")
+    assert [p.name for p in store.files()] == ["ckpt-000000050.pt"]
+    assert not list((run / "checkpoints").glob(".*.tmp"))
+    assert store.load_latest()["step"] == 50
+    status = json.loads((run / "run.json").read_text())
+    assert status["status"] == "interrupted" and status["checkpoint_step"] == 50
+    assert max(r["step"] for r in read_metrics(run)) == 50
+    # ... and that checkpoint resumes through the CLI (one more episode).
+    assert main(["run", "--resume", str(run), "agent.total_steps=100", "--no-progress"]) == 0
+    status = json.loads((run / "run.json").read_text())
+    assert status["status"] == "finished" and status["resumes"][0]["from_step"] == 50
+    assert [r["step"] for r in read_metrics(run) if "agent/mode" in r] == [50, 100]
+
+
+@pytest.mark.parametrize(
+    ("component", "extra", "message"),
+    [
+        (
+            "sac",
+            ["sac.learning_rate=1e30"],
+            r"SACUpdate: non-finite loss_\w+(, loss_\w+)* at update 1; no step taken",
+        ),
+        (
+            "model",
+            [
+                "sac.model_based=true",  # the model's first fit is at real step 100
+                "model.learning_rate=1e30",
+                "model.hidden_size=16",
+                "model.ensemble_size=3",
+                "model.num_elites=2",
+            ],
+            r"EnsembleTrainer\.fit: non-finite model loss at epoch \d+, minibatch \d+; "
+            r"no step taken",
+        ),
+    ],
+    ids=["sac", "model"],
+)
+def test_non_finite_loss_through_the_cli_exits_1_naming_component_and_step(
+    root: str, tmp_path: Path, component: str, extra: list[str], message: str
+) -> None:
+    # A learning rate of 1e30: the first optimizer step (SAC's or the model's, after the
+    # second episode, real step 100) sends the weights to ~1e30; the next loss overflows.
+    # The run stops there, before step 100 is logged, keeping the step-50 checkpoint.
+    run = tmp_path / component
+    cli = _Cli(
+        root,
+        [
+            f"{root}/recipes/quickstart.yaml",
+            *CLI_SAC,
+            *extra,
+            "agent.total_steps=200",
+            f"logging.root_dir={tmp_path}",
+            f"logging.run_name={component}",
+        ],
+    )
+    cli.finish(timeout=120)
+    assert cli.proc.returncode == 1, cli.err
+    (line,) = [ln for ln in cli.err.splitlines() if ln.startswith("fastslow: error:")]
+    print(line)
+    assert re.fullmatch(
+        rf"fastslow: error: run stopped: {message} \(after real step 50, the last one logged\)",
+        line,
+    ), line
+    assert "Traceback" not in cli.err
+    assert json.loads((run / "run.json").read_text())["status"] == "failed"
+    assert CheckpointStore(run / "checkpoints").load_latest()["step"] == 50
+
+
+@pytest.fixture
+def silent_server() -> Iterator[str]:
+    """``http://127.0.0.1:PORT`` of a server that never answers a connection attempt.
+
+    A socket listening with a backlog of 0 whose one accept slot is taken by a
+    connection nobody accepts: the kernel drops every further SYN, so a client's
+    ``connect`` waits until its own timeout (the worst case of an unreachable server:
+    no "connection refused" comes back).
+    """
+    with socket.socket() as server:
+        server.bind(("127.0.0.1", 0))
+        server.listen(0)
+        port = server.getsockname()[1]
+        with socket.create_connection(("127.0.0.1", port), timeout=5):
+            yield f"http://127.0.0.1:{port}"
+
+
+def test_wandb_server_that_never_answers_warns_within_3_s_and_logs_offline(
+    root: str, tmp_path: Path, silent_server: str
+) -> None:
+    run = tmp_path / "wb"
+    cli = _Cli(
+        root,
+        [
+            f"{root}/recipes/quickstart.yaml",
+            *CLI_SAC,
+            "agent.kind=random",
+            "agent.random_steps=50",
+            "agent.total_steps=50",
+            "logging.wandb.enabled=true",
+            "logging.wandb.mode=online",
+            f"logging.root_dir={tmp_path}",
+            "logging.run_name=wb",
+        ],
+        env={"WANDB_API_KEY": "x" * 40, "WANDB_BASE_URL": silent_server},
+        unset=("WANDB_MODE",),  # conftest's offline would win over logging.wandb.mode
+    )
+    created = cli.wait_for((run / "run.json").exists, "made")  # W&B is set up next
+    warned = cli.wait_line("logging offline instead", timeout=30)
+    ended = cli.finish(timeout=120)
+    print(
+        f"run dir at {created - cli.started:.1f} s, warning at {warned - cli.started:.1f} s "
+        f"({warned - created:.2f} s later), exit at {ended - cli.started:.1f} s"
+    )
+    # The check's connection timeout is 3 s; the rest is the setup between the run
+    # directory and the W&B logger (0.4 s with a server that refuses at once).
+    assert warned - created < 3 + 2
+    assert cli.proc.returncode == 0, cli.err
+    assert re.search(r"mode=online but cannot reach 127\.0\.0\.1:\d+ \(timed out\)", cli.err)
+    status = json.loads((run / "run.json").read_text())
+    assert status["wandb_mode"] == "offline" and status["status"] == "finished"
+    assert list((run / "wandb").glob(f"offline-run-*-{status['wandb_id']}"))
+
+
+def test_wandb_online_without_a_key_is_refused_at_once(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    from fastslow.experiments.rundir import _wandb_reachable
+
+    monkeypatch.delenv("WANDB_API_KEY", raising=False)
+    monkeypatch.setenv("HOME", str(tmp_path))  # no ~/.netrc from `wandb login`
+    start = time.monotonic()
+    assert "no W&B API key" in (_wandb_reachable() or "")
+    assert time.monotonic() - start < 0.5  # no connection is tried
