@@ -10,7 +10,9 @@
 # paper's 100 epochs with early stopping for the first fit, then refits bounded by
 # model.refit_steps (docs/model.md). 10 evaluation episodes every 2,500 steps, as in
 # the paper's figures. Six seeds: Fig. 7 needs six independent combined agents.
-# Measured wall clock: see docs/results.md (CPU-scale protocol).
+# Measured wall clock (2-core dev machine, one thread, two runs at a time): 2,238-3,523 s
+# per seed, seeds 0-2 (docs/results/data/refits_cpu.csv, summary rows; the longest with
+# tests sharing the cores); docs/results.md (CPU-scale protocol).
 env:
   name: HalfCheetah-v5
   max_episode_steps: 250
