@@ -398,16 +398,38 @@ class SACConfig:
 
 
 @dataclass
+class MBCDConfig:
+    """MBCD's change detector (fastslow.switching.MBCDDetector; Alegre et al. 2021)."""
+
+    threshold: float = _f(100.0, help="CUSUM threshold (MBCD on HalfCheetah: 100).", gt=0)
+    num_stds: float = _f(
+        2.0, help="The alternative's mean shift, in predictive standard deviations.", gt=0
+    )
+    max_std: float = _f(
+        0.5,
+        help="Novelty gate: evidence counts only where the members' predicted means "
+        "disagree by less than this (norm of their std, env units).",
+        gt=0,
+    )
+    min_steps: int = _f(
+        5000, help="Evidence counts only after this many steps of the current context.", ge=0
+    )
+
+
+@dataclass
 class SwitchingConfig:
     """When to switch from fast to slow and back (Algorithm 1)."""
 
-    detector: Literal["oracle", "learned"] = _f(
+    detector: Literal["oracle", "learned", "mbcd"] = _f(
         "oracle",
         help="Change detector: `oracle` reads the env.shifts schedule (the paper's "
         "setting); `learned` runs a CUSUM on the model's mean surprise per episode "
-        "(beyond the paper; fastslow.switching.EpisodeErrorDetector).",
+        "(beyond the paper; fastslow.switching.EpisodeErrorDetector); `mbcd` is MBCD's "
+        "likelihood-ratio CUSUM behind a novelty gate (fastslow.switching.MBCDDetector, "
+        "the published baseline; its keys: switching.mbcd).",
         paper="Sec. IV-D (oracle); Sec. VI names detection as open",
     )
+    mbcd: MBCDConfig = _f(factory=MBCDConfig, help="MBCD detector (switching.detector: mbcd).")
     calibration_episodes: int = _f(
         30,
         help="Learned detector: fast-mode episodes after the first model fit (and after "

@@ -27,6 +27,7 @@ from fastslow.factory import make_planner
 from fastslow.switching import (
     EpisodeErrorDetector,
     FastSlowPolicy,
+    MBCDDetector,
     OracleDetector,
     SlowPhase,
     should_switch_back,
@@ -64,11 +65,16 @@ def run_fast_slow(ctx: RunContext) -> dict[str, Any]:
     envs = RealEnvs.make(cfg)
     # The change detector, a transform on the real env's output: the oracle reads the
     # shift schedule; the learned one watches the model's surprise once M is fitted.
-    detector = (
-        OracleDetector()
-        if sw.detector == "oracle"
-        else EpisodeErrorDetector(calibration_episodes=sw.calibration_episodes)
-    )
+    detector: OracleDetector | EpisodeErrorDetector | MBCDDetector
+    if sw.detector == "oracle":
+        detector = OracleDetector()
+    elif sw.detector == "mbcd":
+        m = sw.mbcd
+        detector = MBCDDetector(
+            threshold=m.threshold, num_stds=m.num_stds, max_std=m.max_std, min_steps=m.min_steps
+        )
+    else:
+        detector = EpisodeErrorDetector(calibration_episodes=sw.calibration_episodes)
     envs.env.append_transform(detector)
     low, high = envs.bounds
     obs_dim = envs.env.observation_spec[keys.OBSERVATION].shape[-1]
@@ -104,7 +110,7 @@ def run_fast_slow(ctx: RunContext) -> dict[str, Any]:
     policy.mode = s.mode  # fast, or where a resumed run left off
 
     def arm_detector() -> None:  # the learned detector needs a fitted model
-        if isinstance(detector, EpisodeErrorDetector) and learner.fitted:
+        if isinstance(detector, (EpisodeErrorDetector, MBCDDetector)) and learner.fitted:
             detector.model = learner.model
 
     arm_detector()

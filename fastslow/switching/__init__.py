@@ -3,14 +3,17 @@
 from fastslow.switching.criteria import SlowPhase, should_switch_back
 from fastslow.switching.detectors import OracleDetector
 from fastslow.switching.learned import EpisodeErrorDetector, ModelErrorDetector, surprise
+from fastslow.switching.mbcd import MBCDDetector, mbcd_evidence
 from fastslow.switching.policy import FastSlowPolicy
 
 __all__ = [
     "EpisodeErrorDetector",
     "FastSlowPolicy",
+    "MBCDDetector",
     "ModelErrorDetector",
     "OracleDetector",
     "SlowPhase",
+    "mbcd_evidence",
     "should_switch_back",
     "surprise",
 ]
