@@ -41,7 +41,9 @@ def fixed() -> None:
             data, generator=torch.Generator().manual_seed(seed)
         )
         shift = [ShiftConfig(at_step=4000, gravity=gravity)]
-        env = make_env(EnvConfig(name=base.name, max_episode_steps=50, shifts=shift), seed + 100)
+        env = make_env(
+            EnvConfig(name=base.name, max_episode_steps=50, shifts=shift), seed=seed + 100
+        )
         env.append_transform(MBCDDetector(model, min_steps=500))
         td = env.rollout(5000, RandomPolicy(env.action_spec), break_when_any_done=False)
         flags = (td["next", "change"].reshape(-1).nonzero().flatten() + 1).tolist()
