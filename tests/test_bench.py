@@ -387,6 +387,7 @@ def test_peers_group_trains_ours_torchrl_and_sb3_on_the_same_budget(tmp_path: Pa
     assert report["command"] == "fastslow bench --only peers --quick"
     machine = report["machine"]
     assert set(machine) >= {"date", "source", "cpu", "threads", "cores"}
+    assert machine["date"] < report["ended"]  # the header is read when the run starts
     by_name = {r["name"]: r for r in report["results"]}
     assert set(by_name) == {
         f"peers/{peer}_{what}"

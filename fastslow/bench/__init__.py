@@ -16,6 +16,7 @@ better, ``None`` where no ratio means anything (a failed entry among them).
 
 from __future__ import annotations
 
+import datetime
 import json
 from collections.abc import Callable, Sequence
 from pathlib import Path
@@ -116,6 +117,7 @@ def run_suite(
             raise ValueError(f"threads: expected an integer >= 1, got {threads}")
         torch.set_num_threads(threads)
     tune_malloc()
+    machine = machine_info()  # at the start: the code and date the run began with
     results = [r for g in names for r in GROUPS[g](quick)]
     command = " ".join(
         ["fastslow bench --only", *names]
@@ -123,7 +125,8 @@ def run_suite(
         + ([f"--threads {threads}"] if threads is not None else [])
     )
     report = {
-        "machine": machine_info(),
+        "machine": machine,
+        "ended": datetime.datetime.now(datetime.timezone.utc).isoformat(timespec="seconds"),
         "command": command,
         "quick": quick,
         "results": [r.as_dict() for r in results],
