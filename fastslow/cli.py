@@ -116,7 +116,7 @@ def _parser() -> argparse.ArgumentParser:
         help="the paper's figures from run directories (PNG, PDF and a table)",
         description="Plot Fig. 5, 6, 7 or 8 from RUN_DIRS (run directories, or a sweep's "
         "directory of runs): mean ± 2σ over seeds, the planner's spans shaded, and a "
-        "table of the interquartile mean with a 95%% bootstrap interval per agent and "
+        "table of the interquartile mean with a 95% bootstrap interval per agent and "
         "gravity. Writes figN.png, figN.pdf, figN.md and figN.json into --out.",
         epilog="examples:\n"
         "  fastslow plot runs/fig5_sac_reduced runs/fig5_planner_reduced --figure 5\n"
