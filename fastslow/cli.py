@@ -251,8 +251,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     unknown = [e for e in extra if e.startswith("-") or args.command in ("reference", "bench")]
     if args.command == "plot" and extra:
         parser.error(f"unrecognized arguments: {' '.join(extra)}")
-    if args.command == "sweep" and extra:
-        parser.error(f"unrecognized arguments: {' '.join(extra)}")
+    if args.command == "sweep" and any("=" not in e for e in extra):
+        parser.error(f"unrecognized arguments: {' '.join(e for e in extra if '=' not in e)}")
     if unknown:
         parser.error(f"unrecognized arguments: {' '.join(unknown)}")
     if extra:

@@ -139,3 +139,15 @@ def test_sweep_cli_help_and_dry_run(root: str, tmp_path: Path) -> None:
     assert "--launcher {local,ray}" in out and "--grid" in out
     assert _sweep(root, tmp_path, "--seeds", "3", "--dry-run") == 0
     assert not list(tmp_path.iterdir())
+
+
+def test_sweep_overrides_may_follow_the_options(
+    root: str, tmp_path: Path, capsys: pytest.CaptureFixture
+) -> None:
+    """`fastslow sweep R --seeds 0 --grid K=a,b key=value`: the override counts (it was
+    refused as an unrecognized argument); anything else after the options is an error."""
+    assert _sweep(root, tmp_path, "--seeds", "0", "--dry-run", "agent.eval_episodes=2") == 0
+    assert "agent.eval_episodes=2" in capsys.readouterr().out
+    with pytest.raises(SystemExit):
+        _sweep(root, tmp_path, "--seeds", "0", "--dry-run", "stray")
+    assert "unrecognized arguments: stray" in capsys.readouterr().err
