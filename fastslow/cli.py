@@ -19,7 +19,7 @@ __all__ = ["main"]
 EPILOG = """\
 examples:
   fastslow run recipes/quickstart.yaml
-  fastslow run recipes/quickstart.yaml run.seed=3 agent.total_steps=2000
+  fastslow run recipes/quickstart.yaml run.seed=3 agent.total_steps=20000
   fastslow run recipes/quickstart.yaml 'env.shifts=[{at_step: 1000, gravity: 5.0}]'
   fastslow run --resume runs/quickstart-s0-20261212-101500-000
   fastslow run recipes/paper/fig6_sac_reduced.yaml --init-from runs/fig5_sac_reduced-s0
@@ -144,8 +144,10 @@ def _parser() -> argparse.ArgumentParser:
         "--only",
         nargs="+",
         metavar="GROUP",
-        help="groups to run: model planner sac collect e2e (the default set) and e2e_paper "
-        "(every reduced paper recipe end to end: hours)",
+        help="groups to run: model planner sac collect e2e (the default set), e2e_paper "
+        "(every reduced paper recipe end to end: hours) and peers (model-free SAC on "
+        "HalfCheetah, ours vs TorchRL's sota loop and SB3: minutes; pip install "
+        "'fastslow[peers]')",
     )
     bench.add_argument("--out", default="fastslow-bench.json", help="JSON report path")
     bench.add_argument(

@@ -900,21 +900,23 @@ class _UniqueKeyLoader(yaml.SafeLoader):
     """
 
     def construct_mapping(self, node: yaml.MappingNode, deep: bool = False) -> dict[Any, Any]:
-        seen: dict[Any, int] = {}
+        seen: dict[Any, Any] = {}
+        lo, hi = node.start_mark.index, node.end_mark.index
         for key_node, _ in node.value:
-            if key_node.tag == "tag:yaml.org,2002:merge":
-                continue
+            mark = key_node.start_mark
+            if key_node.tag == "tag:yaml.org,2002:merge" or not lo <= mark.index <= hi:
+                continue  # a merge, or a key a merge brought in from elsewhere
             key = self.construct_object(key_node, deep=True)
             try:
-                first = seen.setdefault(key, key_node.start_mark.line)
+                first = seen.setdefault(key, mark)
             except TypeError:  # an unhashable key: the base class reports it
                 continue
-            if first != key_node.start_mark.line:
+            if first is not mark:
                 raise yaml.constructor.ConstructorError(
                     None,
                     None,
-                    f"duplicate key {key!r} (first given at line {first + 1})",
-                    key_node.start_mark,
+                    f"duplicate key {key!r} (first given at line {first.line + 1})",
+                    mark,
                 )
         return super().construct_mapping(node, deep=deep)
 

@@ -397,8 +397,10 @@ def test_peers_group_trains_ours_torchrl_and_sb3_on_the_same_budget(tmp_path: Pa
     for peer in ("torchrl_sota", "sb3"):
         wall = by_name[f"peers/{peer}_wall"]
         assert wall["ours"] > 0 and wall["baseline"] > 0
-        # both peers did exactly the update count ours does: one per step after the burn-in
-        assert f"the peer made {QUICK_STEPS - QUICK_RANDOM} updates" in wall["note"]
+        # the peers make one update per step after the burn-in; ours also trains on the
+        # episode that ends it (250 updates more)
+        assert f"the peer {QUICK_STEPS - QUICK_RANDOM}" in wall["note"]
+        assert f"ours {QUICK_STEPS - QUICK_RANDOM + 250}," in wall["note"]
         ret = by_name[f"peers/{peer}_return"]
         assert all(abs(ret[k]) < 1e4 for k in ("ours", "baseline"))  # finite, HalfCheetah scale
     # ours is one run: the same wall clock and return against both peers

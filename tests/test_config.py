@@ -123,6 +123,7 @@ ERRORS = [
         ["recipe.yaml:3:1", "duplicate key 'agent'", "first given at line 1"],
     ),
     ("model:\n  hidden_size: 10\n  hidden_size: 20\n", [], ["recipe.yaml:3:3", "'hidden_size'"]),
+    ("agent: {kind: sac, kind: random}\n", [], ["recipe.yaml:1:20", "duplicate key 'kind'"]),
     # cross-key checks: a budget that ends inside the burn-in, a shift that never happens
     (
         "agent:\n  kind: sac\n  total_steps: 100\n  random_steps: 200\n",

@@ -172,3 +172,36 @@ def test_no_alarm_on_a_learning_agent_without_a_change(root: str, tmp_path: Path
     """Seed 3: the surprise detector's false alarm at 1,100 (fixed holdout) is the
     learned-detector issue's regression case; MBCD's novelty gate stays quiet."""
     assert _agent_alarms(root, tmp_path, 3, "[]") == []
+
+
+@pytest.mark.parametrize("kind", ["mbcd", "episode"])
+def test_an_armed_detectors_state_loads_into_an_unarmed_one(kind: str) -> None:
+    """A resumed run loads the env's state before it arms the detector with the model:
+    the model (the learner's, checkpointed there) must not be part of the env's state."""
+    from torchrl.envs import Compose
+
+    from fastslow.switching import EpisodeErrorDetector
+
+    cls = MBCDDetector if kind == "mbcd" else EpisodeErrorDetector
+    model = GaussianEnsemble(2, 1, members=3, elites=2, hidden_size=8)
+    armed = cls()
+    armed.model = model
+    assert armed.model is model and list(armed.children()) == []
+    state = Compose(armed).state_dict()
+    assert not any("model" in k for k in state), list(state)
+    fresh = Compose(cls())
+    fresh.load_state_dict(state)  # raised "Unexpected key(s) transforms.0.model..." before
+    assert fresh[0].model is None
+
+
+def test_the_context_counts_every_step_and_continues_a_pretraining() -> None:
+    """MBCD counts a context's steps from the env's first (before any model exists); a
+    run started from another run's checkpoint continues that run's context."""
+    from torchrl.envs import GymEnv, TransformedEnv
+
+    env = TransformedEnv(GymEnv("Pendulum-v1"), MBCDDetector(min_steps=5))
+    env.rollout(7)
+    assert env.transform.context_steps == 7 and env.transform.statistic == 0.0
+    det = MBCDDetector(min_steps=5000)
+    det.continue_context(30_000)
+    assert det.update(200.0, 0.0)  # past min_steps at once: the evidence counts

@@ -101,15 +101,18 @@ class RealEnvs:
         """Continue another run's step count (``run.init_from``; before the collector).
 
         The shift schedule jumps to ``step``; an oracle detector is primed with the
-        values in force before it, so that a change scheduled at ``step`` is flagged.
+        values in force before it, so that a change scheduled at ``step`` is flagged; an
+        MBCD detector continues the context the earlier run's ``step`` steps began.
         """
-        from fastslow.switching import OracleDetector
+        from fastslow.switching import MBCDDetector, OracleDetector
 
         self.shift.set_global_step(step)
         before = self.shift.scheduled_values(step - 1) if step > 0 else self.shift.nominal
         for t in self.env.transform:
             if isinstance(t, OracleDetector):
                 t.prime(before)
+            elif isinstance(t, MBCDDetector):
+                t.continue_context(step)
 
     def state_dict(self) -> dict[str, Any]:
         """Both envs' transform state and reset RNGs (for checkpoints).

@@ -112,7 +112,9 @@ def train_torchrl_sota(
     One change beyond budget and episode length, for equal work: the script also
     trains after the batch that completes the burn-in (``collected_frames >=
     init_random_frames``), 1,000 updates more than the other two do; here training
-    starts with the batch after it, so all three make ``steps - random_steps`` updates.
+    starts with the batch after it: ``steps - random_steps`` updates, as SB3 makes. Ours
+    also trains on the batch that ends its burn-in (one episode's updates more: 10,250
+    against 10,000 at the full budget); the report records every count.
 
     Args:
         steps: Real steps (``collector.total_frames``).
@@ -262,11 +264,15 @@ def train_ours(
         f"run.seed={seed}",
         "checkpoint.every=0",
     ]
+    from fastslow.experiments.checkpoint import CheckpointStore
+
     with tempfile.TemporaryDirectory() as root:
         run_dir = _run_recipe(recipes_dir() / "sac_halfcheetah_50k.yaml", overrides, root)
         prof = profile(run_dir)
         final = [r["eval/return_mean"] for r in read_metrics(run_dir) if "eval/return_mean" in r]
-    return PeerRun(prof["wall_s"] - prof["seconds"]["eval"], float(final[-1]), None)
+        updates = CheckpointStore(run_dir / "checkpoints").load_latest()["parts"]["learner"]
+    wall = prof["wall_s"] - prof["seconds"]["eval"]
+    return PeerRun(wall, float(final[-1]), int(updates["sac_updates"]))
 
 
 def run(*, quick: bool = False) -> list[Result]:
@@ -289,7 +295,8 @@ def run(*, quick: bool = False) -> list[Result]:
     for name, peer in peers.items():
         note = (
             f"{steps} real steps ({random_steps} random), 1 update per step, seed 0, "
-            f"one process at the suite's threads; the peer made {peer.updates} updates"
+            f"one process at the suite's threads; updates: ours {ours.updates}, "
+            f"the peer {peer.updates}"
         )
         speedup = peer.wall_s / ours.wall_s
         out += [

@@ -28,8 +28,27 @@ __all__ = ["DetectorTransform", "OracleDetector"]
 class DetectorTransform(Transform):
     """Base of the change detectors: writes ``change`` and ``change_score``, declares them.
 
-    Subclasses call :meth:`_write` from their ``_reset`` and ``_step`` hooks.
+    Subclasses call :meth:`_write` from their ``_reset`` and ``_step`` hooks. A learned
+    detector reads the agent's dynamics model through :attr:`model`, which is kept out
+    of the transform's module tree: the model is the learner's (it checkpoints it), so the
+    env's state holds only the detector's own statistics and loads into a detector that
+    is not armed yet (a resumed run arms it after loading).
     """
+
+    @property
+    def model(self) -> Any:
+        """The dynamics model the detector reads, or ``None`` (not armed)."""
+        return self.__dict__.get("_watched_model")
+
+    @model.setter
+    def model(self, value: Any) -> None:
+        self.__dict__["_watched_model"] = value
+
+    def __setattr__(self, name: str, value: Any) -> None:
+        if name == "model":  # not nn.Module's: that would register it as a submodule
+            self.__dict__["_watched_model"] = value
+        else:
+            super().__setattr__(name, value)
 
     def _write(self, td: TensorDictBase, flag: bool, score: float) -> TensorDictBase:
         td.set(

@@ -17,7 +17,9 @@ which for densities above the floor is ``1/2 sum_d (z_d^2 - num_stds^2)`` with `
 when ``S_t > threshold``. Evidence is accumulated only behind MBCD's two gates: the
 ensemble agrees (``||std_m(mu_m)||_2 < max_std``: a novel state, where the members
 disagree, is not evidence of a change) and the current context has run ``min_steps``
-steps. After a change the statistic and the context's step count start again.
+steps (every real step counts, from the env's first, as in MBCD; a run started from
+another run's checkpoint continues its count). After a change the statistic and the
+context's step count start again.
 
 MBCD's own use differs in what follows a change (it starts a new model and keeps one
 per context; the fast-slow agent refits its one model), not in the detector. Its
@@ -145,6 +147,14 @@ class MBCDDetector(DetectorTransform):
         self.statistic, self.context_steps = state["statistic"], state["context_steps"]
         self.alarms, self.seen = list(state["alarms"]), state["seen"]
 
+    def continue_context(self, steps: int) -> None:
+        """Count ``steps`` already taken in the current context (``run.init_from``).
+
+        A run that starts from another run's checkpoint continues that run's context, as
+        MBCD's own ``load`` does (it sets the count past ``min_steps``).
+        """
+        self.context_steps = steps
+
     def recalibrate(self) -> None:
         """Start a new context: the statistic and the context's step count restart."""
         self.statistic = 0.0
@@ -172,12 +182,17 @@ class MBCDDetector(DetectorTransform):
 
     def _step(self, tensordict: TensorDictBase, next_tensordict: TensorDictBase) -> TensorDictBase:
         flag = False
+        llr = dis = math.nan
         if self.model is not None:
             obs = tensordict.get(keys.OBSERVATION).reshape(1, -1)
             act = tensordict.get(keys.ACTION).reshape(1, -1)
             nxt = next_tensordict.get(keys.OBSERVATION).reshape(1, -1)
             rew = next_tensordict.get(keys.REWARD).reshape(1, -1)
-            llr, dis = mbcd_evidence(self.model, obs, act, nxt, rew.float(), self.num_stds)
-            if math.isfinite(float(llr[0])):
-                flag = self.update(float(llr[0]), float(dis[0]))
+            llr_t, dis_t = mbcd_evidence(self.model, obs, act, nxt, rew.float(), self.num_stds)
+            llr, dis = float(llr_t[0]), float(dis_t[0])
+        if math.isfinite(llr):
+            flag = self.update(llr, dis)
+        else:  # no model yet (or no finite score): the step still counts in the context
+            self.seen += 1
+            self.context_steps += 1
         return self._write(next_tensordict, flag, self.statistic)
