@@ -159,3 +159,18 @@ def test_iqm_and_bootstrap_interval() -> None:
     assert a.low < 10.0 < a.high and a.high - a.low < 1.5
     assert iqm([0.0, 1.0, 2.0, 3.0, 4.0, 5.0, 6.0, 1e9]) == pytest.approx(3.5)
     assert aggregate([3.0]).cell() == "3.0"
+
+
+def test_wall_clock_of_a_run_started_from_a_checkpoint_leaves_the_earlier_run_out() -> None:
+    """A `run.init_from` run carries the earlier run's lines and continues its clock."""
+    from types import SimpleNamespace
+
+    from fastslow.experiments.data import _wall_clock
+
+    earlier = [{"step": 250, "time": 10.0}, {"step": 500, "time": 20.0}]
+    own = [{"step": 500, "time": 27.5}]  # e.g. Fig. 8's probe, at the checkpoint's step
+    run = SimpleNamespace(rows=[*earlier, *own])
+    assert _wall_clock(run, {"init_from": {"step": 500}}) == 7.5
+    later = SimpleNamespace(rows=[*earlier, {"step": 750, "time": 31.0}])
+    assert _wall_clock(later, {"init_from": {"step": 500}}) == 11.0
+    assert _wall_clock(later, {}) == 31.0

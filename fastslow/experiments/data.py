@@ -85,9 +85,20 @@ def _status(path: Path) -> dict[str, Any]:
         return {}
 
 
-def _wall_clock(run: Any) -> float | None:
-    times = [r["time"] for r in run.rows if "time" in r]
-    return float(times[-1]) if times else None
+def _wall_clock(run: Any, status: dict[str, Any]) -> float | None:
+    """The run's own wall clock: a run started from another run's checkpoint
+    (``run.init_from``) carries that run's metrics lines, whose clock it continues."""
+    timed = [r for r in run.rows if "time" in r]
+    if not timed:
+        return None
+    since = (status.get("init_from") or {}).get("step")
+    if since is None:
+        return float(timed[-1]["time"])
+    # the clock the checkpoint was taken at: that of the earlier run's lines at its step
+    at = [float(r["time"]) for r in timed if r["step"] == since]
+    before = [float(r["time"]) for r in timed if r["step"] < since]
+    start = min(at) if at else max(before, default=0.0)
+    return float(timed[-1]["time"]) - start
 
 
 def write_data(runs: list[Any], figure: int, path: str | Path, name: str | None = None) -> Path:
@@ -119,7 +130,7 @@ def write_data(runs: list[Any], figure: int, path: str | Path, name: str | None 
             "episode_steps": run.cfg.env.max_episode_steps,
             "run": f"{run.path.parent.name}/{run.path.name}",
             "commit": (status.get("source") or {}).get("commit", ""),
-            "wall_clock_s": _wall_clock(run) or "",
+            "wall_clock_s": _wall_clock(run, status) or "",
         }
         if figure == 8:
             data = run.model_error_data()

@@ -8,7 +8,8 @@
 # planned return with far fewer samples); one random episode before the first fit; the
 # paper's 100 epochs with early stopping for the first fit, refits bounded by
 # model.refit_steps; 10 evaluation episodes every 2,500 steps as in the paper.
-# Measured wall clock: see docs/results.md (CPU-scale protocol).
+# Measured wall clock (2-core dev machine, one thread, two runs at a time): 1,002-1,283 s
+# per seed, seeds 0-2 (wall_clock_s in docs/results/data/fig5.csv).
 env:
   name: HalfCheetah-v5
   max_episode_steps: 250

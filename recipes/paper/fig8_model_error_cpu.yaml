@@ -2,7 +2,8 @@
 # of the CPU-scale pretraining (fig5_sac_cpu.yaml), 10 SAC-action and 10 random-action
 # episodes per seed.
 #   fastslow sweep recipes/paper/fig8_model_error_cpu.yaml --seeds 0 1 2 --threads 1
-# Measured wall clock: see docs/results.md (CPU-scale protocol).
+# Measured wall clock (one thread): 8-9 s per seed after the pretraining, seeds 0-2
+# (wall_clock_s in docs/results/data/fig8.csv).
 env:
   name: HalfCheetah-v5
   max_episode_steps: 250
