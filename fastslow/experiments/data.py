@@ -86,8 +86,11 @@ def _status(path: Path) -> dict[str, Any]:
 
 
 def _wall_clock(run: Any, status: dict[str, Any]) -> float | None:
-    """The run's own wall clock: a run started from another run's checkpoint
-    (``run.init_from``) carries that run's metrics lines, whose clock it continues."""
+    """The run's own wall clock, in seconds.
+
+    A run started from another run's checkpoint (``run.init_from``) carries that run's
+    metrics lines and continues its clock: that part is left out.
+    """
     timed = [r for r in run.rows if "time" in r]
     if not timed:
         return None
