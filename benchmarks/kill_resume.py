@@ -48,32 +48,12 @@ from fastslow.experiments import read_metrics
 
 ROOT = Path(__file__).resolve().parent.parent
 
-#: The quickstart recipe made small (as ``tests/test_fast_slow.py``'s ``CHEAP``).
-TINY = [
-    "env.name=Pendulum-v1",
-    "env.max_episode_steps=200",
-    "env.shifts=[{at_step: 800, gravity: 14.0}]",
-    "agent.total_steps=1600",
-    "agent.eval_every=400",
-    "agent.eval_episodes=1",
-    "agent.random_steps=400",
-    "model.max_epochs=5",
-    "model.hidden_size=32",
-    "model.ensemble_size=3",
-    "model.num_elites=2",
-    "sac.hidden_size=32",
-    "sac.updates_per_step=1",
-    "sac.rollout_length=3",
-    "sac.rollouts_initial=300",
-    "sac.rollouts_per_epoch=150",
-    "planner.population=16",
-    "planner.elites=4",
-    "planner.iterations=2",
-    "planner.horizon=4",
-    "switching.planner_steps=600",
-    "switching.sac_burn_in=400",
-    "checkpoint.every=400",
-]
+sys.path.insert(0, str(ROOT / "tests"))
+from test_fast_slow import CHEAP  # noqa: E402 (the tests' small fast-slow recipe)
+
+#: The quickstart recipe made small: ``tests/test_fast_slow.py``'s ``CHEAP``, with
+#: a checkpoint every 400 steps.
+TINY = [*CHEAP, "checkpoint.every=400"]
 
 
 def launch(args: list[str], log: Path) -> subprocess.Popen[bytes]:
