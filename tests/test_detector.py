@@ -5,6 +5,8 @@ gravity shift is weak (+0.25 calibration std); that end-to-end case is not yet r
 (see docs/fast_slow.md), so these tests pin the detector on synthetic surprise streams.
 """
 
+from typing import Any
+
 import pytest
 import torch
 
@@ -56,13 +58,26 @@ def test_episode_detector_flags_a_real_gravity_shift_and_stays_quiet_before(
     5,000 random steps through the detector with gravity changed at step 4,000: 30
     calibration episodes (1,500 steps), 2,500 stationary steps with no alarm, and the
     change flagged within 300 steps (measured over 12 seeds: 100-250)."""
+    from fastslow.switching import EpisodeErrorDetector
+
+    td = point_mass_shift_rollout(EpisodeErrorDetector, seed, gravity)
+    flags = td["next", "change"].reshape(-1).nonzero().flatten().tolist()
+    assert flags, "the shift was never flagged"
+    first = flags[0] + 1  # real steps taken when the flag was raised
+    assert first > 4000, f"false alarm at step {first} (stationary until 4000)"
+    assert first <= 4300, f"flagged only at step {first}"
+
+
+def point_mass_shift_rollout(make_detector: Any, seed: int, gravity: float) -> Any:
+    """A model fitted to 1,000 random point-mass transitions at g = 9.81, then 5,000
+    random steps through ``make_detector(model)`` with gravity ``gravity`` from step 4,000.
+    """
     from torchrl.envs.utils import RandomPolicy
 
     from fastslow.config import EnvConfig, ShiftConfig
     from fastslow.envs import make_env
-    from fastslow.models import EnsembleTrainer, GaussianEnsemble
+    from fastslow.models import EnsembleTrainer
     from fastslow.seeding import seed_everything
-    from fastslow.switching import EpisodeErrorDetector
 
     seed_everything(seed)
     base = EnvConfig(name="fastslow/PointMass-v0", max_episode_steps=50)
@@ -70,16 +85,9 @@ def test_episode_detector_flags_a_real_gravity_shift_and_stays_quiet_before(
     data = train_env.rollout(1000, RandomPolicy(train_env.action_spec), break_when_any_done=False)
     model = GaussianEnsemble(2, 1, members=5, elites=3, hidden_size=64)
     EnsembleTrainer(model, max_epochs=50).fit(data, generator=torch.Generator().manual_seed(seed))
-
     shifted = EnvConfig(
         name=base.name, max_episode_steps=50, shifts=[ShiftConfig(at_step=4000, gravity=gravity)]
     )
     env = make_env(shifted, seed=seed + 100)
-    detector = EpisodeErrorDetector(model)
-    env.append_transform(detector)
-    td = env.rollout(5000, RandomPolicy(env.action_spec), break_when_any_done=False)
-    flags = td["next", "change"].reshape(-1).nonzero().flatten().tolist()
-    assert flags, "the shift was never flagged"
-    first = flags[0] + 1  # real steps taken when the flag was raised
-    assert first > 4000, f"false alarm at step {first} (stationary until 4000)"
-    assert first <= 4300, f"flagged only at step {first}"
+    env.append_transform(make_detector(model))
+    return env.rollout(5000, RandomPolicy(env.action_spec), break_when_any_done=False)

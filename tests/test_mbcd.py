@@ -105,26 +105,9 @@ def test_flags_a_real_gravity_shift_on_a_fixed_policy_and_is_quiet_before(seed: 
     random steps with gravity 3 from step 4,000. Measured (seeds 0-3, g = 3, 15, 3, 15):
     flagged 309, 856 and 167 steps after the change, missed once in 1,000 steps; the
     statistic's largest value before the change 16-33 against the threshold of 100."""
-    from torchrl.envs.utils import RandomPolicy
+    from test_detector import point_mass_shift_rollout
 
-    from fastslow.config import EnvConfig, ShiftConfig
-    from fastslow.envs import make_env
-    from fastslow.models import EnsembleTrainer
-    from fastslow.seeding import seed_everything
-
-    seed_everything(seed)
-    base = EnvConfig(name="fastslow/PointMass-v0", max_episode_steps=50)
-    train_env = make_env(base, seed=seed)
-    data = train_env.rollout(1000, RandomPolicy(train_env.action_spec), break_when_any_done=False)
-    model = GaussianEnsemble(2, 1, members=5, elites=3, hidden_size=64)
-    EnsembleTrainer(model, max_epochs=50).fit(data, generator=torch.Generator().manual_seed(seed))
-    shifted = EnvConfig(
-        name=base.name, max_episode_steps=50, shifts=[ShiftConfig(at_step=4000, gravity=3.0)]
-    )
-    env = make_env(shifted, seed=seed + 100)
-    detector = MBCDDetector(model, min_steps=500)
-    env.append_transform(detector)
-    td = env.rollout(5000, RandomPolicy(env.action_spec), break_when_any_done=False)
+    td = point_mass_shift_rollout(lambda m: MBCDDetector(m, min_steps=500), seed, 3.0)
     flags = (td["next", "change"].reshape(-1).nonzero().flatten() + 1).tolist()
     assert flags, "the shift was never flagged"
     assert flags[0] > 4000, f"false alarm at step {flags[0]} (stationary until 4000)"
