@@ -27,7 +27,7 @@ from hypothesis import strategies as st
 from tensordict import TensorDict
 
 from fastslow import keys
-from fastslow.agents.common import extend_real, make_real_buffer
+from fastslow.agents import extend_real, make_real_buffer
 from fastslow.cli import main
 from fastslow.config import Config, load_config
 from fastslow.experiments import checkpoint as ckmod
@@ -403,7 +403,7 @@ def test_bad_tensors_get_an_error_naming_module_and_key(case: str) -> None:
 
 
 def test_nan_from_the_env_never_enters_d_real() -> None:
-    buffer = make_real_buffer(Config())
+    buffer = make_real_buffer(Config().agent.buffer_size)
     batch = TensorDict(
         {
             keys.OBSERVATION: torch.zeros(4, 3),

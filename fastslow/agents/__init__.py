@@ -1,36 +1,41 @@
-"""Agent loops, one per ``agent.kind``.
+"""Agents: objects built from the library's components, one per ``agent.kind``.
 
-Each loop takes a :class:`~fastslow.experiments.context.RunContext` and returns summary
-metrics. The loops are built from the library's components and read top to bottom.
+Each agent has the policy it acts with, :meth:`~fastslow.agents.base.Agent.observe` (learn
+from one collected batch, return metrics), the policy to evaluate, and
+``state_dict``/``load_state_dict`` (:class:`~fastslow.agents.base.Agent`). Nothing here
+reads a recipe or knows of run directories: the runner
+(:func:`fastslow.experiments.loop.run_agent`) or a user's own TorchRL loop drives them,
+and :mod:`fastslow.experiments.build` builds them from a recipe.
 """
 
 from __future__ import annotations
 
-from collections.abc import Callable
-from typing import Any
-
-from fastslow.agents.evaluate import evaluate
-from fastslow.agents.fast_slow import run_fast_slow
-from fastslow.agents.model_error_agent import run_model_error
-from fastslow.agents.planner_agent import run_planner
-from fastslow.agents.random_agent import run_random
-from fastslow.agents.sac_agent import run_sac
+from fastslow.agents.base import Agent, AgentBase, Evaluation, Steps, last_change
+from fastslow.agents.evaluate import evaluate, evaluate_batch
+from fastslow.agents.fast_slow import FastSlowAgent
+from fastslow.agents.mbpo_learner import MBPOLearner, MBPOModel, MBPOSchedule
+from fastslow.agents.model_error_agent import ModelErrorProbe
+from fastslow.agents.planner_agent import PlannerAgent
+from fastslow.agents.random_agent import RandomAgent
+from fastslow.agents.real_data import extend_real, make_real_buffer
+from fastslow.agents.sac_agent import SACAgent
 
 __all__ = [
-    "AGENTS",
+    "Agent",
+    "AgentBase",
+    "Evaluation",
+    "FastSlowAgent",
+    "MBPOLearner",
+    "MBPOModel",
+    "MBPOSchedule",
+    "ModelErrorProbe",
+    "PlannerAgent",
+    "RandomAgent",
+    "SACAgent",
+    "Steps",
     "evaluate",
-    "run_fast_slow",
-    "run_model_error",
-    "run_planner",
-    "run_random",
-    "run_sac",
+    "evaluate_batch",
+    "extend_real",
+    "last_change",
+    "make_real_buffer",
 ]
-
-#: ``agent.kind`` -> loop.
-AGENTS: dict[str, Callable[..., dict[str, Any]]] = {
-    "random": run_random,
-    "planner": run_planner,
-    "sac": run_sac,
-    "fast_slow": run_fast_slow,
-    "model_error": run_model_error,
-}

@@ -2,75 +2,131 @@
 
 One object holds SAC (TorchRL's modules and our update), ``D_real``, and — when
 model-based — the dynamics model, its trainer and ``D_art``. Its methods are the steps
-of MBPO that the agent loops call by name: :meth:`add_real`, :meth:`fit_model`,
-:meth:`rollout`, :meth:`train_sac`.
+of MBPO that the agents call by name: :meth:`MBPOLearner.add_real`,
+:meth:`~MBPOLearner.fit_model`, :meth:`~MBPOLearner.rollout`,
+:meth:`~MBPOLearner.train_sac`. It is built from components (the recipe's builder is
+:func:`fastslow.experiments.build.make_learner`).
 """
 
 from __future__ import annotations
 
+from collections.abc import Callable
+from dataclasses import dataclass, field
 from typing import Any
 
 import torch
 from tensordict import TensorDictBase
-from torchrl.data import LazyTensorStorage, TensorDictReplayBuffer
+from torchrl.data import TensorDictReplayBuffer
 
 from fastslow import keys
-from fastslow.agents.common import extend_real, make_real_buffer
-from fastslow.config import Config
-from fastslow.experiments.checkpoint import buffer_state, load_buffer_state
-from fastslow.factory import make_model, make_model_trainer, make_sample_weights
-from fastslow.models import episode_error
-from fastslow.sac import SACUpdate, branch_rollouts, done_fn_for, make_sac
+from fastslow.agents.real_data import extend_real
+from fastslow.models import EnsembleTrainer, GaussianEnsemble, SampleWeighting, episode_error
+from fastslow.models.ensemble import Propagation
+from fastslow.sac import SACModules, SACUpdate, branch_rollouts
+from fastslow.sac.termination import DoneFn, never
+from fastslow.state import buffer_state, load_buffer_state
 
-__all__ = ["MBPOLearner"]
+__all__ = ["MBPOLearner", "MBPOModel", "MBPOSchedule"]
 
 SAC_KEYS = keys.TRANSITION
 
+#: ``weights(collected_at, change_step) -> [N]`` per-sample weights of a model fit.
+WeightFn = Callable[[torch.Tensor, "int | None"], torch.Tensor]
+
+
+@dataclass
+class MBPOModel:
+    """The model side of MBPO: the ensemble, its trainer, ``D_art`` and how to roll.
+
+    Attributes:
+        model: The dynamics ensemble.
+        trainer: Its trainer (fixed holdout, bounded refits).
+        d_art: The buffer of model rollouts.
+        done_fn: Termination rule of the env, applied to predicted states (default:
+            never, as for HalfCheetah).
+        weights: Per-sample weights of ``D_real`` for a fit, given when each sample was
+            collected and the last change (default: the recipe's default weighting).
+        propagation: How a rollout picks ensemble members (``random_member``, ...).
+    """
+
+    model: GaussianEnsemble
+    trainer: EnsembleTrainer
+    d_art: TensorDictReplayBuffer
+    done_fn: DoneFn = never
+    weights: WeightFn = field(default_factory=SampleWeighting)
+    propagation: Propagation = "random_member"
+
+
+@dataclass
+class MBPOSchedule:
+    """How much MBPO rolls out and how SAC batches mix real and model data.
+
+    Attributes:
+        batch_size: SAC minibatch size.
+        real_ratio: Share of each minibatch drawn from ``D_real`` (model-based only).
+        rollout_length: Branch length of each model rollout.
+        rollouts_initial: Model transitions generated the first time.
+        rollouts_per_epoch: Model transitions generated after each later refit.
+    """
+
+    batch_size: int = 256
+    real_ratio: float = 0.0
+    rollout_length: int = 10
+    rollouts_initial: int = 10_000
+    rollouts_per_epoch: int = 5_000
+
 
 class MBPOLearner:
-    """SAC plus (optionally) the model and ``D_art``, built from a recipe.
+    """SAC plus (optionally) the model and ``D_art``.
 
     Args:
-        cfg: The resolved config.
-        obs_dim: Observation size.
-        low: Lower action bounds.
-        high: Upper action bounds.
-        model_based: Build the model and ``D_art`` (the fast-slow agent always does: the
-            planner needs the model).
+        sac: TorchRL actor, critics and loss (:func:`fastslow.sac.make_sac`).
+        update: The SAC update on them.
+        d_real: The buffer of real transitions.
+        model: The model side; ``None`` for model-free SAC (it trains on ``D_real``).
+        schedule: Batch mix and rollout amounts.
+        seed: Seed of the learner's own generator (rollout starts, fit shuffles).
+
+    Examples:
+        >>> from fastslow.agents.real_data import make_real_buffer
+        >>> from fastslow.sac import make_sac
+        >>> sac = make_sac(3, -torch.ones(1), torch.ones(1), hidden_size=16)
+        >>> learner = MBPOLearner(sac, SACUpdate(sac), make_real_buffer(100))
+        >>> learner.model_based, sorted(learner.state_dict())[:3]
+        (False, ['d_real', 'fitted', 'rng'])
     """
 
     def __init__(
-        self, cfg: Config, obs_dim: int, low: torch.Tensor, high: torch.Tensor, *, model_based: bool
+        self,
+        sac: SACModules,
+        update: SACUpdate,
+        d_real: TensorDictReplayBuffer,
+        model: MBPOModel | None = None,
+        *,
+        schedule: MBPOSchedule | None = None,
+        seed: int = 0,
     ) -> None:
-        self.cfg = cfg
-        self.rng = torch.Generator().manual_seed(cfg.run.seed)
-        self.sac = make_sac(
-            obs_dim,
-            low,
-            high,
-            hidden_size=cfg.sac.hidden_size,
-            hidden_layers=cfg.sac.hidden_layers,
-            gamma=cfg.sac.gamma,
-            tau=cfg.sac.tau,
-            alpha_init=cfg.sac.alpha_init,
-            loss=cfg.sac.loss,
-        )
-        self.update = SACUpdate(
-            self.sac,
-            learning_rate=cfg.sac.learning_rate,
-            fused=cfg.sac.fused,
-            compile=cfg.sac.compile,
-            nan_check_every=cfg.sac.nan_check_every,
-        )
-        self.d_real = make_real_buffer(cfg)
-        self.model_based = model_based
+        self.rng = torch.Generator().manual_seed(seed)
+        self.sac, self.update, self.d_real = sac, update, d_real
+        self.schedule = schedule if schedule is not None else MBPOSchedule()
+        self.mbpo = model
         self.rolled = False
         self.fitted = False
-        if model_based:
-            self.model = make_model(cfg.model, obs_dim, low.numel())
-            self.trainer = make_model_trainer(cfg.model, self.model, split_seed=cfg.run.seed)
-            self.done_fn = done_fn_for(cfg.env.name)
-            self.d_art = TensorDictReplayBuffer(storage=LazyTensorStorage(cfg.sac.art_capacity))
+
+    @property
+    def model_based(self) -> bool:
+        """Whether SAC trains on model rollouts (else on ``D_real``)."""
+        return self.mbpo is not None
+
+    @property
+    def model(self) -> GaussianEnsemble:
+        """The dynamics ensemble (model-based learners only)."""
+        return self._mbpo().model
+
+    def _mbpo(self) -> MBPOModel:
+        if self.mbpo is None:
+            raise AttributeError("MBPOLearner: a model-free learner has no model")
+        return self.mbpo
 
     def state_dict(self) -> dict[str, Any]:
         """Everything the learner has learned and drawn (for checkpoints).
@@ -88,16 +144,16 @@ class MBPOLearner:
             "rolled": self.rolled,
             "fitted": self.fitted,
         }
-        if self.model_based:
+        if self.mbpo is not None:
             state.update(
-                model=self.model.state_dict(),
-                trainer=self.trainer.state_dict(),
-                d_art=buffer_state(self.d_art),
+                model=self.mbpo.model.state_dict(),
+                trainer=self.mbpo.trainer.state_dict(),
+                d_art=buffer_state(self.mbpo.d_art),
             )
         return state
 
     def load_state_dict(self, state: dict[str, Any]) -> None:
-        """Restore :meth:`state_dict` into a learner built from the same recipe."""
+        """Restore :meth:`state_dict` into a learner built the same way."""
         self.sac.loss.load_state_dict(state["sac_loss"])
         for name, opt in self.update.optimizers().items():
             opt.load_state_dict(state["sac_optimizers"][name])
@@ -105,10 +161,10 @@ class MBPOLearner:
         load_buffer_state(self.d_real, state["d_real"])
         self.rng.set_state(state["rng"])
         self.rolled, self.fitted = state["rolled"], state["fitted"]
-        if self.model_based:
-            self.model.load_state_dict(state["model"])
-            self.trainer.load_state_dict(state["trainer"])
-            load_buffer_state(self.d_art, state["d_art"])
+        if self.mbpo is not None:
+            self.mbpo.model.load_state_dict(state["model"])
+            self.mbpo.trainer.load_state_dict(state["trainer"])
+            load_buffer_state(self.mbpo.d_art, state["d_art"])
 
     def add_real(self, batch: TensorDictBase, first_step: int) -> None:
         """Real transitions into ``D_real``."""
@@ -119,38 +175,40 @@ class MBPOLearner:
         """One-step error of the current model on a batch of real transitions.
 
         The mean squared error of the elites' mean prediction in normalised target units
-        (``None`` before the first fit). Called before the model is refitted on the
-        batch, it says how well the model knew these transitions.
+        (``None`` before the first fit, and for model-free learners). Called before the
+        model is refitted on the batch, it says how well the model knew these
+        transitions.
         """
-        if not self.fitted:
+        if not self.fitted or self.mbpo is None:
             return None
-        return episode_error(self.model, batch)
+        return episode_error(self.mbpo.model, batch)
 
     def fit_model(self, change_step: int | None) -> dict[str, float]:
-        """Retrain the model on ``D_real``; samples since ``change_step`` weighted by recipe."""
+        """Retrain the model on ``D_real``; samples since ``change_step`` weighted."""
+        mbpo = self._mbpo()
         data = self.d_real[:]
-        weights = make_sample_weights(self.cfg.model, data[keys.COLLECTED_AT], change_step)
-        fit = self.trainer.fit(data, weights, generator=self.rng)
+        weights = mbpo.weights(data[keys.COLLECTED_AT], change_step)
+        fit = mbpo.trainer.fit(data, weights, generator=self.rng)
         self.fitted = True
         return {**fit.metrics(), "model/upweighted_samples": float((weights > 1).sum())}
 
     def rollout(self) -> dict[str, float]:
         """Branch rollouts from real start states into ``D_art``."""
-        cfg = self.cfg.sac
+        mbpo, cfg = self._mbpo(), self.schedule
         count = cfg.rollouts_per_epoch if self.rolled else cfg.rollouts_initial
         starts = max(1, count // cfg.rollout_length)
         idx = torch.randint(len(self.d_real), (starts,), generator=self.rng)
         start_obs = self.d_real[idx][keys.OBSERVATION]
         art = branch_rollouts(
-            self.model,
+            mbpo.model,
             self.sac.sample,
             start_obs,
             cfg.rollout_length,
-            done_fn=self.done_fn,
-            mode=self.cfg.model.propagation,
+            done_fn=mbpo.done_fn,
+            mode=mbpo.propagation,
             generator=self.rng,
         )
-        self.d_art.extend(art)
+        mbpo.d_art.extend(art)
         self.rolled = True
         reward = art[keys.NEXT, keys.REWARD]
         return {
@@ -162,17 +220,18 @@ class MBPOLearner:
         }
 
     def _batch(self) -> TensorDictBase:
-        bs = self.cfg.sac.batch_size
-        if not self.model_based:
+        bs = self.schedule.batch_size
+        if self.mbpo is None:
             return self.d_real.sample(bs).select(*SAC_KEYS)
-        n_real = round(bs * self.cfg.sac.real_ratio)
-        parts = [self.d_art.sample(bs - n_real).select(*SAC_KEYS)]
+        n_real = round(bs * self.schedule.real_ratio)
+        parts = [self.mbpo.d_art.sample(bs - n_real).select(*SAC_KEYS)]
         if n_real:
             parts.append(self.d_real.sample(n_real).select(*SAC_KEYS))
         return torch.cat(parts) if len(parts) > 1 else parts[0]
 
     def train_sac(self, updates: int) -> dict[str, Any]:
         """``updates`` SAC updates on ``D_art`` (model-based) or ``D_real``."""
+        metrics = None
         for i in range(updates):  # metrics read on the host for the last update only
             metrics = self.update(self._batch(), metrics=i == updates - 1)
         if self.update.nan_check_every > 1:

@@ -1,44 +1,42 @@
 """The model-error probe of the paper's Sec. V (Fig. 8): SAC actions vs random actions.
 
-It starts from a trained run (``run.init_from``), acts ``agent.eval_episodes``
-episodes on the real env with the SAC policy and as many with uniform random actions,
-and measures the model's one-step predictions on both groups of real transitions
-(:func:`~fastslow.models.model_error_by_source`): error, bias and predicted spread per
-state dimension. The env runs under the values in force at the checkpoint's step (set a
-shift at that step to probe the model after a change). Nothing is trained.
+It starts from a trained learner (a run's ``run.init_from``), acts ``episodes``
+episodes on the real env with the SAC policy (its mean action) and as many with uniform
+random actions, and measures the model's one-step predictions on both groups of real
+transitions (:func:`~fastslow.models.model_error_by_source`): error, bias and predicted
+spread per state dimension. The env runs under the values in force at the checkpoint's
+step (set a shift at that step to probe the model after a change). Nothing is trained.
 
-Writes into the run directory ``model_error.json`` (the numbers per dimension and
-source), ``model_error.png`` (RMSE and bias bars) and ``model_error_traces.png`` (real
-vs predicted one-step change of the four dimensions where random actions are most
-biased, along the first episode of each source), and logs ``model_error/<source>/…``.
+:meth:`ModelErrorProbe.finish` writes into a directory ``model_error.json`` (the
+numbers per dimension and source), ``model_error.png`` (RMSE and bias bars) and
+``model_error_traces.png`` (real vs predicted one-step change of the four dimensions
+where random actions are most biased, along the first episode of each source), and
+returns the summary ``model_error/<source>/…``.
 """
 
 from __future__ import annotations
 
 import json
-from typing import Any
+from pathlib import Path
+from typing import Any, cast
 
 import torch
 from tensordict import TensorDictBase
-from torchrl.envs.utils import RandomPolicy
+from tensordict.nn import TensorDictModuleBase
+from torchrl.data import TensorSpec
+from torchrl.envs.utils import ExplorationType, RandomPolicy, set_exploration_type
 
 from fastslow import keys
-from fastslow.agents.common import RealEnvs, Steps
+from fastslow.agents.base import AgentBase, Steps
 from fastslow.agents.mbpo_learner import MBPOLearner
-from fastslow.experiments.context import RunContext
 from fastslow.models import model_error_by_source, plot_model_error
 from fastslow.models.diagnostics import one_step_predictions
 from fastslow.models.ensemble import GaussianEnsemble
+from fastslow.timing import Stopwatch
 
-__all__ = ["run_model_error"]
+__all__ = ["ModelErrorProbe"]
 
 SOURCES = ("sac", "random")
-
-
-def _episodes(envs: RealEnvs, policy: Any, episodes: int, steps: int) -> TensorDictBase:
-    with torch.no_grad():
-        runs = [envs.env.rollout(steps, policy, break_when_any_done=True) for _ in range(episodes)]
-    return torch.cat([r.reshape(-1) for r in runs])
 
 
 def _trace(model: GaussianEnsemble, data: TensorDictBase, dims: list[int]) -> dict[str, Any]:
@@ -79,65 +77,114 @@ def _plot_traces(traces: dict[str, Any], dims: list[int], names: list[str], path
     plt.close(fig)
 
 
-def run_model_error(ctx: RunContext) -> dict[str, Any]:
-    """Measure the model's error and bias on SAC and on random actions.
+class _SourcePolicy(TensorDictModuleBase):
+    """SAC's mean action for the first ``episodes`` episodes, random actions after."""
+
+    def __init__(self, sac: TensorDictModuleBase, action_spec: TensorSpec, episodes: int) -> None:
+        super().__init__()
+        self.sac, self.random = sac, RandomPolicy(action_spec)
+        self.in_keys, self.out_keys = [keys.OBSERVATION], [keys.ACTION]
+        self.episodes, self.done = episodes, 0
+
+    def forward(self, tensordict: TensorDictBase) -> TensorDictBase:
+        if self.done >= self.episodes:
+            return self.random(tensordict)
+        with set_exploration_type(ExplorationType.DETERMINISTIC):
+            return self.sac(tensordict)
+
+
+class ModelErrorProbe(AgentBase):
+    """Measures the model's error and bias on SAC and on random actions; trains nothing.
+
+    Its :attr:`policy` acts with SAC (deterministically) for ``episodes`` episodes, then
+    at random for as many; :meth:`observe` keeps each episode under its source;
+    :meth:`finish` measures and writes the report. Drive it for :attr:`probe_episodes`
+    episodes of one batch each.
 
     Args:
-        ctx: The run's config, directory, logger and progress bar; ``run.init_from``
-            names the trained run.
-
-    Returns:
-        Summary metrics: mean RMSE, mean absolute bias and mean predicted spread per
-        source.
+        learner: The trained learner (SAC and the model).
+        action_spec: The env's action spec (for the random actions).
+        episodes: Episodes per source.
+        timer: Unused; for the common constructor shape.
     """
-    cfg = ctx.cfg
-    envs = RealEnvs.make(cfg)
-    low, high = envs.bounds
-    obs_dim = envs.env.observation_spec[keys.OBSERVATION].shape[-1]
-    learner = MBPOLearner(cfg, obs_dim, low, high, model_based=True)
-    loop = Steps()
-    ctx.checkpoints.start({"envs": envs, "learner": learner, "loop": loop}, lambda: None)
-    policies = {"sac": learner.sac.fast_actor, "random": RandomPolicy(envs.env.action_spec)}
-    steps = cfg.env.max_episode_steps
-    groups = {s: _episodes(envs, policies[s], cfg.agent.eval_episodes, steps) for s in SOURCES}
-    result = model_error_by_source(learner.model, groups)
-    names = [f"s{i}" for i in range(obs_dim)] + ["reward"]
-    # the dimensions where random actions are most biased, in units of the real spread
-    real_std = (
-        torch.cat(
-            [
-                groups["random"][keys.NEXT, keys.OBSERVATION] - groups["random"][keys.OBSERVATION],
-                groups["random"][keys.NEXT, keys.REWARD],
-            ],
-            -1,
+
+    def __init__(
+        self,
+        learner: MBPOLearner,
+        action_spec: TensorSpec,
+        *,
+        episodes: int = 10,
+        timer: Stopwatch | None = None,
+    ) -> None:
+        super().__init__(timer)
+        self.learner, self.episodes = learner, episodes
+        self.policy = _SourcePolicy(learner.sac.fast_actor, action_spec, episodes)
+        self.random_steps = None
+        self.probe_episodes = 2 * episodes
+        self.loop = Steps()
+        self.groups: dict[str, list[TensorDictBase]] = {s: [] for s in SOURCES}
+
+    def parts(self) -> dict[str, Any]:
+        """The learner and the step count (from ``run.init_from``)."""
+        return {"learner": self.learner, "loop": self.loop}
+
+    def observe(self, batch: TensorDictBase) -> dict[str, Any]:
+        """Keep the episode under the source that acted in it."""
+        source = SOURCES[0] if self.policy.done < self.episodes else SOURCES[1]
+        self.groups[source].append(batch.reshape(-1))
+        self.policy.done += 1
+        return {}
+
+    def finish(
+        self, out_dir: str | Path, episode_steps: int, env_values: dict[str, Any] | None = None
+    ) -> dict[str, Any]:
+        """Measure both groups; write the report into ``out_dir``; return the summary.
+
+        Args:
+            out_dir: Where ``model_error.json`` and the two plots go.
+            episode_steps: Steps of one episode (the traces follow the first of each).
+            env_values: The env's dynamics parameters, recorded in the report.
+        """
+        model = self.learner.model
+        # torch.cat dispatches to TensorDict's own cat; its stub says Tensor
+        groups = {s: cast(TensorDictBase, torch.cat(self.groups[s])) for s in SOURCES}
+        result = model_error_by_source(model, groups)
+        obs_dim = groups["sac"][keys.OBSERVATION].shape[-1]
+        names = [f"s{i}" for i in range(obs_dim)] + ["reward"]
+        rand = groups["random"]
+        # the dimensions where random actions are most biased, in units of the real spread
+        real_std = (
+            torch.cat(
+                [
+                    rand[keys.NEXT, keys.OBSERVATION] - rand[keys.OBSERVATION],
+                    rand[keys.NEXT, keys.REWARD],
+                ],
+                -1,
+            )
+            .std(0)
+            .clamp_min(1e-6)
         )
-        .std(0)
-        .clamp_min(1e-6)
-    )
-    dims = (result["random"]["bias"].abs() / real_std).topk(min(4, len(names))).indices.tolist()
-    first = {s: groups[s][:steps] for s in SOURCES}
-    traces = {s: _trace(learner.model, first[s], dims) for s in SOURCES}
-    out = {
-        "step": loop.step,
-        "dims": names,
-        "episodes": cfg.agent.eval_episodes,
-        "env": envs.shift.values,
-        "sources": {
-            s: {k: v.tolist() for k, v in result[s].items() if k != "n"}
-            | {"n": int(result[s]["n"])}
-            for s in SOURCES
-        },
-        "trace_dims": dims,
-    }
-    path = ctx.run_dir.path
-    (path / "model_error.json").write_text(json.dumps(out, indent=1) + "\n", encoding="utf-8")
-    plot_model_error(result, path / "model_error.png", dim_names=names)
-    _plot_traces(traces, dims, names, path / "model_error_traces.png")
-    summary: dict[str, Any] = {}
-    for s in SOURCES:
-        summary[f"model_error/{s}/rmse_mean"] = float(result[s]["rmse"].mean())
-        summary[f"model_error/{s}/abs_bias_mean"] = float(result[s]["bias"].abs().mean())
-        summary[f"model_error/{s}/pred_std_mean"] = float(result[s]["pred_std"].mean())
-    ctx.logger.log(loop.step, summary)
-    ctx.progress.advance(ctx.cfg.agent.total_steps - ctx.progress.n)
-    return summary
+        dims = (result["random"]["bias"].abs() / real_std).topk(min(4, len(names))).indices.tolist()
+        traces = {s: _trace(model, groups[s][:episode_steps], dims) for s in SOURCES}
+        out = {
+            "step": self.loop.step,
+            "dims": names,
+            "episodes": self.episodes,
+            "env": dict(env_values or {}),
+            "sources": {
+                s: {k: v.tolist() for k, v in result[s].items() if k != "n"}
+                | {"n": int(result[s]["n"])}
+                for s in SOURCES
+            },
+            "trace_dims": dims,
+        }
+        path = Path(out_dir)
+        (path / "model_error.json").write_text(json.dumps(out, indent=1) + "\n", encoding="utf-8")
+        plot_model_error(result, path / "model_error.png", dim_names=names)
+        _plot_traces(traces, dims, names, path / "model_error_traces.png")
+        summary: dict[str, Any] = {}
+        for s in SOURCES:
+            summary[f"model_error/{s}/rmse_mean"] = float(result[s]["rmse"].mean())
+            summary[f"model_error/{s}/abs_bias_mean"] = float(result[s]["bias"].abs().mean())
+            summary[f"model_error/{s}/pred_std_mean"] = float(result[s]["pred_std"].mean())
+        return summary

@@ -1,26 +1,28 @@
 """The planner-only agent (paper Sec. IV-A, Fig. 5): CEM acts, the model learns.
 
-Per episode: the planner acts on the real env through a TorchRL collector, every
-transition goes into ``D_real``, and the model is refitted on ``D_real`` (early
-stopping, up to ``model.max_epochs`` epochs). The first ``agent.random_steps`` steps
-act at random so that the first fit has data.
+Per episode (:meth:`PlannerAgent.observe`): the planner has acted on the real env,
+every transition goes into ``D_real``, and the model is refitted on ``D_real``. The
+first ``random_steps`` steps act at random so that the first fit has data.
 """
 
 from __future__ import annotations
 
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from typing import Any
 
 import torch
+from tensordict import TensorDictBase
+from torchrl.data import TensorDictReplayBuffer
 
 from fastslow import keys
-from fastslow.agents.common import EpisodeLog, RealEnvs, extend_real, last_change, make_real_buffer
-from fastslow.experiments.context import RunContext
-from fastslow.factory import make_model, make_model_trainer, make_planner, make_sample_weights
-from fastslow.models import episode_error
+from fastslow.agents.base import AgentBase, Evaluation, last_change
+from fastslow.agents.real_data import extend_real
+from fastslow.models import EnsembleTrainer, GaussianEnsemble, episode_error
 from fastslow.planners import PlannerPolicy
+from fastslow.timing import Stopwatch
 
-__all__ = ["run_planner"]
+__all__ = ["PlannerAgent"]
 
 
 @dataclass
@@ -29,63 +31,75 @@ class _Loop:
     fitted: bool = False
 
 
-def run_planner(ctx: RunContext) -> dict[str, Any]:
-    """Run the planner-only agent for ``agent.total_steps`` real steps.
+class PlannerAgent(AgentBase):
+    """A planner acting on a model that is refitted after every episode.
 
     Args:
-        ctx: The run's config, directory, logger and progress bar.
-
-    Returns:
-        Summary metrics of the run (the last evaluation).
+        model: The dynamics ensemble the planners plan on.
+        trainer: Its trainer.
+        planner: The acting planner.
+        eval_planner: The planner evaluated (its own RNG, so evaluation draws nothing
+            from the acting one).
+        d_real: The buffer of real transitions.
+        weights: Per-sample weights of a fit, ``weights(collected_at, change_step)``.
+        random_steps: Steps acted at random before the first fit.
+        shift_steps: The steps at which the env's dynamics change (the schedule).
+        seed: Seed of the fits' generator.
+        timer: Where the fits are timed.
     """
-    cfg, seed = ctx.cfg, ctx.cfg.run.seed
-    envs = RealEnvs.make(cfg)
-    low, high = envs.bounds
-    obs_dim = envs.env.observation_spec[keys.OBSERVATION].shape[-1]
-    model = make_model(cfg.model, obs_dim, low.numel())
-    trainer = make_model_trainer(cfg.model, model, split_seed=seed)
-    fit_rng = torch.Generator().manual_seed(seed)
-    planner = make_planner(
-        cfg.planner, model, low, high, generator=torch.Generator().manual_seed(seed + 1)
-    )
-    eval_planner = make_planner(
-        cfg.planner, model, low, high, generator=torch.Generator().manual_seed(seed + 2)
-    )
-    d_real = make_real_buffer(cfg)
-    log, loop = EpisodeLog(ctx, envs), _Loop()
-    parts = {
-        "envs": envs,
-        "log": log,
-        "loop": loop,
-        "model": model,
-        "trainer": trainer,
-        "fit_rng": fit_rng,
-        "planner": planner.optimizer,
-        "eval_planner": eval_planner.optimizer,
-        "d_real": d_real,
-    }
-    collector = ctx.checkpoints.start(parts, lambda: envs.collector(cfg, log.timed_policy(planner)))
-    try:
-        for batch in collector:
-            # Act with the planner (random during burn-in); add the tuples to D_real.
-            extend_real(d_real, batch, loop.step)
-            loop.step += batch.numel()
-            step = loop.step
-            metrics = log.start(batch, "slow" if loop.fitted else "random")
-            if PlannerPolicy.RETURN in batch.keys(True):
-                metrics["planner/return"] = float(batch[PlannerPolicy.RETURN].mean())
-            if loop.fitted:  # how well M knew this episode, before it is refitted on it
-                metrics["model/episode_error"] = episode_error(model, batch)
-            # Retrain M on D_real (samples since a change weighted by model.weighting).
-            with log.timed("model_fit"):
-                data = d_real[:]
-                weights = make_sample_weights(
-                    cfg.model, data[keys.COLLECTED_AT], last_change(cfg.env, step)
-                )
-                metrics.update(trainer.fit(data, weights, generator=fit_rng).metrics())
-            loop.fitted = True
-            log.finish(step, batch.numel(), metrics, eval_policy=eval_planner, eval_batched=True)
-            ctx.checkpoints.after_batch(step, batch, parts, collector)
-    finally:
-        collector.shutdown()
-    return log.last_eval
+
+    def __init__(
+        self,
+        model: GaussianEnsemble,
+        trainer: EnsembleTrainer,
+        planner: PlannerPolicy,
+        eval_planner: PlannerPolicy,
+        d_real: TensorDictReplayBuffer,
+        *,
+        weights: Callable[[torch.Tensor, int | None], torch.Tensor],
+        random_steps: int = 0,
+        shift_steps: Sequence[int] = (),
+        seed: int = 0,
+        timer: Stopwatch | None = None,
+    ) -> None:
+        super().__init__(timer)
+        self.model, self.trainer, self.d_real = model, trainer, d_real
+        self.fit_rng = torch.Generator().manual_seed(seed)
+        self.policy, self.eval_planner = planner, eval_planner
+        self.weights, self.random_steps = weights, random_steps
+        self.shift_steps = tuple(shift_steps)
+        self.loop = _Loop()
+
+    def parts(self) -> dict[str, Any]:
+        """Loop state, model, trainer, fit RNG, both planners' state and ``D_real``."""
+        return {
+            "loop": self.loop,
+            "model": self.model,
+            "trainer": self.trainer,
+            "fit_rng": self.fit_rng,
+            "planner": self.policy.optimizer,
+            "eval_planner": self.eval_planner.optimizer,
+            "d_real": self.d_real,
+        }
+
+    def evaluation(self) -> Evaluation:
+        """The evaluation planner, its episodes batched."""
+        return Evaluation(self.eval_planner, batched=True)
+
+    def observe(self, batch: TensorDictBase) -> dict[str, Any]:
+        """Add the planner's (or the burn-in's) episode to ``D_real``; refit the model."""
+        extend_real(self.d_real, batch, self.loop.step)
+        self.loop.step += batch.numel()
+        metrics: dict[str, Any] = {"agent/mode": "slow" if self.loop.fitted else "random"}
+        if PlannerPolicy.RETURN in batch.keys(True):
+            metrics["planner/return"] = float(batch[PlannerPolicy.RETURN].mean())
+        if self.loop.fitted:  # how well M knew this episode, before it is refitted on it
+            metrics["model/episode_error"] = episode_error(self.model, batch)
+        # Retrain M on D_real (samples since a change weighted).
+        with self.timer.timed("model_fit"):
+            data = self.d_real[:]
+            change = last_change(self.shift_steps, self.loop.step)
+            weights = self.weights(data[keys.COLLECTED_AT], change)
+            metrics.update(self.trainer.fit(data, weights, generator=self.fit_rng).metrics())
+        self.loop.fitted = True
+        return metrics

@@ -1,46 +1,51 @@
 """The random-action agent: the floor baseline of every learning curve.
 
-It acts uniformly at random on the real env through a TorchRL collector, crosses the
-recipe's dynamics shifts like every other agent, and evaluates (random) episodes on an
-eval env that mirrors the training env's physics. Its eval return is the level below
-which a learning agent has learned nothing.
+It acts uniformly at random on the real env, crosses the recipe's dynamics shifts like
+every other agent, and is evaluated with (random) episodes too. Its eval return is the
+level below which a learning agent has learned nothing.
 """
 
 from __future__ import annotations
 
 from typing import Any
 
+from tensordict import TensorDictBase
+from torchrl.data import TensorSpec
 from torchrl.envs.utils import RandomPolicy
 
-from fastslow.agents.common import EpisodeLog, RealEnvs, Steps
-from fastslow.experiments.context import RunContext
+from fastslow.agents.base import AgentBase, Steps
+from fastslow.timing import Stopwatch
 
-__all__ = ["run_random"]
+__all__ = ["RandomAgent"]
 
 
-def run_random(ctx: RunContext) -> dict[str, Any]:
-    """Run the random agent for ``agent.total_steps`` real steps.
+class RandomAgent(AgentBase):
+    """Acts at random; learns nothing; evaluated from step 0.
 
     Args:
-        ctx: The run's config, directory, logger and progress bar.
+        action_spec: The env's action spec (TorchRL).
+        timer: Unused; for the common constructor shape.
 
-    Returns:
-        Summary metrics of the run (the last evaluation).
+    Examples:
+        >>> from torchrl.envs import GymEnv
+        >>> agent = RandomAgent(GymEnv("Pendulum-v1").action_spec)
+        >>> agent.observe(GymEnv("Pendulum-v1").rollout(5, agent.policy)), agent.step
+        ({'agent/mode': 'random'}, 5)
     """
-    cfg = ctx.cfg
-    envs = RealEnvs.make(cfg)
-    policy = RandomPolicy(envs.env.action_spec)
-    log, loop = EpisodeLog(ctx, envs), Steps()
-    parts = {"envs": envs, "log": log, "loop": loop}
-    if not ctx.checkpoints.resuming:
-        log.last_eval = envs.evaluate(ctx, policy, 0)
-        log.next_eval = cfg.agent.eval_every
-    collector = ctx.checkpoints.start(parts, lambda: envs.collector(cfg, policy, burn_in=False))
-    try:
-        for batch in collector:
-            loop.step += batch.numel()
-            log.finish(loop.step, batch.numel(), log.start(batch, "random"), eval_policy=policy)
-            ctx.checkpoints.after_batch(loop.step, batch, parts, collector)
-    finally:
-        collector.shutdown()
-    return log.last_eval
+
+    evaluate_first = True
+
+    def __init__(self, action_spec: TensorSpec, timer: Stopwatch | None = None) -> None:
+        super().__init__(timer)
+        self.policy = RandomPolicy(action_spec)
+        self.random_steps = None
+        self.loop = Steps()
+
+    def parts(self) -> dict[str, Any]:
+        """The step count."""
+        return {"loop": self.loop}
+
+    def observe(self, batch: TensorDictBase) -> dict[str, Any]:
+        """Count the steps."""
+        self.loop.step += batch.numel()
+        return {"agent/mode": "random"}

@@ -1,78 +1,97 @@
 """The SAC agent (paper Sec. IV-A): model-based SAC, MBPO-style, or model-free SAC.
 
-Model-based (``sac.model_based: true``), per episode of real steps:
+Model-based, per episode of real steps (:meth:`SACAgent.observe`):
 
 1. act with the current SAC policy on the real env; add the transitions to ``D_real``
-   (the first ``agent.random_steps`` steps act at random: the paper's burn-in);
+   (the first ``random_steps`` steps act at random: the paper's burn-in);
 2. retrain the model on ``D_real``;
-3. branch rollouts of length ``sac.rollout_length`` from real start states into
-   ``D_art`` (``sac.rollouts_initial`` transitions the first time, then
-   ``sac.rollouts_per_epoch``);
-4. ``sac.updates_per_step`` SAC updates per real step on batches from ``D_art`` (a
-   ``sac.real_ratio`` share from ``D_real``).
+3. branch rollouts from real start states into ``D_art``;
+4. ``updates_per_step`` SAC updates per real step on batches from ``D_art``.
 
 Model-free: steps 2-3 are skipped and SAC trains on ``D_real``.
 
-For ``sac.retrain_delay`` real steps after a scheduled change only step 2 runs: the
-model adapts to the new dynamics before SAC trains on it again (the paper's Fig. 6).
+For ``retrain_delay`` real steps after a scheduled change only step 2 runs: the model
+adapts to the new dynamics before SAC trains on it again (the paper's Fig. 6).
 """
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from typing import Any
 
-from fastslow import keys
-from fastslow.agents.common import EpisodeLog, RealEnvs, Steps, last_change
+from tensordict import TensorDictBase
+
+from fastslow.agents.base import AgentBase, Steps, last_change
 from fastslow.agents.mbpo_learner import MBPOLearner
-from fastslow.experiments.context import RunContext
+from fastslow.timing import Stopwatch
 
-__all__ = ["run_sac"]
+__all__ = ["SACAgent"]
 
 
-def run_sac(ctx: RunContext) -> dict[str, Any]:
-    """Run the SAC agent for ``agent.total_steps`` real steps.
+class SACAgent(AgentBase):
+    """MBPO SAC (or model-free SAC) as an agent.
 
     Args:
-        ctx: The run's config, directory, logger and progress bar.
+        learner: SAC, ``D_real`` and (model-based) the model and ``D_art``.
+        random_steps: Steps acted at random before SAC acts and trains.
+        updates_per_step: SAC updates per real step.
+        retrain_delay: Steps after a scheduled change in which only the model trains.
+        shift_steps: The steps at which the env's dynamics change (the schedule).
+        timer: Where the steps are timed.
 
-    Returns:
-        Summary metrics of the run (the last evaluation).
+    Examples:
+        >>> import torch
+        >>> from fastslow.agents.real_data import make_real_buffer
+        >>> from fastslow.sac import SACUpdate, make_sac
+        >>> sac = make_sac(3, -torch.ones(1), torch.ones(1), hidden_size=16)
+        >>> agent = SACAgent(MBPOLearner(sac, SACUpdate(sac), make_real_buffer(100)),
+        ...                  random_steps=0)
+        >>> agent.step, agent.evaluation().policy is sac.fast_actor
+        (0, True)
     """
-    cfg = ctx.cfg
-    envs = RealEnvs.make(cfg)
-    low, high = envs.bounds
-    obs_dim = envs.env.observation_spec[keys.OBSERVATION].shape[-1]
-    learner = MBPOLearner(cfg, obs_dim, low, high, model_based=cfg.sac.model_based)
-    log, loop = EpisodeLog(ctx, envs), Steps()
-    parts = {"envs": envs, "log": log, "learner": learner, "loop": loop}
-    collector = ctx.checkpoints.start(
-        parts, lambda: envs.collector(cfg, log.timed_policy(learner.sac.fast_actor))
-    )
-    try:
-        for batch in collector:
-            # 1. real transitions into D_real
-            learner.add_real(batch, loop.step)
-            loop.step += batch.numel()
-            step = loop.step
-            mode = "fast" if step > cfg.agent.random_steps else "random"
-            metrics = log.start(batch, mode)
-            if learner.model_based and (error := learner.episode_error(batch)) is not None:
-                metrics["model/episode_error"] = error  # before M is refitted on it
-            change = last_change(cfg.env, step)
-            # after a change, sac.retrain_delay steps refit only the model (Fig. 6)
-            adapting = change is not None and step - change < cfg.sac.retrain_delay
-            if step >= cfg.agent.random_steps:
-                if learner.model_based:
-                    with log.timed("model_fit"):  # 2. retrain the model on D_real
-                        metrics.update(learner.fit_model(change))
-                    if not adapting:
-                        with log.timed("rollout"):  # 3. branch rollouts into D_art
-                            metrics.update(learner.rollout())
+
+    def __init__(
+        self,
+        learner: MBPOLearner,
+        *,
+        random_steps: int = 5_000,
+        updates_per_step: int = 20,
+        retrain_delay: int = 0,
+        shift_steps: Sequence[int] = (),
+        timer: Stopwatch | None = None,
+    ) -> None:
+        super().__init__(timer)
+        self.learner = learner
+        self.policy = learner.sac.fast_actor
+        self.random_steps = random_steps
+        self.updates_per_step, self.retrain_delay = updates_per_step, retrain_delay
+        self.shift_steps = tuple(shift_steps)
+        self.loop = Steps()
+
+    def parts(self) -> dict[str, Any]:
+        """The learner and the step count."""
+        return {"learner": self.learner, "loop": self.loop}
+
+    def observe(self, batch: TensorDictBase) -> dict[str, Any]:
+        """Steps 1-4 on one collected episode."""
+        learner, watch, n = self.learner, self.timer, batch.numel()
+        learner.add_real(batch, self.loop.step)  # 1. real transitions into D_real
+        self.loop.step += n
+        step = self.loop.step
+        metrics: dict[str, Any] = {"agent/mode": "fast" if step > self.random_steps else "random"}
+        if (error := learner.episode_error(batch)) is not None:
+            metrics["model/episode_error"] = error  # before M is refitted on it
+        change = last_change(self.shift_steps, step)
+        # after a change, retrain_delay steps refit only the model (Fig. 6)
+        adapting = change is not None and step - change < self.retrain_delay
+        if step >= self.random_steps:
+            if learner.model_based:
+                with watch.timed("model_fit"):  # 2. retrain the model on D_real
+                    metrics.update(learner.fit_model(change))
                 if not adapting:
-                    with log.timed("sac_update"):  # 4. SAC updates
-                        metrics.update(learner.train_sac(cfg.sac.updates_per_step * batch.numel()))
-            log.finish(step, batch.numel(), metrics, eval_policy=learner.sac.fast_actor)
-            ctx.checkpoints.after_batch(step, batch, parts, collector)
-    finally:
-        collector.shutdown()
-    return log.last_eval
+                    with watch.timed("rollout"):  # 3. branch rollouts into D_art
+                        metrics.update(learner.rollout())
+            if not adapting:
+                with watch.timed("sac_update"):  # 4. SAC updates
+                    metrics.update(learner.train_sac(self.updates_per_step * n))
+        return metrics

@@ -4,7 +4,7 @@ Ours is what the fast-slow agent runs while it thinks fast: ``make_env`` (TorchR
 ``GymEnv`` + step counter, float conversion, return sum, init tracker, dynamics shift)
 plus the oracle change detector, a TorchRL ``Collector`` driving ``FastSlowPolicy`` in
 fast mode (the SAC actor, 256x256), every batch added to ``D_real`` and one metrics line
-per episode through :class:`~fastslow.agents.common.EpisodeLog`. The baseline is the
+per episode through :class:`~fastslow.experiments.loop.EpisodeLog`. The baseline is the
 loop a user would write by hand: ``gymnasium.make("HalfCheetah-v5")``, the same actor
 network called on a tensor, a tanh-Gaussian sample, ``env.step``, a reset every 250
 steps. Both act with the same weights.
@@ -19,7 +19,6 @@ import time
 import gymnasium as gym
 import torch
 
-from fastslow import keys
 from fastslow.bench.common import Result
 from fastslow.config import Config, EnvConfig
 from fastslow.sac import FastActor
@@ -28,18 +27,17 @@ __all__ = ["run"]
 
 
 def _ours(cfg: Config, steps: int) -> tuple[float, FastActor]:
-    from fastslow.agents.common import EpisodeLog, RealEnvs
-    from fastslow.agents.mbpo_learner import MBPOLearner
     from fastslow.experiments import MetricsLogger, Progress, RunContext, RunDir
+    from fastslow.experiments.build import make_learner
     from fastslow.experiments.checkpointer import Checkpointer
+    from fastslow.experiments.loop import EpisodeLog, RealEnvs
     from fastslow.factory import make_planner
     from fastslow.switching import FastSlowPolicy, OracleDetector
 
     envs = RealEnvs.make(cfg)
     envs.env.append_transform(OracleDetector())
     low, high = envs.bounds
-    obs_dim = envs.env.observation_spec[keys.OBSERVATION].shape[-1]
-    learner = MBPOLearner(cfg, obs_dim, low, high, model_based=True)
+    learner = make_learner(cfg, envs, model_based=True)
     slow = make_planner(cfg.planner, learner.model, low, high, act=learner.sac.act)
     policy = FastSlowPolicy(learner.sac.fast_actor, slow, mode="fast")
     run_dir = RunDir.create(cfg, root=tempfile.mkdtemp(prefix="fastslow-bench-"), name="collect")
@@ -57,13 +55,14 @@ def _ours(cfg: Config, steps: int) -> tuple[float, FastActor]:
     )
     log = EpisodeLog(ctx, envs)
     log.next_eval = 2**62
-    collector = envs.collector(cfg, log.timed_policy(policy), burn_in=False)
+    collector = envs.collector(cfg, log.timed_policy(policy), None)
     step = 0
     start = time.perf_counter()
     for batch in collector:
         learner.add_real(batch, step)
         step += batch.numel()
-        log.finish(step, batch.numel(), log.start(batch, policy.mode), eval_policy=None)
+        metrics = {**log.start(batch), "agent/mode": policy.mode}
+        log.finish(step, batch.numel(), metrics, eval_policy=None)
     elapsed = time.perf_counter() - start
     collector.shutdown()
     logger.close()

@@ -2,6 +2,9 @@
 
 from __future__ import annotations
 
+from collections.abc import Sequence
+from typing import Protocol
+
 import torch
 from torchrl.envs import (
     Compose,
@@ -13,14 +16,39 @@ from torchrl.envs import (
     TransformedEnv,
 )
 
-from fastslow.config import EnvConfig
 from fastslow.envs.shifts import DynamicsShift, Shift
 
-__all__ = ["dynamics_shift", "make_env"]
+__all__ = ["EnvSettings", "ShiftSettings", "dynamics_shift", "make_env"]
+
+
+class ShiftSettings(Protocol):
+    """One scheduled shift: a recipe's ``env.shifts`` entry (``fastslow.config.ShiftConfig``)."""
+
+    at_step: int
+
+    def changes(self) -> dict[str, float]:
+        """The parameters it sets, by name."""
+        ...
+
+
+class EnvSettings(Protocol):
+    """What :func:`make_env` reads: a recipe's ``env`` section (``fastslow.config.EnvConfig``).
+
+    A protocol, so that this component layer does not import the recipe layer; any object
+    with these attributes will do.
+    """
+
+    name: str
+    max_episode_steps: int
+
+    @property
+    def shifts(self) -> Sequence[ShiftSettings]:
+        """The scheduled shifts."""
+        ...
 
 
 def make_env(
-    cfg: EnvConfig,
+    cfg: EnvSettings,
     *,
     seed: int | None = None,
     device: str | torch.device = "cpu",
@@ -67,7 +95,7 @@ def make_env(
     return env
 
 
-def dynamics_shift(cfg: EnvConfig, *, schedule: bool = True) -> DynamicsShift:
+def dynamics_shift(cfg: EnvSettings, *, schedule: bool = True) -> DynamicsShift:
     """The :class:`DynamicsShift` transform for a recipe's ``env.shifts``.
 
     Args:

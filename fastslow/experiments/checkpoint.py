@@ -23,8 +23,6 @@ checkpoints you wrote yourself.
 
 from __future__ import annotations
 
-import copy
-import dataclasses
 import hashlib
 import io
 import os
@@ -36,7 +34,8 @@ from typing import Any
 
 import numpy as np
 import torch
-from torchrl.data import ReplayBuffer
+
+from fastslow.state import buffer_state, load_buffer_state, load_into, state_of
 
 __all__ = [
     "CheckpointError",
@@ -76,63 +75,6 @@ def set_rng_state(state: dict[str, Any]) -> None:
     random.setstate(state["python"])
     if "cuda" in state and torch.cuda.is_available():
         torch.cuda.set_rng_state_all(state["cuda"])
-
-
-def buffer_state(buffer: ReplayBuffer) -> dict[str, Any]:
-    """A replay buffer's filled rows and write position (not its whole capacity).
-
-    TorchRL's own ``ReplayBuffer.state_dict`` saves the preallocated storage whole: a
-    1M-transition ``D_real`` costs 180 MB per checkpoint from the first step on. This
-    keeps only the rows written so far, in storage order, and the writer's cursor, so a
-    restored buffer holds the same rows at the same indices.
-    """
-    n = len(buffer)
-    return {
-        "rows": buffer.storage[:n].clone() if n else None,
-        "writer": buffer.writer.state_dict(),
-    }
-
-
-def load_buffer_state(buffer: ReplayBuffer, state: dict[str, Any]) -> None:
-    """Restore :func:`buffer_state` into an empty buffer of the same capacity."""
-    if len(buffer):
-        raise ValueError(f"load_buffer_state: the buffer already holds {len(buffer)} rows")
-    rows = state["rows"]
-    if rows is not None:
-        if rows.shape[0] > buffer.storage.max_size:
-            raise ValueError(
-                f"load_buffer_state: {rows.shape[0]} saved rows exceed the buffer's "
-                f"capacity {buffer.storage.max_size}"
-            )
-        buffer.extend(rows)
-    buffer.writer.load_state_dict(state["writer"])
-
-
-def state_of(obj: Any) -> Any:
-    """The saveable state of a generator, replay buffer, state_dict holder or dataclass."""
-    if isinstance(obj, torch.Generator):
-        return obj.get_state()
-    if isinstance(obj, ReplayBuffer):
-        return buffer_state(obj)
-    if hasattr(obj, "state_dict"):
-        return obj.state_dict()
-    if dataclasses.is_dataclass(obj):
-        return copy.deepcopy(vars(obj))
-    raise TypeError(f"cannot checkpoint a {type(obj).__name__}: it has no state_dict")
-
-
-def load_into(obj: Any, state: Any) -> None:
-    """Load what :func:`state_of` returned back into the same kind of object."""
-    if isinstance(obj, torch.Generator):
-        obj.set_state(state)
-    elif isinstance(obj, ReplayBuffer):
-        load_buffer_state(obj, state)
-    elif hasattr(obj, "load_state_dict"):
-        obj.load_state_dict(state)
-    elif dataclasses.is_dataclass(obj):
-        vars(obj).update(copy.deepcopy(state))
-    else:
-        raise TypeError(f"cannot restore a {type(obj).__name__}: it has no load_state_dict")
 
 
 def _fsync_dir(path: Path) -> None:

@@ -30,6 +30,7 @@ from fastslow.experiments.pretrained import Pretrained, check_compatible, load_p
 from fastslow.experiments.progress import Progress
 from fastslow.experiments.rundir import MetricsLogger, RunDir, cut_metrics, source_commit
 from fastslow.seeding import seed_everything
+from fastslow.timing import Stopwatch
 
 __all__ = [
     "NonFiniteLossError",
@@ -229,7 +230,8 @@ def _execute(
     wandb_id: str | None = None,
     init: Pretrained | None = None,
 ) -> RunResult:
-    from fastslow.agents import AGENTS
+    from fastslow.experiments.build import build_agent
+    from fastslow.experiments.loop import RealEnvs, run_agent
 
     if cfg.run.threads is not None:
         torch.set_num_threads(cfg.run.threads)
@@ -271,7 +273,9 @@ def _execute(
                 current[:] = [ckpt]
                 ctx = RunContext(cfg, run_dir, logger, bar, ckpt)
                 try:
-                    summary = AGENTS[cfg.agent.kind](ctx)
+                    envs = RealEnvs.make(cfg)
+                    agent = build_agent(cfg, envs, Stopwatch())
+                    summary = run_agent(ctx, envs, agent)
                     status = "finished"
                     break
                 except FloatingPointError as exc:

@@ -10,7 +10,7 @@ from fastslow.models.ensemble import (
 from fastslow.models.model_env import ModelEnv
 from fastslow.models.module import DynamicsModule
 from fastslow.models.trainer import EnsembleTrainer, FitResult, transitions
-from fastslow.models.weights import Weighting, recency_weights
+from fastslow.models.weights import SampleWeighting, Weighting, recency_weights
 
 __all__ = [
     "DynamicsModule",
@@ -21,6 +21,7 @@ __all__ = [
     "GaussianEnsemble",
     "ModelEnv",
     "Propagation",
+    "SampleWeighting",
     "Weighting",
     "episode_error",
     "model_error_by_source",

@@ -12,12 +12,13 @@ higher than the old ones when refitting the model, but gives no number. Three sc
 
 from __future__ import annotations
 
+from dataclasses import dataclass
 from typing import Literal
 
 import torch
 from torch import Tensor
 
-__all__ = ["Weighting", "recency_weights"]
+__all__ = ["SampleWeighting", "Weighting", "recency_weights"]
 
 Weighting = Literal["uniform", "after_change", "exponential"]
 
@@ -64,3 +65,36 @@ def recency_weights(
             "'after_change' or 'exponential'"
         )
     return w.to(torch.float32)
+
+
+@dataclass
+class SampleWeighting:
+    """A weighting scheme as a callable: ``weights(collected_at, change_step)``.
+
+    What the agents take for their model fits (the recipe's ``model.weighting``,
+    ``model.new_sample_weight`` and ``model.weight_half_life``).
+
+    Attributes:
+        scheme: ``uniform``, ``after_change`` or ``exponential``.
+        new_weight: Weight of post-change samples for ``after_change``.
+        half_life: Steps over which the weight halves, for ``exponential``.
+
+    Examples:
+        >>> weigh = SampleWeighting("after_change", new_weight=5.0)
+        >>> weigh(torch.tensor([0, 100, 200]), 100).tolist()
+        [1.0, 5.0, 5.0]
+    """
+
+    scheme: Weighting = "after_change"
+    new_weight: float = 5.0
+    half_life: float = 10_000.0
+
+    def __call__(self, collected_at: Tensor, change_step: int | None) -> Tensor:
+        """``[N]`` weights of samples collected at ``collected_at``."""
+        return recency_weights(
+            collected_at,
+            scheme=self.scheme,
+            change_step=change_step,
+            new_weight=self.new_weight,
+            half_life=self.half_life,
+        )

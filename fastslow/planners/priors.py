@@ -8,17 +8,15 @@ policy's own distribution join the first iteration's candidates.
 
 from __future__ import annotations
 
-from collections.abc import Callable
-
 import torch
 from torch import Tensor
 
 from fastslow.models import GaussianEnsemble
+from fastslow.types import ActionFn
 
 __all__ = ["ActionFn", "PolicyPrior", "ZeroPrior"]
 
 #: A plain-tensor policy: observations ``[N, obs_dim]`` -> actions ``[N, act_dim]``.
-ActionFn = Callable[[Tensor], Tensor]
 
 
 class ZeroPrior:

@@ -15,8 +15,8 @@ from torch import Tensor
 
 from fastslow import keys
 from fastslow.models import GaussianEnsemble, Propagation
-from fastslow.planners.priors import ActionFn
 from fastslow.sac.termination import DoneFn, never
+from fastslow.types import ActionFn
 
 __all__ = ["branch_rollouts"]
 

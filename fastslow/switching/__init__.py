@@ -1,6 +1,6 @@
 """Switching between the systems: change detectors, switch-back criteria, the policy."""
 
-from fastslow.switching.criteria import SlowPhase, should_switch_back
+from fastslow.switching.criteria import SlowPhase, SwitchBack, should_switch_back
 from fastslow.switching.detectors import OracleDetector
 from fastslow.switching.learned import EpisodeErrorDetector, ModelErrorDetector, surprise
 from fastslow.switching.mbcd import MBCDDetector, mbcd_evidence
@@ -13,6 +13,7 @@ __all__ = [
     "ModelErrorDetector",
     "OracleDetector",
     "SlowPhase",
+    "SwitchBack",
     "mbcd_evidence",
     "should_switch_back",
     "surprise",

@@ -15,9 +15,9 @@ Each criterion sees the agent's :class:`SlowPhase` record and says whether it ho
 from __future__ import annotations
 
 from collections.abc import Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
-__all__ = ["SlowPhase", "should_switch_back"]
+__all__ = ["SlowPhase", "SwitchBack", "should_switch_back"]
 
 
 @dataclass
@@ -95,3 +95,39 @@ def should_switch_back(
                 "'return' or 'model_error'"
             )
     return all(checks) if combine == "all" else any(checks)
+
+
+@dataclass
+class SwitchBack:
+    """The switch-back rule of an agent: criteria and their settings, as one callable.
+
+    Attributes:
+        criteria: ``budget``, ``return`` and/or ``model_error``.
+        combine: ``any`` or ``all`` of them.
+        planner_steps: The planner's step budget (``budget``).
+        return_fraction: Share of the pre-change return to reach (``return``).
+        error_tolerance: Relative excess over the pre-change error accepted
+            (``model_error``).
+
+    Examples:
+        >>> rule = SwitchBack(["budget"], planner_steps=2500)
+        >>> rule(SlowPhase(change_step=1000, step=3500))
+        True
+    """
+
+    criteria: Sequence[str] = field(default_factory=lambda: ["budget"])
+    combine: str = "any"
+    planner_steps: int = 10_000
+    return_fraction: float = 0.9
+    error_tolerance: float = 0.2
+
+    def __call__(self, phase: SlowPhase) -> bool:
+        """Whether the slow phase is over."""
+        return should_switch_back(
+            phase,
+            self.criteria,
+            combine=self.combine,
+            planner_steps=self.planner_steps,
+            return_fraction=self.return_fraction,
+            error_tolerance=self.error_tolerance,
+        )

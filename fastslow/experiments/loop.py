@@ -1,11 +1,23 @@
-"""Pieces every agent loop uses: the real envs, D_real, evaluation, the last change."""
+"""The generic runner: one collector loop that drives every agent.
+
+:func:`run_agent` owns what is plumbing to an agent: the real envs and their evaluation
+twin (:class:`RealEnvs`), the TorchRL collector, the evaluation schedule, timings,
+metrics lines, the progress bar and checkpoints (:class:`EpisodeLog`, the
+:class:`~fastslow.experiments.checkpointer.Checkpointer`). It sees an agent only through
+the :class:`~fastslow.agents.base.Agent` protocol, so every ``agent.kind`` runs the same
+loop::
+
+    for batch in collector:                 # one episode, acted by agent.policy
+        metrics = agent.observe(batch)      # the agent learns from it
+        evaluate agent.evaluation() if due; write the metrics line
+        agent.end_batch(evaluation)         # e.g. the fast-slow switch back
+        checkpoint if due
+"""
 
 from __future__ import annotations
 
 import copy
 import time
-from collections.abc import Iterator
-from contextlib import contextmanager
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -13,28 +25,17 @@ import torch
 from tensordict import TensorDictBase
 from tensordict.nn import TensorDictModuleBase
 from torchrl.collectors import Collector
-from torchrl.data import LazyTensorStorage, TensorDictReplayBuffer
 from torchrl.envs import SerialEnv, TransformedEnv
 
 from fastslow import keys
-from fastslow.agents.evaluate import evaluate, evaluate_batch
-from fastslow.config import Config, EnvConfig
+from fastslow.agents import AgentBase, ModelErrorProbe, evaluate, evaluate_batch
+from fastslow.config import Config
 from fastslow.envs import DynamicsShift, make_env
 from fastslow.experiments.context import RunContext
 from fastslow.seeding import EVAL_SEED_OFFSET
-from fastslow.validation import check_tensor
+from fastslow.timing import Stopwatch
 
-__all__ = ["EpisodeLog", "RealEnvs", "Steps", "extend_real", "last_change", "make_real_buffer"]
-
-#: The keys of a real transition that D_real keeps: a transition and when it was taken.
-TRANSITION_KEYS = (*keys.TRANSITION, keys.COLLECTED_AT)
-
-
-@dataclass
-class Steps:
-    """The real-step counter of an agent loop (a checkpointed part)."""
-
-    step: int = 0
+__all__ = ["EpisodeLog", "RealEnvs", "run_agent"]
 
 
 @dataclass
@@ -81,20 +82,20 @@ class RealEnvs:
             )
         return self._batch_env
 
-    def collector(self, cfg: Config, policy: Any, *, burn_in: bool = True) -> Collector:
+    def collector(self, cfg: Config, policy: Any, random_steps: int | None) -> Collector:
         """A TorchRL collector on the training env: one episode per batch.
 
         Args:
             cfg: The resolved config.
             policy: The acting policy.
-            burn_in: Act at random for the first ``agent.random_steps`` steps.
+            random_steps: Act at random for the first this many steps (``None``: never).
         """
         return Collector(
             self.env,
             policy,
             frames_per_batch=min(cfg.env.max_episode_steps, cfg.agent.total_steps),
             total_frames=cfg.agent.total_steps,
-            init_random_frames=cfg.agent.random_steps if burn_in else None,
+            init_random_frames=random_steps,
         )
 
     def start_at(self, step: int) -> None:
@@ -180,28 +181,6 @@ class RealEnvs:
         return metrics
 
 
-def make_real_buffer(cfg: Config) -> TensorDictReplayBuffer:
-    """``D_real``: a TorchRL replay buffer of real transitions."""
-    return TensorDictReplayBuffer(storage=LazyTensorStorage(cfg.agent.buffer_size))
-
-
-def extend_real(buffer: TensorDictReplayBuffer, batch: TensorDictBase, first_step: int) -> None:
-    """Add a collector batch to ``D_real``, stamping each transition's global step."""
-    flat = batch.reshape(-1)
-    for key in (keys.OBSERVATION, (keys.NEXT, keys.OBSERVATION), (keys.NEXT, keys.REWARD)):
-        check_tensor("D_real", key, flat.get(key, None))
-    flat.set(
-        keys.COLLECTED_AT, torch.arange(first_step, first_step + flat.shape[0], dtype=torch.int64)
-    )
-    buffer.extend(flat.select(*TRANSITION_KEYS))
-
-
-def last_change(cfg: EnvConfig, step: int) -> int | None:
-    """Global step of the last scheduled shift at or before ``step`` (oracle knowledge)."""
-    done = [s.at_step for s in cfg.shifts if s.at_step <= step and s.at_step > 0]
-    return max(done) if done else None
-
-
 class _TimedPolicy(TensorDictModuleBase):
     """A policy whose forward time goes to its :class:`EpisodeLog` (``time/act_s``)."""
 
@@ -218,25 +197,27 @@ class _TimedPolicy(TensorDictModuleBase):
 
 
 class EpisodeLog:
-    """Per-batch bookkeeping of an agent loop: metrics, timings, evaluations, progress.
+    """Per-batch bookkeeping of the runner: metrics, timings, evaluations, progress.
 
-    The loops call :meth:`start` with each collector batch, wrap their work in
-    :meth:`timed`, and end with :meth:`finish`, which evaluates when due and writes one
-    metrics line. Timings are cumulative seconds under ``time/…``: the profile of where a
-    run's hours go.
+    The runner calls :meth:`start` with each collector batch and ends it with
+    :meth:`finish`, which evaluates when due and writes one metrics line. Timings are
+    cumulative seconds under ``time/…`` on a :class:`~fastslow.timing.Stopwatch` shared
+    with the agent: the profile of where a run's hours go.
     """
 
-    def __init__(self, ctx: RunContext, envs: RealEnvs) -> None:
+    def __init__(self, ctx: RunContext, envs: RealEnvs, watch: Stopwatch | None = None) -> None:
         self.ctx, self.envs = ctx, envs
-        self.timing: dict[str, float] = {
-            "time/collect_s": 0.0,
-            "time/act_s": 0.0,
-            "time/eval_s": 0.0,
-            "time/log_s": 0.0,
-        }
+        self.watch = watch if watch is not None else Stopwatch()
+        for name in ("collect", "act", "eval", "log"):
+            self.watch.timing.setdefault(f"time/{name}_s", 0.0)
         self.next_eval = 0
         self.last_eval: dict[str, Any] = {}
         self._tick = time.perf_counter()
+
+    @property
+    def timing(self) -> dict[str, float]:
+        """Cumulative seconds by ``time/<name>_s`` (the shared stopwatch's)."""
+        return self.watch.timing
 
     def state_dict(self) -> dict[str, Any]:
         """Timings and the evaluation schedule (for checkpoints)."""
@@ -248,33 +229,26 @@ class EpisodeLog:
 
     def load_state_dict(self, state: dict[str, Any]) -> None:
         """Restore :meth:`state_dict`."""
-        self.timing = dict(state["timing"])
+        self.watch.timing.clear()
+        self.watch.timing.update(state["timing"])
         self.next_eval = state["next_eval"]
         self.last_eval = dict(state["last_eval"])
         self._tick = time.perf_counter()
 
-    def timed_policy(self, policy: TensorDictModuleBase) -> TensorDictModuleBase:
+    def timed_policy(self, policy: Any) -> Any:
         """``policy`` for the collector, its forward time added to ``time/act_s``.
 
         ``time/collect_s`` holds acting and env stepping together; this separates the
         acting (the SAC actor, or planning) from the simulator.
         """
+        if not isinstance(policy, TensorDictModuleBase):  # e.g. TorchRL's RandomPolicy
+            return policy
         return _TimedPolicy(policy, self)
 
-    @contextmanager
-    def timed(self, name: str) -> Iterator[None]:
-        """Add the time spent in the block to ``time/<name>_s``."""
-        start = time.perf_counter()
-        try:
-            yield
-        finally:
-            key = f"time/{name}_s"
-            self.timing[key] = self.timing.get(key, 0.0) + time.perf_counter() - start
-
-    def start(self, batch: TensorDictBase, mode: str) -> dict[str, Any]:
+    def start(self, batch: TensorDictBase) -> dict[str, Any]:
         """Book the collection time and the batch's training-episode returns."""
         self.timing["time/collect_s"] += time.perf_counter() - self._tick
-        metrics: dict[str, Any] = {"agent/mode": mode}
+        metrics: dict[str, Any] = {}
         done = batch[keys.NEXT, keys.DONE].squeeze(-1)
         if done.any():
             metrics["train/episode_return"] = float(
@@ -301,14 +275,14 @@ class EpisodeLog:
         metrics.update({f"env/{k}": v for k, v in self.envs.shift.values.items()})
         ran = None
         if step >= self.next_eval or step >= cfg.agent.total_steps:
-            with self.timed("eval"):
+            with self.watch.timed("eval"):
                 ran = self.envs.evaluate(
                     self.ctx, eval_policy, step, extra=eval_extra, batched=eval_batched
                 )
             self.last_eval = ran
             while self.next_eval <= step:
                 self.next_eval += cfg.agent.eval_every
-        with self.timed("log"):
+        with self.watch.timed("log"):
             self.ctx.logger.log(step, {**metrics, **self.timing})
             self.ctx.progress.advance(
                 steps,
@@ -318,3 +292,73 @@ class EpisodeLog:
             )
         self._tick = time.perf_counter()
         return ran
+
+
+def run_agent(ctx: RunContext, envs: RealEnvs, agent: AgentBase) -> dict[str, Any]:
+    """Drive ``agent`` for ``agent.total_steps`` real steps (or a probe's episodes).
+
+    Args:
+        ctx: The run's config, directory, logger, progress bar and checkpointer.
+        envs: The real envs the agent was built on.
+        agent: The agent (its timer is the runner's stopwatch, see
+            :func:`fastslow.experiments.build.build_agent`).
+
+    Returns:
+        Summary metrics of the run: the last evaluation (a probe's report).
+    """
+    if isinstance(agent, ModelErrorProbe):
+        return _run_probe(ctx, envs, agent)
+    cfg = ctx.cfg
+    log = EpisodeLog(ctx, envs, agent.timer)
+    parts = {"envs": envs, "log": log, **agent.parts()}
+    if agent.evaluate_first and not ctx.checkpoints.resuming:
+        log.last_eval = envs.evaluate(ctx, agent.evaluation().policy, 0)
+        log.next_eval = cfg.agent.eval_every
+    policy = log.timed_policy(agent.policy)
+    collector = ctx.checkpoints.start(
+        parts, lambda: envs.collector(cfg, policy, agent.random_steps)
+    )
+    agent.begin()
+    try:
+        for batch in collector:
+            metrics = log.start(batch)
+            metrics.update(agent.observe(batch))
+            step = agent.step
+            ev = agent.evaluation()
+            evaluated = log.finish(
+                step,
+                batch.numel(),
+                metrics,
+                eval_policy=ev.policy,
+                eval_extra=ev.extra or None,
+                eval_batched=ev.batched,
+            )
+            if extra := agent.end_batch(evaluated):
+                ctx.logger.log(step, extra)
+            for note in agent.notes:
+                ctx.progress.write(note)
+            agent.notes.clear()
+            ctx.checkpoints.after_batch(step, batch, parts, collector)
+    finally:
+        collector.shutdown()
+    return log.last_eval
+
+
+def _run_probe(ctx: RunContext, envs: RealEnvs, agent: ModelErrorProbe) -> dict[str, Any]:
+    """A probe: restore (``run.init_from``), collect its episodes, report; nothing trains."""
+    cfg = ctx.cfg
+    ctx.checkpoints.start({"envs": envs, **agent.parts()}, lambda: None)
+    agent.begin()
+    steps = cfg.env.max_episode_steps
+    collector = Collector(
+        envs.env, agent.policy, frames_per_batch=steps, total_frames=agent.probe_episodes * steps
+    )
+    try:
+        for batch in collector:
+            agent.observe(batch)
+    finally:
+        collector.shutdown()
+    summary = agent.finish(ctx.run_dir.path, steps, envs.shift.values)
+    ctx.logger.log(agent.step, summary)
+    ctx.progress.advance(cfg.agent.total_steps - ctx.progress.n)
+    return summary
