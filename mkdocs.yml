@@ -14,6 +14,7 @@ theme:
     - content.code.copy
 nav:
   - Overview: index.md
+  - Architecture: architecture.md
   - Quickstart: quickstart.md
   - Recipes: recipes.md
   - Environments and dynamics shifts: environments.md

@@ -105,8 +105,10 @@ def compare(a: Path, b: Path) -> int:
             ma, mb = (json.loads((r / "model_error.json").read_text()) for r in (ra, rb))
             if ma != mb:
                 diffs.append("model_error.json differs")
-        print(f"{name}: {'identical' if not diffs else 'DIFFERENT: ' + '; '.join(diffs)}"
-              f" ({len(xa)} lines)")
+        print(
+            f"{name}: {'identical' if not diffs else 'DIFFERENT: ' + '; '.join(diffs)}"
+            f" ({len(xa)} lines)"
+        )
         bad += bool(diffs)
     return 1 if bad else 0
 

@@ -91,7 +91,7 @@ class Bf16Update(SACUpdate):
 
 REFERENCE = "TorchRL reference (SACLoss + 3 Adam, eager)"
 VARIANTS: dict[str, Callable[[], Callable]] = {
-    REFERENCE: lambda: SACUpdate(_sac()),
+    REFERENCE: lambda: SACUpdate(_sac(), fused=False),
     "ours (SACUpdate, fused Adam)": lambda: SACUpdate(_sac(), fused=True),
     "+ deactivate_vmap": lambda: SACUpdate(_sac(vmap=False), fused=True),
     "+ one fused Adam": lambda: OneOptimizer(_sac(vmap=False)),

@@ -37,7 +37,9 @@ __all__ = [
     "Config",
     "ConfigError",
     "EnvConfig",
+    "LearnedDetectorConfig",
     "LoggingConfig",
+    "MBCDConfig",
     "ModelConfig",
     "PlannerConfig",
     "RunConfig",
@@ -290,6 +292,9 @@ class PlannerConfig:
     init_std: float = _f(
         0.5, help="Initial sampling std as a fraction of the action half-range.", gt=0
     )
+    min_std: float = _f(
+        0.0, help="Floor of the sampling std, in the units of init_std (0: none).", ge=0
+    )
     noise_beta: float = _f(
         0.0,
         help="Colored-noise exponent (0: white noise, plain CEM; iCEM: 2-4).",
@@ -417,6 +422,23 @@ class MBCDConfig:
 
 
 @dataclass
+class LearnedDetectorConfig:
+    """The episode-surprise CUSUM detector (fastslow.switching.EpisodeErrorDetector)."""
+
+    drift: float = _f(
+        0.5, help="CUSUM drift, in calibration standard deviations of episode means.", ge=0
+    )
+    min_threshold: float = _f(8.0, help="Lower bound of the CUSUM threshold.", gt=0)
+    margin: float = _f(
+        1.5,
+        help="The threshold is margin x the largest excursion of the calibration episodes "
+        "(or min_threshold if larger).",
+        gt=0,
+    )
+    clip: float = _f(3.0, help="The most one episode adds to the statistic.", gt=0)
+
+
+@dataclass
 class SwitchingConfig:
     """When to switch from fast to slow and back (Algorithm 1)."""
 
@@ -430,6 +452,11 @@ class SwitchingConfig:
         paper="Sec. IV-D (oracle); Sec. VI names detection as open",
     )
     mbcd: MBCDConfig = _f(factory=MBCDConfig, help="MBCD detector (switching.detector: mbcd).")
+    learned: LearnedDetectorConfig = _f(
+        factory=LearnedDetectorConfig,
+        help="Learned detector (switching.detector: learned); its calibration length is "
+        "switching.calibration_episodes.",
+    )
     calibration_episodes: int = _f(
         30,
         help="Learned detector: fast-mode episodes after the first model fit (and after "

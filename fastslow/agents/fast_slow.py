@@ -81,7 +81,7 @@ class FastSlowAgent(AgentBase):
         detector: Detector,
         *,
         switch_back: Callable[[SlowPhase], bool] | None = None,
-        random_steps: int = 5_000,
+        random_steps: int = 7_500,
         updates_per_step: int = 20,
         sac_burn_in: int = 2_500,
         timer: Stopwatch | None = None,

@@ -57,7 +57,7 @@ class PlannerAgent(AgentBase):
         d_real: TensorDictReplayBuffer,
         *,
         weights: Callable[[torch.Tensor, int | None], torch.Tensor],
-        random_steps: int = 0,
+        random_steps: int = 7_500,
         shift_steps: Sequence[int] = (),
         seed: int = 0,
         timer: Stopwatch | None = None,

@@ -54,7 +54,7 @@ class SACAgent(AgentBase):
         self,
         learner: MBPOLearner,
         *,
-        random_steps: int = 5_000,
+        random_steps: int = 7_500,
         updates_per_step: int = 20,
         retrain_delay: int = 0,
         shift_steps: Sequence[int] = (),

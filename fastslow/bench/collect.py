@@ -28,17 +28,16 @@ __all__ = ["run"]
 
 def _ours(cfg: Config, steps: int) -> tuple[float, FastActor]:
     from fastslow.experiments import MetricsLogger, Progress, RunContext, RunDir
-    from fastslow.experiments.build import make_learner
+    from fastslow.experiments.build import make_learner, make_planner
     from fastslow.experiments.checkpointer import Checkpointer
     from fastslow.experiments.loop import EpisodeLog, RealEnvs
-    from fastslow.factory import make_planner
     from fastslow.switching import FastSlowPolicy, OracleDetector
 
     envs = RealEnvs.make(cfg)
     envs.env.append_transform(OracleDetector())
     low, high = envs.bounds
     learner = make_learner(cfg, envs, model_based=True)
-    slow = make_planner(cfg.planner, learner.model, low, high, act=learner.sac.act)
+    slow = make_planner(cfg, learner.model, low, high, sac=learner.sac)
     policy = FastSlowPolicy(learner.sac.fast_actor, slow, mode="fast")
     run_dir = RunDir.create(cfg, root=tempfile.mkdtemp(prefix="fastslow-bench-"), name="collect")
     logger = MetricsLogger(run_dir)

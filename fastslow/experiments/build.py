@@ -1,14 +1,18 @@
 """Recipe -> agent: the one place where a config's sections become an agent's parts.
 
-:func:`build_agent` reads the ``agent.kind`` and builds that agent from components,
-each from its recipe section (:mod:`fastslow.factory` for the model, its trainer and
-the planners). The agents themselves take only components and plain settings, so a
-user's own pipeline can build them by hand (``docs/tutorial.md``).
+Every tunable argument of every component has one home: its recipe key, which holds
+the default and the bounds (:mod:`fastslow.config`). :data:`WIRING` says, component by
+component, which recipe key sets which argument; :func:`construct` calls a component
+with them. The components' own defaults are the recipe's (a test holds them equal), so
+a user who builds a component by hand gets what a recipe gets. The agents take only
+components and plain settings, so a user's own pipeline can build them by hand
+(``docs/tutorial.md``); :func:`build_agent` does it from a recipe.
 """
 
 from __future__ import annotations
 
-from typing import TYPE_CHECKING
+from collections.abc import Callable
+from typing import TYPE_CHECKING, Any
 
 import torch
 from torchrl.data import LazyTensorStorage, TensorDictReplayBuffer
@@ -26,10 +30,15 @@ from fastslow.agents import (
     SACAgent,
     make_real_buffer,
 )
-from fastslow.config import Config, ModelConfig
-from fastslow.factory import make_model, make_model_trainer, make_planner
-from fastslow.models import GaussianEnsemble, SampleWeighting
-from fastslow.planners import PlannerPolicy
+from fastslow.config import Config
+from fastslow.models import EnsembleTrainer, GaussianEnsemble, SampleWeighting
+from fastslow.planners import (
+    CEMOptimizer,
+    ModelReturn,
+    PlannerPolicy,
+    PolicyPrior,
+    ZeroPrior,
+)
 from fastslow.sac import SACModules, SACUpdate, done_fn_for, make_sac
 from fastslow.switching import EpisodeErrorDetector, MBCDDetector, OracleDetector, SwitchBack
 from fastslow.timing import Stopwatch
@@ -37,12 +46,181 @@ from fastslow.timing import Stopwatch
 if TYPE_CHECKING:
     from fastslow.experiments.loop import RealEnvs
 
-__all__ = ["build_agent", "make_detector", "make_learner", "sample_weights"]
+__all__ = ["CONVERT", "WIRING", "build_agent", "construct", "make_learner", "make_planner"]
+
+#: component -> {argument: recipe key}. Arguments not named here are plumbing the
+#: builder passes itself (shapes, bounds, the model, generators, timers).
+WIRING: dict[Callable[..., Any], dict[str, str]] = {
+    GaussianEnsemble: {
+        "members": "model.ensemble_size",
+        "elites": "model.num_elites",
+        "hidden_layers": "model.hidden_layers",
+        "hidden_size": "model.hidden_size",
+    },
+    EnsembleTrainer: {
+        "learning_rate": "model.learning_rate",
+        "weight_decay": "model.weight_decay",
+        "batch_size": "model.batch_size",
+        "holdout_ratio": "model.holdout_ratio",
+        "max_epochs": "model.max_epochs",
+        "patience": "model.patience",
+        "max_holdout": "model.max_holdout",
+        "logvar_penalty": "model.logvar_penalty",
+        "refit_steps": "model.refit_steps",
+        "split": "model.holdout_split",
+    },
+    SampleWeighting: {
+        "scheme": "model.weighting",
+        "new_weight": "model.new_sample_weight",
+        "half_life": "model.weight_half_life",
+    },
+    MBPOModel: {"propagation": "model.propagation"},
+    CEMOptimizer: {
+        "horizon": "planner.horizon",
+        "population": "planner.population",
+        "elites": "planner.elites",
+        "iterations": "planner.iterations",
+        "momentum": "planner.momentum",
+        "init_std": "planner.init_std",
+        "min_std": "planner.min_std",
+        "noise_beta": "planner.noise_beta",
+        "population_decay": "planner.population_decay",
+        "keep_elites": "planner.keep_elites",
+        "warm_start": "planner.warm_start",
+        "result": "planner.result",
+    },
+    ModelReturn: {
+        "particles": "planner.particles",
+        "discount": "planner.discount",
+        "all_members": "planner.all_members",
+        "deterministic": "planner.deterministic",
+        "dtype": "planner.dtype",
+        "compile": "planner.compile",
+    },
+    PolicyPrior: {"horizon": "planner.horizon", "num_samples": "planner.prior_samples"},
+    make_sac: {
+        "hidden_size": "sac.hidden_size",
+        "hidden_layers": "sac.hidden_layers",
+        "gamma": "sac.gamma",
+        "tau": "sac.tau",
+        "alpha_init": "sac.alpha_init",
+        "loss": "sac.loss",
+    },
+    SACUpdate: {
+        "learning_rate": "sac.learning_rate",
+        "fused": "sac.fused",
+        "compile": "sac.compile",
+        "nan_check_every": "sac.nan_check_every",
+    },
+    MBPOSchedule: {
+        "batch_size": "sac.batch_size",
+        "real_ratio": "sac.real_ratio",
+        "rollout_length": "sac.rollout_length",
+        "rollouts_initial": "sac.rollouts_initial",
+        "rollouts_per_epoch": "sac.rollouts_per_epoch",
+    },
+    MBCDDetector: {
+        "threshold": "switching.mbcd.threshold",
+        "num_stds": "switching.mbcd.num_stds",
+        "max_std": "switching.mbcd.max_std",
+        "min_steps": "switching.mbcd.min_steps",
+    },
+    EpisodeErrorDetector: {
+        "calibration_episodes": "switching.calibration_episodes",
+        "drift": "switching.learned.drift",
+        "min_threshold": "switching.learned.min_threshold",
+        "margin": "switching.learned.margin",
+        "clip": "switching.learned.clip",
+    },
+    SwitchBack: {
+        "criteria": "switching.switch_back",
+        "combine": "switching.combine",
+        "planner_steps": "switching.planner_steps",
+        "return_fraction": "switching.return_fraction",
+        "error_tolerance": "switching.error_tolerance",
+    },
+    SACAgent: {
+        "random_steps": "agent.random_steps",
+        "updates_per_step": "sac.updates_per_step",
+        "retrain_delay": "sac.retrain_delay",
+    },
+    FastSlowAgent: {
+        "random_steps": "agent.random_steps",
+        "updates_per_step": "sac.updates_per_step",
+        "sac_burn_in": "switching.sac_burn_in",
+    },
+    PlannerAgent: {"random_steps": "agent.random_steps"},
+    ModelErrorProbe: {"episodes": "agent.eval_episodes"},
+}
+
+#: recipe key -> how its value becomes the argument (where the types differ).
+CONVERT: dict[str, Callable[[Any], Any]] = {
+    "planner.dtype": lambda v: torch.bfloat16 if v == "bfloat16" else torch.float32,
+    "switching.switch_back": list,
+}
 
 
-def sample_weights(cfg: ModelConfig) -> SampleWeighting:
-    """``weights(collected_at, change_step)`` of a recipe's ``model.weighting``."""
-    return SampleWeighting(cfg.weighting, cfg.new_sample_weight, cfg.weight_half_life)
+def recipe_value(cfg: Config, key: str) -> Any:
+    """The value of a dotted recipe key, converted for its component (:data:`CONVERT`)."""
+    obj: Any = cfg
+    for part in key.split("."):
+        obj = getattr(obj, part)
+    return CONVERT[key](obj) if key in CONVERT else obj
+
+
+def construct(cfg: Config, component: Callable[..., Any], *args: Any, **given: Any) -> Any:
+    """Call ``component`` with its recipe-set arguments (:data:`WIRING`) and ``given``.
+
+    Examples:
+        >>> model = construct(Config(), GaussianEnsemble, 17, 6)
+        >>> model.members, model.num_elites, len(model.layers)
+        (7, 5, 2)
+    """
+    wired = {a: recipe_value(cfg, k) for a, k in WIRING[component].items() if a not in given}
+    return component(*args, **wired, **given)
+
+
+def make_planner(
+    cfg: Config,
+    model: GaussianEnsemble,
+    low: torch.Tensor,
+    high: torch.Tensor,
+    *,
+    sac: SACModules | None = None,
+    generator: torch.Generator | None = None,
+) -> PlannerPolicy:
+    """The planner policy of a recipe's ``planner`` section on ``model``.
+
+    Args:
+        cfg: The resolved config.
+        model: The shared ensemble.
+        low: Lower action bounds.
+        high: Upper action bounds.
+        sac: The SAC modules, needed when ``planner.prior`` is ``sac``.
+        generator: RNG for the optimizer's samples.
+
+    Raises:
+        ValueError: If ``planner.prior`` is ``sac`` and no SAC is given.
+
+    Examples:
+        >>> from fastslow.config import from_dict
+        >>> model = GaussianEnsemble(3, 1, members=2, elites=2, hidden_size=8)
+        >>> cfg = from_dict({"planner": {"prior": "zero", "population": 16, "elites": 4}})
+        >>> policy = make_planner(cfg, model, -torch.ones(1), torch.ones(1))
+        >>> policy.optimizer.population, policy.optimizer.horizon
+        (16, 30)
+    """
+    optimizer = construct(cfg, CEMOptimizer, low=low, high=high, generator=generator)
+    objective = construct(cfg, ModelReturn, model)
+    if cfg.planner.prior == "sac":
+        if sac is None:
+            raise ValueError("make_planner: planner.prior is 'sac' but no SAC policy was given")
+        prior: ZeroPrior | PolicyPrior = construct(
+            cfg, PolicyPrior, model, sac.act, sample=sac.sample
+        )
+    else:
+        prior = ZeroPrior()
+    return PlannerPolicy(optimizer, objective, prior)
 
 
 def make_learner(cfg: Config, envs: RealEnvs, *, model_based: bool) -> MBPOLearner:
@@ -53,58 +231,32 @@ def make_learner(cfg: Config, envs: RealEnvs, *, model_based: bool) -> MBPOLearn
     """
     low, high = envs.bounds
     obs_dim = envs.env.observation_spec[keys.OBSERVATION].shape[-1]
-    s = cfg.sac
-    sac = make_sac(
-        obs_dim,
-        low,
-        high,
-        hidden_size=s.hidden_size,
-        hidden_layers=s.hidden_layers,
-        gamma=s.gamma,
-        tau=s.tau,
-        alpha_init=s.alpha_init,
-        loss=s.loss,
-    )
-    update = SACUpdate(
-        sac,
-        learning_rate=s.learning_rate,
-        fused=s.fused,
-        compile=s.compile,
-        nan_check_every=s.nan_check_every,
-    )
+    sac = construct(cfg, make_sac, obs_dim, low, high)
+    update = construct(cfg, SACUpdate, sac)
     d_real = make_real_buffer(cfg.agent.buffer_size)
     mbpo = None
     if model_based:
-        model = make_model(cfg.model, obs_dim, low.numel())
-        mbpo = MBPOModel(
+        model = construct(cfg, GaussianEnsemble, obs_dim, low.numel())
+        mbpo = construct(
+            cfg,
+            MBPOModel,
             model=model,
-            trainer=make_model_trainer(cfg.model, model, split_seed=cfg.run.seed),
-            d_art=TensorDictReplayBuffer(storage=LazyTensorStorage(s.art_capacity)),
+            trainer=construct(cfg, EnsembleTrainer, model, split_seed=cfg.run.seed),
+            d_art=TensorDictReplayBuffer(storage=LazyTensorStorage(cfg.sac.art_capacity)),
             done_fn=done_fn_for(cfg.env.name),
-            weights=sample_weights(cfg.model),
-            propagation=cfg.model.propagation,
+            weights=construct(cfg, SampleWeighting),
         )
-    schedule = MBPOSchedule(
-        batch_size=s.batch_size,
-        real_ratio=s.real_ratio,
-        rollout_length=s.rollout_length,
-        rollouts_initial=s.rollouts_initial,
-        rollouts_per_epoch=s.rollouts_per_epoch,
-    )
+    schedule = construct(cfg, MBPOSchedule)
     return MBPOLearner(sac, update, d_real, mbpo, schedule=schedule, seed=cfg.run.seed)
 
 
 def make_detector(cfg: Config) -> OracleDetector | EpisodeErrorDetector | MBCDDetector:
     """The change detector of ``switching.detector``."""
-    sw = cfg.switching
-    if sw.detector == "oracle":
+    if cfg.switching.detector == "oracle":
         return OracleDetector()
-    if sw.detector == "mbcd":
-        m = sw.mbcd
-        return MBCDDetector(
-            threshold=m.threshold, num_stds=m.num_stds, max_std=m.max_std, min_steps=m.min_steps
-        )
-    return EpisodeErrorDetector(calibration_episodes=sw.calibration_episodes)
+    if cfg.switching.detector == "mbcd":
+        return construct(cfg, MBCDDetector)
+    return construct(cfg, EpisodeErrorDetector)
 
 
 def _planner(
@@ -114,20 +266,10 @@ def _planner(
     offset: int,
     sac: SACModules | None = None,
 ) -> PlannerPolicy:
-    """A planner on ``model`` with its own generator (``run.seed + offset``).
-
-    SAC-adjusted when ``sac`` is given and ``planner.prior`` is ``sac``.
-    """
+    """A planner on ``model`` with its own generator (``run.seed + offset``)."""
     low, high = envs.bounds
-    return make_planner(
-        cfg.planner,
-        model,
-        low,
-        high,
-        act=sac.act if sac is not None else None,
-        sample=sac.sample if sac is not None else None,
-        generator=torch.Generator().manual_seed(cfg.run.seed + offset),
-    )
+    gen = torch.Generator().manual_seed(cfg.run.seed + offset)
+    return make_planner(cfg, model, low, high, sac=sac, generator=gen)
 
 
 def build_agent(cfg: Config, envs: RealEnvs, timer: Stopwatch | None = None) -> AgentBase:
@@ -142,59 +284,45 @@ def build_agent(cfg: Config, envs: RealEnvs, timer: Stopwatch | None = None) -> 
     Returns:
         The agent.
     """
-    kind, a = cfg.agent.kind, cfg.agent
+    kind = cfg.agent.kind
     shift_steps = [s.at_step for s in cfg.env.shifts]
     if kind == "random":
         return RandomAgent(envs.env.action_spec, timer)
     if kind == "planner":
-        low = envs.bounds[0]
         obs_dim = envs.env.observation_spec[keys.OBSERVATION].shape[-1]
-        model = make_model(cfg.model, obs_dim, low.numel())
-        trainer = make_model_trainer(cfg.model, model, split_seed=cfg.run.seed)
-        return PlannerAgent(
+        model = construct(cfg, GaussianEnsemble, obs_dim, envs.bounds[0].numel())
+        trainer = construct(cfg, EnsembleTrainer, model, split_seed=cfg.run.seed)
+        return construct(
+            cfg,
+            PlannerAgent,
             model,
             trainer,
             _planner(cfg, model, envs, 1),
             _planner(cfg, model, envs, 2),
-            make_real_buffer(a.buffer_size),
-            weights=sample_weights(cfg.model),
-            random_steps=a.random_steps,
+            make_real_buffer(cfg.agent.buffer_size),
+            weights=construct(cfg, SampleWeighting),
             shift_steps=shift_steps,
             seed=cfg.run.seed,
             timer=timer,
         )
     if kind == "sac":
-        return SACAgent(
-            make_learner(cfg, envs, model_based=cfg.sac.model_based),
-            random_steps=a.random_steps,
-            updates_per_step=cfg.sac.updates_per_step,
-            retrain_delay=cfg.sac.retrain_delay,
-            shift_steps=shift_steps,
-            timer=timer,
-        )
+        learner = make_learner(cfg, envs, model_based=cfg.sac.model_based)
+        return construct(cfg, SACAgent, learner, shift_steps=shift_steps, timer=timer)
     if kind == "fast_slow":
-        sw = cfg.switching
         detector = make_detector(cfg)
         envs.env.append_transform(detector)
         learner = make_learner(cfg, envs, model_based=True)
-        return FastSlowAgent(
+        return construct(
+            cfg,
+            FastSlowAgent,
             learner,
             _planner(cfg, learner.model, envs, 1, learner.sac),
             _planner(cfg, learner.model, envs, 2, learner.sac),
             detector,
-            switch_back=SwitchBack(
-                list(sw.switch_back),
-                combine=sw.combine,
-                planner_steps=sw.planner_steps,
-                return_fraction=sw.return_fraction,
-                error_tolerance=sw.error_tolerance,
-            ),
-            random_steps=a.random_steps,
-            updates_per_step=cfg.sac.updates_per_step,
-            sac_burn_in=sw.sac_burn_in,
+            switch_back=construct(cfg, SwitchBack),
             timer=timer,
         )
     if kind == "model_error":
         learner = make_learner(cfg, envs, model_based=True)
-        return ModelErrorProbe(learner, envs.env.action_spec, episodes=a.eval_episodes, timer=timer)
+        return construct(cfg, ModelErrorProbe, learner, envs.env.action_spec, timer=timer)
     raise ValueError(f"build_agent: unknown agent.kind {kind!r}")

@@ -173,7 +173,7 @@ class EnsembleTrainer:
         patience: int = 5,
         max_holdout: int = 5_000,
         logvar_penalty: float = 0.01,
-        refit_steps: int | None = None,
+        refit_steps: int | None = 500,
         split: Literal["fixed", "redrawn"] = "fixed",
         split_seed: int = 0,
     ) -> None:

@@ -66,7 +66,7 @@ class SACUpdate:
         sac: SACModules,
         *,
         learning_rate: float = 3e-4,
-        fused: bool = False,
+        fused: bool = True,
         compile: bool = False,
         nan_check_every: int | None = None,
     ) -> None:
