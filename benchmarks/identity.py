@@ -67,7 +67,7 @@ CASES: dict[str, list[str]] = {
 
 def run(tree: Path, out: Path) -> None:
     out.mkdir(parents=True, exist_ok=True)
-    recipe = str(Path(__file__).resolve().parent.parent / "recipes" / "quickstart.yaml")
+    recipe = str(Path(__file__).resolve().parent.parent / "recipes" / "quickstart_scratch.yaml")
     env = {**os.environ, "PYTHONPATH": str(tree.resolve()), "WANDB_MODE": "offline"}
     for name, extra in CASES.items():
         args = [*CHEAP, *(e.replace("{out}", str(out)) for e in extra)]

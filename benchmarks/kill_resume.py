@@ -1,7 +1,7 @@
 """SIGKILL a run at random moments, resume it each time, compare with an uninterrupted run.
 
     python benchmarks/kill_resume.py [--kills 10] [--seed 0] [--out FILE]
-    python benchmarks/kill_resume.py --recipe recipes/quickstart.yaml --no-tiny \\
+    python benchmarks/kill_resume.py --recipe recipes/quickstart_scratch.yaml --no-tiny \\
         --kills 1 --after-checkpoint 4000 --out benchmarks/results/kill-resume-quickstart.json
 
 Every run is its own ``python -m fastslow run`` process, as a user would start it, with
@@ -111,7 +111,7 @@ def main() -> None:
     parser.add_argument("--kills", type=int, default=10, help="SIGKILLs of the run (>= 1)")
     parser.add_argument("--seed", type=int, default=0, help="seed of the kill moments")
     parser.add_argument(
-        "--recipe", default="recipes/quickstart.yaml", help="recipe (relative to the repo)"
+        "--recipe", default="recipes/quickstart_scratch.yaml", help="recipe (relative to the repo)"
     )
     parser.add_argument(
         "--tiny",

@@ -69,7 +69,7 @@ def agent(seeds: tuple[int, ...], shifts: str) -> None:
             "logging.root_dir=/tmp/mbcd-pointmass",
             "run.threads=1",
         ]
-        cfg = load_config(ROOT / "recipes" / "quickstart.yaml", ov)
+        cfg = load_config(ROOT / "recipes" / "quickstart_scratch.yaml", ov)
         rows = read_metrics(run_experiment(cfg, recipe="q.yaml").run_dir.path)
         alarms = [r["switch/change_detected_at"] for r in rows if "switch/change_detected_at" in r]
         print(seed, "alarms:", alarms, flush=True)

@@ -8,6 +8,7 @@ Ctrl-C (after a final checkpoint; the run directory stays readable and resumable
 from __future__ import annotations
 
 import argparse
+import json
 import sys
 import warnings
 from collections.abc import Sequence
@@ -19,8 +20,8 @@ __all__ = ["main"]
 EPILOG = """\
 examples:
   fastslow run recipes/quickstart.yaml
-  fastslow run recipes/quickstart.yaml run.seed=3 agent.total_steps=20000
-  fastslow run recipes/quickstart.yaml 'env.shifts=[{at_step: 1000, gravity: 5.0}]'
+  fastslow run recipes/quickstart.yaml run.seed=3 agent.total_steps=35000
+  fastslow run recipes/quickstart_scratch.yaml 'env.shifts=[{at_step: 1000, gravity: 5.0}]'
   fastslow run --resume runs/quickstart-s0-20261212-101500-000
   fastslow run recipes/paper/fig6_sac_reduced.yaml --init-from runs/fig5_sac_reduced-s0
   fastslow run --resume runs/quickstart-s0-20261212-101500-000 agent.total_steps=20000
@@ -158,6 +159,21 @@ def _parser() -> argparse.ArgumentParser:
         "torch's); the report records it",
     )
 
+    pkg = sub.add_parser(
+        "package",
+        help="make a packaged pretrained checkpoint (run.init_from: pretrained:NAME)",
+        description="Make a small checkpoint of a pretraining run's last good checkpoint "
+        "inside the package (fastslow/data/pretrained/NAME.pt, with a provenance sidecar "
+        "NAME.json holding its sha256): the learner whole, the newest D_real "
+        "transitions, no D_art. Runs start from it with run.init_from=pretrained:NAME.",
+        epilog="example: fastslow package runs/fig5_sac_cpu/s1 halfcheetah-mbpo-30k",
+    )
+    pkg.add_argument("run_dir", help="the pretraining run directory (model-based SAC)")
+    pkg.add_argument("name", help="the package name, e.g. halfcheetah-mbpo-30k")
+    pkg.add_argument(
+        "--keep-real", type=int, default=10_000, metavar="N", help="newest D_real rows kept"
+    )
+
     ref = sub.add_parser(
         "reference",
         help="print every recipe key (type, default, bounds, meaning, paper source)",
@@ -250,7 +266,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     if args.command is None:
         parser.print_help()
         return 2
-    unknown = [e for e in extra if e.startswith("-") or args.command in ("reference", "bench")]
+    unknown = [
+        e for e in extra if e.startswith("-") or args.command in ("reference", "bench", "package")
+    ]
     if args.command == "plot" and extra:
         parser.error(f"unrecognized arguments: {' '.join(extra)}")
     if args.command == "sweep" and any("=" not in e for e in extra):
@@ -266,6 +284,21 @@ def main(argv: Sequence[str] | None = None) -> int:
         return 0
     if args.command == "sweep":
         return _sweep(args)
+    if args.command == "package":
+        from fastslow.experiments.package import export_pretrained
+        from fastslow.experiments.pretrained import InitError
+
+        try:
+            path = export_pretrained(args.run_dir, args.name, keep_real=args.keep_real)
+        except (InitError, ValueError) as exc:
+            return _fail(str(exc))
+        meta = json.loads(path.with_suffix(".json").read_text(encoding="utf-8"))
+        size = path.stat().st_size / 1e6
+        print(
+            f"wrote {path} ({size:.1f} MB): step {meta['steps']}, eval return "
+            f"{meta['eval_return']:.1f}, {meta['kept_real_transitions']} D_real rows"
+        )
+        return 0
     if args.command == "plot":
         from fastslow.experiments.figures import PlotError, plot_figure
 

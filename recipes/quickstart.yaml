@@ -1,36 +1,41 @@
-# Quickstart: the fast-slow agent (the paper's Algorithm 1) on HalfCheetah through a
-# gravity change, sized to finish in a few minutes on a 2-core CPU.
+# Quickstart: a running cheetah whose world changes (the paper's story in minutes).
 #
 #   fastslow run recipes/quickstart.yaml
 #
-# What happens: 1,000 random steps (burn-in) -> MBPO SAC learns and acts (fast) ->
-# at step 3,500 gravity jumps from 9.81 to 15 m/s^2; the oracle detector flags it and
-# the SAC-adjusted planner acts (slow) while the model refits on the new samples
-# (weighted 5x) -> SAC training resumes 500 steps after the change -> after 1,500
-# planner steps the agent switches back to SAC. The run directory gets curve.png: eval
-# return over steps, the slow phase shaded, gravity on the right axis.
+# It starts from a pretrained fast-slow agent that ships with fastslow
+# (run.init_from: pretrained:halfcheetah-mbpo-30k, 30,000 steps of MBPO SAC on
+# HalfCheetah, eval return 1,027): the first evaluation is a running cheetah. At step
+# 30,500 gravity drops from 9.81 to 4.81 m/s^2 (the paper's lower-gravity case, C3b); the
+# oracle detector flags it and the SAC-adjusted planner acts (slow) while the model
+# refits on the new samples (weighted 5x) -> SAC training resumes 500 steps after the
+# change -> after 1,000 planner steps the agent switches back to SAC, which goes on
+# learning in the new gravity. curve.png shows the pretraining curve, the slow phase
+# shaded and gravity on the right axis.
 #
-# This is a demonstration of the machinery at a tiny budget, not a tuned result: the
-# paper pretrains for 125,000 steps (recipes/paper/fig7_combined.yaml).
+# The paper pretrains 125,000 steps and then runs 20,000+ steps after the change
+# (recipes/paper/fig7_combined.yaml); this is the CPU-scale pretraining
+# (recipes/paper/fig5_sac_cpu.yaml, seed 1: seed 0 of that recipe diverged, see
+# docs/results.md) and 3,000 steps after it, with model refits capped at 200 gradient
+# steps (the pretraining's 500 would double the run's time).
 env:
   name: HalfCheetah-v5
   max_episode_steps: 250          # the paper's episode length (Sec. IV-A)
   shifts:
-    - at_step: 3500
-      gravity: 15.0
+    - at_step: 30500
+      gravity: 4.81
 agent:
   kind: fast_slow
-  total_steps: 6000
+  total_steps: 33000
   eval_every: 500
   eval_episodes: 2
-  random_steps: 1000
+  random_steps: 0                 # no burn-in: the agent is pretrained
 model:
-  max_epochs: 20
+  refit_steps: 200                # gradient steps per refit (the pretraining: 500)
 sac:
   updates_per_step: 1
   rollout_length: 10              # the paper's branch length
-  rollouts_initial: 2000
-  rollouts_per_epoch: 1000
+  rollouts_initial: 5000          # refills D_art (the package carries none)
+  rollouts_per_epoch: 2500
 planner:
   prior: sac                      # the SAC-adjusted planner (Sec. IV-C)
   horizon: 10
@@ -42,7 +47,7 @@ planner:
   keep_elites: 0.3
 switching:
   detector: oracle                # the paper's setting: the agent is told of the change
-  planner_steps: 1500
+  planner_steps: 1000
   sac_burn_in: 500
   switch_back: [budget]
 logging:
@@ -51,3 +56,4 @@ checkpoint:
   every: 1000                     # resume a killed run: fastslow run --resume runs/<run dir>
 run:
   seed: 0
+  init_from: pretrained:halfcheetah-mbpo-30k

@@ -91,3 +91,28 @@ def point_mass_shift_rollout(make_detector: Any, seed: int, gravity: float) -> A
     env = make_env(shifted, seed=seed + 100)
     env.append_transform(make_detector(model))
     return env.rollout(5000, RandomPolicy(env.action_spec), break_when_any_done=False)
+
+
+def test_a_primed_oracle_flags_only_the_scheduled_change() -> None:
+    """run.init_from at step 3 (gravity 9.81 since step 1), a change at 8: one flag, at 8.
+
+    (A regression: primed values are Python floats, the env reports float32, and the
+    oracle read 9.81 vs float32(9.81) as a change on the first step after init_from.)
+    """
+    from torchrl.envs import Compose, GymEnv, TransformedEnv
+
+    from fastslow.envs import DynamicsShift, Shift
+    from fastslow.switching import OracleDetector
+
+    env = TransformedEnv(
+        GymEnv("Pendulum-v1"),
+        Compose(
+            DynamicsShift([Shift(1, {"gravity": 9.81}), Shift(8, {"gravity": 5.0})]),
+            OracleDetector(),
+        ),
+    )
+    shift, oracle = env.transform[0], env.transform[1]
+    shift.set_global_step(3)
+    oracle.prime(shift.scheduled_values(2))
+    flags = env.rollout(10)["next", "change"].reshape(-1).tolist()
+    assert flags == [False] * 4 + [True] + [False] * 5  # steps 4..13: the change at 8

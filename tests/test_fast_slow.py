@@ -43,10 +43,10 @@ CHEAP = [
 
 def test_switches_to_slow_after_the_change_and_back(root: str, tmp_path: Path) -> None:
     cfg = load_config(
-        f"{root}/recipes/quickstart.yaml",
+        f"{root}/recipes/quickstart_scratch.yaml",
         [*CHEAP, f"logging.root_dir={tmp_path}", "logging.progress=false"],
     )
-    result = run_experiment(cfg, recipe="quickstart.yaml")
+    result = run_experiment(cfg, recipe="quickstart_scratch.yaml")
     rows = read_metrics(result.run_dir.path)
     batches = [r for r in rows if "agent/mode" in r]
     modes = [(r["step"], r["agent/mode"]) for r in batches]
@@ -132,7 +132,7 @@ def test_model_error_criterion(root: str, tmp_path: Path) -> None:
     # in the agent: the model's error on each new episode is logged, and a huge
     # tolerance switches back after the first slow episode
     cfg = load_config(
-        f"{root}/recipes/quickstart.yaml",
+        f"{root}/recipes/quickstart_scratch.yaml",
         [
             *CHEAP,
             "switching.switch_back=[model_error]",
@@ -185,7 +185,9 @@ def test_learned_detector_switches_the_agent_on_a_real_shift(root: str, tmp_path
     Measured: detected at 1,650 / 1,600 / 1,550 (seeds 0-2, no alarm before the change);
     with no change at all, seed 3 raised one false alarm at 1,100 (docs/fast_slow.md).
     """
-    cfg = load_config(f"{root}/recipes/quickstart.yaml", [*LEARNED, f"logging.root_dir={tmp_path}"])
+    cfg = load_config(
+        f"{root}/recipes/quickstart_scratch.yaml", [*LEARNED, f"logging.root_dir={tmp_path}"]
+    )
     rows = read_metrics(run_experiment(cfg, recipe="q.yaml").run_dir.path)
     detected = [r["switch/change_detected_at"] for r in rows if "switch/change_detected_at" in r]
     slow = [r["step"] for r in rows if r.get("agent/mode") == "slow"]

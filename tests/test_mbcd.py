@@ -125,7 +125,7 @@ def _agent_alarms(root: str, tmp_path: Path, seed: int, shifts: str) -> list[int
     drop = ("switching.detector", "model.holdout_split", "model.refit_steps", "env.shifts")
     drop += ("agent.total_steps",)
     cfg = load_config(
-        f"{root}/recipes/quickstart.yaml",
+        f"{root}/recipes/quickstart_scratch.yaml",
         [
             *[o for o in LEARNED if not o.startswith(drop)],
             f"env.shifts={shifts}",

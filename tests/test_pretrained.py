@@ -37,7 +37,7 @@ CHANGE = "env.shifts=[{at_step: 400, gravity: 3.0}]"
 
 def _run(root: str, tmp: Path, name: str, *extra: str):
     cfg = load_config(
-        f"{root}/recipes/quickstart.yaml",
+        f"{root}/recipes/quickstart_scratch.yaml",
         [*BASE, *extra, f"logging.root_dir={tmp}", f"logging.run_name={name}"],
     )
     return run_experiment(cfg, recipe=f"{name}.yaml")

@@ -54,7 +54,7 @@ RANDOM = [
 
 def _cfg(root: str, tmp: Path, name: str, *extra: str) -> Config:
     return load_config(
-        f"{root}/recipes/quickstart.yaml",
+        f"{root}/recipes/quickstart_scratch.yaml",
         [*RANDOM, f"logging.root_dir={tmp}", f"logging.run_name={name}", *extra],
     )
 
@@ -576,7 +576,7 @@ def test_second_ctrl_c_stops_at_once_with_the_last_checkpoint_intact(
     cli = _Cli(
         root,
         [
-            f"{root}/recipes/quickstart.yaml",
+            f"{root}/recipes/quickstart_scratch.yaml",
             *CLI_SAC,
             "sac.updates_per_step=8",
             "agent.total_steps=1000000",
@@ -651,7 +651,7 @@ def test_non_finite_loss_through_the_cli_exits_1_naming_component_and_step(
     cli = _Cli(
         root,
         [
-            f"{root}/recipes/quickstart.yaml",
+            f"{root}/recipes/quickstart_scratch.yaml",
             *CLI_SAC,
             *extra,
             "agent.total_steps=200",
@@ -696,7 +696,7 @@ def test_wandb_server_that_never_answers_warns_within_3_s_and_logs_offline(
     cli = _Cli(
         root,
         [
-            f"{root}/recipes/quickstart.yaml",
+            f"{root}/recipes/quickstart_scratch.yaml",
             *CLI_SAC,
             "agent.kind=random",
             "agent.random_steps=50",

@@ -51,7 +51,12 @@ def _metrics(run: Path) -> list[dict]:
 def test_sigkill_then_resume_gives_the_uninterrupted_run(
     agent: str, root: str, tmp_path: Path
 ) -> None:
-    recipe = [f"{root}/recipes/quickstart.yaml", *CHEAP, *AGENTS[agent], "checkpoint.every=400"]
+    recipe = [
+        f"{root}/recipes/quickstart_scratch.yaml",
+        *CHEAP,
+        *AGENTS[agent],
+        "checkpoint.every=400",
+    ]
 
     ref = _run(root, [*recipe, f"logging.root_dir={tmp_path}", "logging.run_name=ref"])
     _, err = ref.communicate(timeout=600)

@@ -38,7 +38,7 @@ TINY = [
 def run_quickstart(root: str, tmp_path: Path, *extra: str) -> Path:
     args = [
         "run",
-        f"{root}/recipes/quickstart.yaml",
+        f"{root}/recipes/quickstart_scratch.yaml",
         *TINY,
         f"logging.root_dir={tmp_path}",
         "--no-progress",
@@ -88,7 +88,7 @@ def test_existing_run_dir_is_never_overwritten(
     before = (run / "metrics.jsonl").read_bytes()
     args = [
         "run",
-        f"{root}/recipes/quickstart.yaml",
+        f"{root}/recipes/quickstart_scratch.yaml",
         *TINY,
         f"logging.root_dir={tmp_path}",
         "logging.run_name=mine",
@@ -135,7 +135,7 @@ def test_ctrl_c_saves_a_final_checkpoint_and_a_readable_run_dir(root: str, tmp_p
         "-m",
         "fastslow",
         "run",
-        f"{root}/recipes/quickstart.yaml",
+        f"{root}/recipes/quickstart_scratch.yaml",
         "agent.total_steps=1000000",
         "agent.kind=random",
         "agent.eval_every=500",

@@ -26,7 +26,7 @@ PENDULUM = [
 
 def test_model_free_sac_learns_pendulum(root: str, tmp_path: Path) -> None:
     cfg = load_config(
-        f"{root}/recipes/quickstart.yaml",
+        f"{root}/recipes/quickstart_scratch.yaml",
         [
             *PENDULUM,
             "env.shifts=[]",
@@ -49,7 +49,7 @@ def test_model_free_sac_learns_pendulum(root: str, tmp_path: Path) -> None:
 
 def test_mbpo_agent_runs_and_fills_d_art(root: str, tmp_path: Path) -> None:
     cfg = load_config(
-        f"{root}/recipes/quickstart.yaml",
+        f"{root}/recipes/quickstart_scratch.yaml",
         [
             *PENDULUM,
             "env.shifts=[]",
@@ -179,7 +179,7 @@ def test_mbpo_sac_on_a_learned_point_mass_beats_random(root: str, tmp_path: Path
 
     def final_eval(*extra: str) -> float:
         cfg = load_config(
-            f"{root}/recipes/quickstart.yaml",
+            f"{root}/recipes/quickstart_scratch.yaml",
             [*POINT_MASS, f"logging.root_dir={tmp_path}", *extra],
         )
         rows = read_metrics(run_experiment(cfg).run_dir.path)

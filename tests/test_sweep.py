@@ -33,7 +33,7 @@ TINY = [
 
 
 def _recipe(root: str) -> str:
-    return f"{root}/recipes/quickstart.yaml"
+    return f"{root}/recipes/quickstart_scratch.yaml"
 
 
 def _sweep(root: str, tmp: Path, *args: str) -> int:

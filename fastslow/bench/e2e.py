@@ -126,12 +126,12 @@ QUICK = [
 
 
 def run(*, quick: bool = False) -> list[Result]:
-    """``e2e/quickstart``: the quickstart recipe's real steps/s, and its profile.
+    """``e2e/quickstart``: the from-scratch quickstart recipe's real steps/s, and its profile.
 
     Args:
         quick: 1,000 steps (a 500-step fast phase, 250 slow) instead of the recipe's 6,000.
     """
-    recipe = recipes_dir() / "quickstart.yaml"
+    recipe = recipes_dir() / "quickstart_scratch.yaml"
     if not recipe.is_file():
         raise ValueError(f"e2e: {recipe} not found (run the benchmark from a source checkout)")
     with tempfile.TemporaryDirectory(prefix=TMP_PREFIX) as root:  # run dirs go with it

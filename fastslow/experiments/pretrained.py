@@ -30,6 +30,7 @@ from typing import Any
 
 from fastslow.config import Config, ConfigError, load_config
 from fastslow.experiments.checkpoint import CheckpointError, CheckpointStore, load_into
+from fastslow.experiments.package import PREFIX, load_packaged, packaged_config
 
 __all__ = ["InitError", "Pretrained", "check_compatible", "init_parts", "load_pretrained"]
 
@@ -83,6 +84,8 @@ class Pretrained:
 
     def metrics_prefix(self) -> list[str]:
         """The pretraining run's metrics lines up to the checkpoint."""
+        if "metrics" in self.payload:  # a packaged checkpoint carries its own
+            return list(self.payload["metrics"])
         path = self.run_dir / "metrics.jsonl"
         data = path.read_bytes()[: self.payload["metrics_bytes"]] if path.exists() else b""
         return [line for line in data.decode("utf-8").splitlines() if line.strip()]
@@ -97,15 +100,24 @@ def load_pretrained(spec: str | Path, seed: int = 0) -> Pretrained:
     """Read the checkpoint ``run.init_from`` names.
 
     Args:
-        spec: A run directory (its newest readable checkpoint) or a checkpoint file
-            inside one; ``{seed}`` is replaced by ``seed``.
+        spec: A run directory (its newest readable checkpoint), a checkpoint file
+            inside one, or ``pretrained:<name>``, a checkpoint that ships with fastslow
+            (:mod:`fastslow.experiments.package`); ``{seed}`` is replaced by ``seed``.
         seed: The new run's seed.
 
     Raises:
-        InitError: If the path is not a run or holds no readable checkpoint.
+        InitError: If the path is not a run or holds no readable checkpoint, or a
+            packaged checkpoint is missing or corrupted.
     """
-    path = resolve_path(spec, seed)
     key = "run.init_from"
+    if str(spec).startswith(PREFIX):
+        try:
+            file, meta, payload = load_packaged(str(spec))
+            cfg = packaged_config(meta)
+        except (CheckpointError, ConfigError) as exc:
+            raise InitError(str(exc)) from exc
+        return Pretrained(path=file, run_dir=file.parent, cfg=cfg, payload=payload)
+    path = resolve_path(spec, seed)
     if path.is_file():
         run_dir, ckpt = path.parent.parent, path
     else:

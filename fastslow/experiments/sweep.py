@@ -132,7 +132,7 @@ def plan_sweep(
 
     Examples:
         >>> import tempfile
-        >>> root, points = plan_sweep("recipes/quickstart.yaml", seeds=[0, 1],
+        >>> root, points = plan_sweep("recipes/quickstart_scratch.yaml", seeds=[0, 1],
         ...                           grid=["env.shifts.0.gravity=5,15"],
         ...                           root=tempfile.mkdtemp())
         >>> [p.name for p in points]

@@ -86,6 +86,10 @@ class OracleDetector(DetectorTransform):
         [False, False, True, False, False]
     """
 
+    #: Relative changes up to this are rounding, not a change: primed values are Python
+    #: floats, the env reports float32 (9.81 and float32(9.81) differ by 4e-8).
+    TOLERANCE = 1e-6
+
     def __init__(self) -> None:
         super().__init__(in_keys=[keys.DYNAMICS], out_keys=[keys.CHANGE, keys.CHANGE_SCORE])
         self._last: dict[str, float] | None = None
@@ -125,9 +129,10 @@ class OracleDetector(DetectorTransform):
         if last is None:
             return self._write(td, False, 0.0)
         score = max(abs(now[k] - last[k]) / max(abs(last[k]), 1e-8) for k in now)
-        if score > 0:
+        changed = score > self.TOLERANCE
+        if changed:
             self.changes += 1
-        return self._write(td, score > 0, score)
+        return self._write(td, changed, score if changed else 0.0)
 
     def _reset(
         self, tensordict: TensorDictBase, tensordict_reset: TensorDictBase

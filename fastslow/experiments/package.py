@@ -1,0 +1,171 @@
+"""Pretrained agents that ship with fastslow, loaded by name through ``run.init_from``.
+
+``run.init_from: pretrained:<name>`` starts a run from a checkpoint inside the package
+(``fastslow/data/pretrained/<name>.pt``) instead of a run directory. Each file has a
+sidecar ``<name>.json`` with its provenance (recipe, seed, commit, steps, evaluation
+return, the command that made it), the pretraining run's config and the file's sha256,
+which loading checks.
+
+A packaged checkpoint is a run's checkpoint made small (:func:`export_pretrained`): the
+learner whole (SAC with its targets and optimizers, the model and its optimizer), the
+newest ``keep_real`` transitions of ``D_real`` (enough for the refits after a change),
+no ``D_art`` (refilled by the first rollouts), the run's metrics lines up to the
+checkpoint and its timings. Make one with::
+
+    fastslow package RUN_DIR NAME [--keep-real 10000]
+"""
+
+from __future__ import annotations
+
+import copy
+import hashlib
+import json
+import shutil
+import tempfile
+from datetime import datetime, timezone
+from pathlib import Path
+from typing import Any
+
+from fastslow.config import from_dict, to_dict
+from fastslow.experiments.checkpoint import CheckpointError, CheckpointStore
+
+__all__ = ["PACKAGED", "PREFIX", "export_pretrained", "load_packaged", "packaged_path"]
+
+PREFIX = "pretrained:"
+#: Where packaged checkpoints live.
+PACKAGED = Path(__file__).resolve().parent.parent / "data" / "pretrained"
+
+
+def packaged_path(name: str) -> Path:
+    """The checkpoint file of a packaged name (``pretrained:<name>`` or ``<name>``)."""
+    return PACKAGED / f"{name.removeprefix(PREFIX)}.pt"
+
+
+def _rebuild(meta: dict[str, Any] | None, name: str) -> str:
+    meta = meta or {}
+    pretrain = meta.get("pretrain_command") or "fastslow run recipes/paper/fig5_sac_cpu.yaml"
+    return (
+        f"rebuild it: pretrain with `{pretrain}`, then `fastslow package RUN_DIR {name}` "
+        "on that run's directory (docs/quickstart.md)"
+    )
+
+
+def _sha256(path: Path) -> str:
+    return hashlib.sha256(path.read_bytes()).hexdigest()
+
+
+def load_packaged(spec: str) -> tuple[Path, dict[str, Any], dict[str, Any]]:
+    """Read and verify a packaged checkpoint.
+
+    Args:
+        spec: ``pretrained:<name>``.
+
+    Returns:
+        The file, its sidecar (provenance and config) and the checkpoint payload.
+
+    Raises:
+        CheckpointError: If the file or its sidecar is missing, or the file's sha256 is
+            not the sidecar's (a corrupted or replaced file); the message names the file
+            and the command that rebuilds it.
+    """
+    name = spec.removeprefix(PREFIX)
+    path = packaged_path(name)
+    side = path.with_suffix(".json")
+    meta = json.loads(side.read_text(encoding="utf-8")) if side.is_file() else None
+    if not path.is_file() or meta is None:
+        missing = path if not path.is_file() else side
+        known = sorted(p.stem for p in PACKAGED.glob("*.pt")) if PACKAGED.is_dir() else []
+        raise CheckpointError(
+            f"run.init_from: {spec}: {missing} does not exist (packaged: {known or 'none'}); "
+            + _rebuild(meta, name)
+        )
+    digest = _sha256(path)
+    if digest != meta.get("sha256"):
+        raise CheckpointError(
+            f"run.init_from: {spec}: {path} is corrupted (sha256 {digest[:12]}..., its "
+            f"sidecar {side.name} says {str(meta.get('sha256'))[:12]}...); " + _rebuild(meta, name)
+        )
+    try:
+        payload = CheckpointStore.load(path)
+    except CheckpointError as exc:
+        raise CheckpointError(f"run.init_from: {spec}: {exc}; " + _rebuild(meta, name)) from exc
+    return path, meta, payload
+
+
+def _trim_buffer(state: dict[str, Any] | None, keep: int) -> dict[str, Any]:
+    rows = None if state is None else state["rows"]
+    if rows is None or keep == 0:
+        return {"rows": None, "writer": {"_cursor": 0, "_write_count": 0}}
+    rows = rows[-keep:].clone()
+    n = int(rows.shape[0])
+    return {"rows": rows, "writer": {"_cursor": n, "_write_count": n}}
+
+
+def export_pretrained(
+    run_dir: str | Path, name: str, *, keep_real: int = 10_000, out_dir: Path | None = None
+) -> Path:
+    """Make a packaged checkpoint of ``run_dir``'s last good checkpoint.
+
+    Args:
+        run_dir: A finished model-based SAC (or fast–slow) run.
+        name: The package name (``run.init_from: pretrained:<name>``).
+        keep_real: Newest ``D_real`` transitions kept.
+        out_dir: Where the file and its sidecar go (default: the package's own
+            ``fastslow/data/pretrained``).
+
+    Returns:
+        The checkpoint file.
+    """
+    from fastslow.experiments.pretrained import load_pretrained
+
+    pre = load_pretrained(run_dir)
+    payload = copy.copy(pre.payload)
+    parts = dict(payload["parts"])
+    if "learner" not in parts:
+        raise ValueError(
+            f"{run_dir}: no SAC learner in its checkpoint (a {pre.cfg.agent.kind} run)"
+        )
+    learner = dict(parts["learner"])
+    learner["d_real"] = _trim_buffer(learner["d_real"], keep_real)
+    if "d_art" in learner:
+        learner["d_art"] = _trim_buffer(None, 0)
+        learner["rolled"] = False  # the first rollout refills D_art with rollouts_initial
+    parts["learner"] = learner
+    payload["parts"] = parts
+    payload["metrics"] = pre.metrics_prefix()
+    evals = [json.loads(line) for line in payload["metrics"]]
+    last = [r for r in evals if "eval/return_mean" in r][-1:]
+    status = json.loads((pre.run_dir / "run.json").read_text(encoding="utf-8"))
+    out_dir = PACKAGED if out_dir is None else out_dir
+    out_dir.mkdir(parents=True, exist_ok=True)
+    path = out_dir / f"{name}.pt"
+    with tempfile.TemporaryDirectory() as tmp:
+        written = CheckpointStore(tmp).save(pre.step, payload)
+        shutil.move(str(written), path)
+    meta = {
+        "name": name,
+        "recipe": status.get("recipe"),
+        "seed": pre.cfg.run.seed,
+        "steps": pre.step,
+        "eval_return": last[0]["eval/return_mean"] if last else None,
+        "eval_episodes": pre.cfg.agent.eval_episodes,
+        "source_run": str(Path(run_dir).resolve()),
+        "source_commit": (status.get("source") or {}).get("commit"),
+        "kept_real_transitions": int(learner["d_real"]["rows"].shape[0])
+        if learner["d_real"]["rows"] is not None
+        else 0,
+        "created": datetime.now(timezone.utc).isoformat(timespec="seconds"),
+        "pretrain_command": " ".join(
+            ["fastslow run", str(status.get("recipe")), *status.get("overrides", [])]
+        ),
+        "command": f"fastslow package {run_dir} {name} --keep-real {keep_real}",
+        "sha256": _sha256(path),
+        "config": to_dict(pre.cfg),
+    }
+    path.with_suffix(".json").write_text(json.dumps(meta, indent=1) + "\n", encoding="utf-8")
+    return path
+
+
+def packaged_config(meta: dict[str, Any]) -> Any:
+    """The pretraining run's config from a sidecar."""
+    return from_dict(meta["config"], source=f"{meta['name']}.json")

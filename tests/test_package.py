@@ -1,0 +1,86 @@
+"""The pretrained agent that ships with fastslow: provenance, integrity, a running cheetah."""
+
+from __future__ import annotations
+
+import shutil
+from pathlib import Path
+
+import pytest
+import torch
+from test_pretrained import _run, pretrain  # noqa: F401  (the module-scoped fixture)
+
+import fastslow.experiments.package as package
+from fastslow.agents import evaluate
+from fastslow.cli import main
+from fastslow.experiments import read_metrics
+from fastslow.experiments.build import make_learner
+from fastslow.experiments.loop import RealEnvs
+from fastslow.experiments.pretrained import InitError, load_pretrained
+
+NAME = "halfcheetah-mbpo-30k"
+
+
+def test_the_packaged_checkpoint_is_small_and_says_where_it_came_from() -> None:
+    path, meta, payload = package.load_packaged(f"pretrained:{NAME}")
+    assert path.stat().st_size <= 10_000_000
+    assert meta["recipe"] == "recipes/paper/fig5_sac_cpu.yaml" and meta["steps"] == 30_000
+    assert meta["source_commit"] and meta["seed"] == 1 and meta["eval_return"] >= 300
+    learner = payload["parts"]["learner"]
+    assert learner["d_art"]["rows"] is None and learner["d_real"]["rows"].shape[0] == 10_000
+
+
+def test_its_sac_policy_runs_at_standard_gravity() -> None:
+    pre = load_pretrained(f"pretrained:{NAME}")
+    envs = RealEnvs.make(pre.cfg)
+    learner = make_learner(pre.cfg, envs, model_based=True)
+    learner.load_state_dict(pre.payload["parts"]["learner"])
+    torch.manual_seed(0)
+    out = evaluate(envs.eval_env, learner.sac.fast_actor, episodes=1, max_steps=250)
+    # measured: 1,027 over 10 episodes at the pretraining's last evaluation (sidecar)
+    assert out["return_mean"] >= 300, out
+
+
+@pytest.fixture
+def packaged_dir(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> Path:
+    monkeypatch.setattr(package, "PACKAGED", tmp_path)
+    return tmp_path
+
+
+def test_a_missing_or_corrupted_package_names_the_file_and_the_rebuild(
+    packaged_dir: Path,
+) -> None:
+    with pytest.raises(InitError, match=rf"{NAME}\.pt does not exist.*fastslow package"):
+        load_pretrained(f"pretrained:{NAME}")
+    shutil.copy(package.Path(__file__).parent.parent / "fastslow/data/pretrained" / f"{NAME}.json",
+                packaged_dir)  # fmt: skip
+    data = bytearray((Path(package.__file__).parent.parent / "data/pretrained" / f"{NAME}.pt")
+                     .read_bytes())  # fmt: skip
+    data[-100] ^= 0xFF  # one flipped byte
+    (packaged_dir / f"{NAME}.pt").write_bytes(bytes(data))
+    with pytest.raises(
+        InitError, match=rf"{NAME}\.pt is corrupted.*fig5_sac_cpu.*fastslow package"
+    ):
+        load_pretrained(f"pretrained:{NAME}")
+
+
+def test_the_documented_command_packages_a_run_that_a_new_run_starts_from(
+    pretrain: Path,  # noqa: F811
+    packaged_dir: Path,
+    root: str,
+    tmp_path: Path,
+    capsys: pytest.CaptureFixture,
+) -> None:
+    assert main(["package", str(pretrain), "tiny", "--keep-real", "300"]) == 0
+    assert "wrote" in capsys.readouterr().out
+    _, meta, _ = package.load_packaged("pretrained:tiny")
+    assert meta["kept_real_transitions"] == 300 and meta["steps"] == 400
+    agent = ["agent.kind=fast_slow", "switching.planner_steps=100", "switching.sac_burn_in=50"]
+    change = "env.shifts=[{at_step: 400, gravity: 3.0}]"
+    out = _run(root, tmp_path, "pkg", *agent, change, "agent.total_steps=600",
+               "run.init_from=pretrained:tiny")  # fmt: skip
+    rows = read_metrics(out.run_dir.path)
+    steps = [r["step"] for r in rows if "agent/mode" in r]
+    assert steps[0] <= 400 < steps[-1] == 600  # the pretraining's curve, then the new run
+    modes = [r["agent/mode"] for r in rows if r.get("step", 0) > 400 and "agent/mode" in r]
+    # the change at the init step is flagged in the first episode: slow from the next
+    assert modes[:2] == ["fast", "slow"] and "model/holdout_mse" in rows[-1]
