@@ -26,7 +26,7 @@ env:
 agent:
   kind: fast_slow
   total_steps: 33000
-  eval_every: 500
+  eval_every: 750                 # evaluations of the planner (2 episodes, batched) cost 45 s each
   eval_episodes: 2
   random_steps: 0                 # no burn-in: the agent is pretrained
 model:
