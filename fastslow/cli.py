@@ -24,7 +24,7 @@ examples:
   fastslow run recipes/quickstart_scratch.yaml 'env.shifts=[{at_step: 1000, gravity: 5.0}]'
   fastslow run --resume runs/quickstart-s0-20261212-101500-000
   fastslow run recipes/paper/fig6_sac_reduced.yaml --init-from runs/fig5_sac_reduced-s0
-  fastslow run --resume runs/quickstart-s0-20261212-101500-000 agent.total_steps=20000
+  fastslow run --resume runs/quickstart-s0-20261212-101500-000 agent.total_steps=40000
   fastslow config recipes/quickstart.yaml logging.wandb.enabled=true
   fastslow reference > keys.md
 

@@ -31,7 +31,7 @@ def buffer_state(buffer: ReplayBuffer) -> dict[str, Any]:
         >>> from torchrl.data import LazyTensorStorage, TensorDictReplayBuffer
         >>> from tensordict import TensorDict
         >>> rb = TensorDictReplayBuffer(storage=LazyTensorStorage(100))
-        >>> rb.extend(TensorDict({"x": torch.arange(3)}, [3]))
+        >>> _ = rb.extend(TensorDict({"x": torch.arange(3)}, [3]))
         >>> copy_ = TensorDictReplayBuffer(storage=LazyTensorStorage(100))
         >>> load_buffer_state(copy_, buffer_state(rb))
         >>> copy_[:]["x"].tolist()

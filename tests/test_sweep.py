@@ -74,7 +74,7 @@ def test_local_sweep_runs_then_skips_finished_and_resumes_stopped(
     assert [p["rc"] for p in manifest["points"]] == [0, 0]
     # the sweep's directory is what `fastslow plot` reads
     assert main(["plot", str(tmp_path), "--figure", "5", "--out", str(tmp_path / "plots")]) == 0
-    assert "| quickstart | 9.81 | 2 |" in capsys.readouterr().out
+    assert "| quickstart_scratch | 9.81 | 2 |" in capsys.readouterr().out
     assert (tmp_path / "plots" / "fig5.pdf").stat().st_size > 0
     capsys.readouterr()
 

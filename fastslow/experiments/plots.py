@@ -2,7 +2,9 @@
 
 from __future__ import annotations
 
+import json
 from pathlib import Path
+from typing import Any
 
 from fastslow.experiments.rundir import read_metrics
 
@@ -26,25 +28,11 @@ def mode_spans(rows: list[dict], mode: str) -> list[tuple[int, int]]:
     return spans
 
 
-def plot_run(run_dir: str | Path, out: str | Path | None = None) -> Path:
-    """Eval return over real steps, slow-mode spans shaded, gravity on a second axis.
-
-    Args:
-        run_dir: The run directory.
-        out: Where to write; default ``<run_dir>/curve.png``.
-
-    Returns:
-        The path written.
-    """
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    run_dir = Path(run_dir)
-    rows = read_metrics(run_dir)
+def _draw(ax: Any, rows: list[dict], since: int | None = None) -> None:
+    """One panel: eval return (± 2σ), slow spans shaded, gravity on a second axis."""
+    if since is not None:
+        rows = [r for r in rows if r.get("step", 0) >= since]
     evals = [r for r in rows if "eval/return_mean" in r]
-    fig, ax = plt.subplots(figsize=(8, 4))
     if evals:
         xs = [r["step"] for r in evals]
         mean = [r["eval/return_mean"] for r in evals]
@@ -74,8 +62,42 @@ def plot_run(run_dir: str | Path, out: str | Path | None = None) -> Path:
         ax2.set_ylabel("gravity (m/s²)")
     ax.set_xlabel("real steps")
     ax.set_ylabel("return (250-step episode)" if evals else "")
-    ax.set_title(run_dir.name)
     ax.legend(loc="lower right")
+
+
+def plot_run(run_dir: str | Path, out: str | Path | None = None) -> Path:
+    """Eval return over real steps, slow-mode spans shaded, gravity on a second axis.
+
+    A run that started from another (``run.init_from``) gets a second panel: its own
+    steps, from the last evaluation of the pretraining on.
+
+    Args:
+        run_dir: The run directory.
+        out: Where to write; default ``<run_dir>/curve.png``.
+
+    Returns:
+        The path written.
+    """
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    run_dir = Path(run_dir)
+    rows = read_metrics(run_dir)
+    status = run_dir / "run.json"
+    init = json.loads(status.read_text()).get("init_from") if status.is_file() else None
+    if init:
+        fig, (ax, zoom) = plt.subplots(1, 2, figsize=(12, 4), width_ratios=[1, 1.4])
+        _draw(ax, rows)
+        ax.axvline(init["step"], color="black", linewidth=0.8)
+        ax.set_title(f"{run_dir.name}: from the pretraining on")
+        _draw(zoom, rows, since=init["step"])
+        zoom.set_title(f"this run (from step {init['step']:,})")
+    else:
+        fig, ax = plt.subplots(figsize=(8, 4))
+        _draw(ax, rows)
+        ax.set_title(run_dir.name)
     fig.tight_layout()
     path = Path(out) if out is not None else run_dir / "curve.png"
     fig.savefig(path)
