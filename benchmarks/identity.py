@@ -22,32 +22,12 @@ import subprocess
 import sys
 from pathlib import Path
 
-CHEAP = [
-    "env.name=Pendulum-v1",
-    "env.max_episode_steps=200",
-    "env.shifts=[{at_step: 800, gravity: 14.0}]",
-    "agent.total_steps=1600",
-    "agent.eval_every=400",
-    "agent.eval_episodes=2",
-    "agent.random_steps=400",
-    "model.max_epochs=5",
-    "model.hidden_size=32",
-    "model.ensemble_size=3",
-    "model.num_elites=2",
-    "sac.hidden_size=32",
-    "sac.updates_per_step=1",
-    "sac.rollout_length=3",
-    "sac.rollouts_initial=300",
-    "sac.rollouts_per_epoch=150",
-    "planner.population=16",
-    "planner.elites=4",
-    "planner.iterations=2",
-    "planner.horizon=4",
-    "switching.planner_steps=600",
-    "switching.sac_burn_in=400",
-    "checkpoint.every=400",
-    "run.threads=1",
-]
+sys.path.insert(0, str(Path(__file__).resolve().parent.parent / "tests"))
+from test_fast_slow import CHEAP as TESTS_CHEAP  # the tests' small recipe
+
+#: The tests' small fast-slow recipe, with 2 evaluation episodes (so that the planners'
+#: evaluations run batched), checkpoints and one thread.
+CHEAP = [*TESTS_CHEAP, "agent.eval_episodes=2", "checkpoint.every=400", "run.threads=1"]
 PRE = "{out}/sac_pre"
 #: name -> overrides after CHEAP (runs in this order: later ones start from sac_pre)
 CASES: dict[str, list[str]] = {

@@ -118,15 +118,6 @@ class FastSlowAgent(AgentBase):
         if isinstance(self.detector, (EpisodeErrorDetector, MBCDDetector)) and self.learner.fitted:
             self.detector.model = self.learner.model
 
-    def _train_sac(self, steps: int) -> dict[str, Any]:
-        """MBPO's SAC step: rollouts into D_art, then SAC updates."""
-        metrics: dict[str, Any] = {}
-        with self.timer.timed("rollout"):
-            metrics.update(self.learner.rollout())
-        with self.timer.timed("sac_update"):
-            metrics.update(self.learner.train_sac(self.updates_per_step * steps))
-        return metrics
-
     def observe(self, batch: TensorDictBase) -> dict[str, Any]:
         """One episode of Algorithm 1: learn in the current mode; fast -> slow on a change."""
         s, learner, n = self.loop, self.learner, batch.numel()
@@ -152,7 +143,7 @@ class FastSlowAgent(AgentBase):
                 with self.timer.timed("model_fit"):
                     metrics.update(learner.fit_model(s.change_step))
                 self._arm_detector()
-                metrics.update(self._train_sac(n))
+                metrics.update(learner.sac_step(self.updates_per_step * n, self.timer))
             if detected:  # change in dynamics detected: think slow from now on
                 assert s.change_step is not None  # set above when `detected`
                 self.policy.mode = "slow"
@@ -181,7 +172,7 @@ class FastSlowAgent(AgentBase):
             with self.timer.timed("model_fit"):
                 metrics.update(learner.fit_model(s.change_step))
             if step - s.change_step >= self.sac_burn_in:  # SAC training resumes
-                metrics.update(self._train_sac(n))
+                metrics.update(learner.sac_step(self.updates_per_step * n, self.timer))
         return metrics
 
     def evaluation(self) -> Evaluation:

@@ -3,8 +3,9 @@
 One object holds SAC (TorchRL's modules and our update), ``D_real``, and — when
 model-based — the dynamics model, its trainer and ``D_art``. Its methods are the steps
 of MBPO that the agents call by name: :meth:`MBPOLearner.add_real`,
-:meth:`~MBPOLearner.fit_model`, :meth:`~MBPOLearner.rollout`,
-:meth:`~MBPOLearner.train_sac`. It is built from components (the recipe's builder is
+:meth:`~MBPOLearner.fit_model` and :meth:`~MBPOLearner.sac_step` (written once here:
+:meth:`~MBPOLearner.rollout` into ``D_art``, then :meth:`~MBPOLearner.train_sac`). It
+is built from components (the recipe's builder is
 :func:`fastslow.experiments.build.make_learner`).
 """
 
@@ -25,6 +26,7 @@ from fastslow.models.ensemble import Propagation
 from fastslow.sac import SACModules, SACUpdate, branch_rollouts
 from fastslow.sac.termination import DoneFn, never
 from fastslow.state import buffer_state, load_buffer_state
+from fastslow.timing import Stopwatch
 
 __all__ = ["MBPOLearner", "MBPOModel", "MBPOSchedule"]
 
@@ -228,6 +230,22 @@ class MBPOLearner:
         if n_real:
             parts.append(self.d_real.sample(n_real).select(*SAC_KEYS))
         return torch.cat(parts) if len(parts) > 1 else parts[0]
+
+    def sac_step(self, updates: int, timer: Stopwatch | None = None) -> dict[str, Any]:
+        """MBPO's SAC step: rollouts into ``D_art`` (model-based), then SAC updates.
+
+        Args:
+            updates: SAC updates to run.
+            timer: Where ``rollout`` and ``sac_update`` are timed.
+        """
+        watch = timer if timer is not None else Stopwatch()
+        metrics: dict[str, Any] = {}
+        if self.mbpo is not None:
+            with watch.timed("rollout"):
+                metrics.update(self.rollout())
+        with watch.timed("sac_update"):
+            metrics.update(self.train_sac(updates))
+        return metrics
 
     def train_sac(self, updates: int) -> dict[str, Any]:
         """``updates`` SAC updates on ``D_art`` (model-based) or ``D_real``."""

@@ -88,10 +88,6 @@ class SACAgent(AgentBase):
             if learner.model_based:
                 with watch.timed("model_fit"):  # 2. retrain the model on D_real
                     metrics.update(learner.fit_model(change))
-                if not adapting:
-                    with watch.timed("rollout"):  # 3. branch rollouts into D_art
-                        metrics.update(learner.rollout())
-            if not adapting:
-                with watch.timed("sac_update"):  # 4. SAC updates
-                    metrics.update(learner.train_sac(self.updates_per_step * n))
+            if not adapting:  # 3.-4. rollouts into D_art (model-based), SAC updates
+                metrics.update(learner.sac_step(self.updates_per_step * n, watch))
         return metrics

@@ -6,7 +6,9 @@
 # after the change instead of 10,000, with the paper's model-only burn-in scaled with
 # it: 1,250 steps instead of 2,500 (sac.retrain_delay). 5 evaluation episodes every
 # 500 steps (the paper: 10 every 2,500; its window has 4 evaluations, ours 10).
-# Measured wall clock: see docs/results.md (CPU-scale protocol).
+# Measured wall clock on the 2-core dev machine, one thread, two runs at a time: 542-722 s
+# per run after the pretraining (6 runs, 2026-12-14/15; wall_clock_s in
+# docs/results/data/fig6.csv).
 env:
   name: HalfCheetah-v5
   max_episode_steps: 250
