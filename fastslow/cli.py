@@ -294,9 +294,11 @@ def main(argv: Sequence[str] | None = None) -> int:
             return _fail(str(exc))
         meta = json.loads(path.with_suffix(".json").read_text(encoding="utf-8"))
         size = path.stat().st_size / 1e6
+        ret = meta["eval_return"]
+        ret_text = "none logged" if ret is None else f"{ret:.1f}"
         print(
-            f"wrote {path} ({size:.1f} MB): step {meta['steps']}, eval return "
-            f"{meta['eval_return']:.1f}, {meta['kept_real_transitions']} D_real rows"
+            f"wrote {path} ({size:.1f} MB): step {meta['steps']}, eval return {ret_text}, "
+            f"{meta['kept_real_transitions']} D_real rows"
         )
         return 0
     if args.command == "plot":

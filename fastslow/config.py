@@ -293,7 +293,7 @@ class PlannerConfig:
         0.5, help="Initial sampling std as a fraction of the action half-range.", gt=0
     )
     min_std: float = _f(
-        0.0, help="Floor of the sampling std, in the units of init_std (0: none).", ge=0
+        0.0, help="Floor of the sampling std, a fraction of the action half-range (0: none).", ge=0
     )
     noise_beta: float = _f(
         0.0,

@@ -2,7 +2,7 @@
 #
 #   fastslow run recipes/quickstart.yaml
 #
-# It starts from a pretrained fast-slow agent that ships with fastslow
+# It starts from a pretrained MBPO SAC agent (SAC and its dynamics model) that ships with fastslow
 # (run.init_from: pretrained:halfcheetah-mbpo-30k, 30,000 steps of MBPO SAC on
 # HalfCheetah, eval return 1,027): the first evaluation is a running cheetah. At step
 # 30,500 gravity drops from 9.81 to 4.81 m/s^2 (the paper's lower-gravity case, C3b); the

@@ -2,7 +2,7 @@
 
 components (envs, models, planners, sac, switching and the small shared modules) import
 only components, and ``sac`` and ``planners`` never import each other; ``agents``
-import components and agents; the app layer (config, factory, experiments, cli, bench)
+import components and agents; the app layer (config, experiments, cli, bench)
 may import anything. The rule is read from every ``import`` statement in ``fastslow/``
 (doctest examples in docstrings are not imports).
 """
@@ -19,7 +19,7 @@ COMPONENTS = {
     "keys", "validation", "seeding", "state", "timing", "perf",
 }  # fmt: skip
 AGENTS = {"agents"}
-APP = {"config", "factory", "experiments", "cli", "bench", "__main__", "__init__"}
+APP = {"config", "experiments", "cli", "bench", "__main__", "__init__"}
 #: pairs of components that must not import each other (they share types via models)
 APART = {("sac", "planners"), ("planners", "sac")}
 

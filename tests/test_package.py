@@ -16,6 +16,7 @@ from fastslow.experiments import read_metrics
 from fastslow.experiments.build import make_learner
 from fastslow.experiments.loop import RealEnvs
 from fastslow.experiments.pretrained import InitError, load_pretrained
+from fastslow.models import EnsembleTrainer, GaussianEnsemble
 
 NAME = "halfcheetah-mbpo-30k"
 
@@ -72,8 +73,15 @@ def test_the_documented_command_packages_a_run_that_a_new_run_starts_from(
 ) -> None:
     assert main(["package", str(pretrain), "tiny", "--keep-real", "300"]) == 0
     assert "wrote" in capsys.readouterr().out
-    _, meta, _ = package.load_packaged("pretrained:tiny")
+    _, meta, payload = package.load_packaged("pretrained:tiny")
     assert meta["kept_real_transitions"] == 300 and meta["steps"] == 400
+    # the kept rows (the newest 300 of 400) keep the holdout assignment they had
+    state = payload["parts"]["learner"]["trainer"]
+    before = EnsembleTrainer(GaussianEnsemble(2, 1, members=2, elites=1), split_seed=0)
+    after = EnsembleTrainer(GaussianEnsemble(2, 1, members=2, elites=1))
+    after.load_state_dict({**state, "optimizer": after.optimizer.state_dict()})
+    assert (state["row_offset"], state["split_seed"]) == (100, 0)
+    assert torch.equal(before.holdout_mask(400)[100:], after.holdout_mask(300))
     agent = ["agent.kind=fast_slow", "switching.planner_steps=100", "switching.sac_burn_in=50"]
     change = "env.shifts=[{at_step: 400, gravity: 3.0}]"
     out = _run(root, tmp_path, "pkg", *agent, change, "agent.total_steps=600",

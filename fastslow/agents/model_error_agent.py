@@ -99,7 +99,8 @@ class ModelErrorProbe(AgentBase):
     Its :attr:`policy` acts with SAC (deterministically) for ``episodes`` episodes, then
     at random for as many; :meth:`observe` keeps each episode under its source;
     :meth:`finish` measures and writes the report. Drive it for :attr:`probe_episodes`
-    episodes of one batch each.
+    episodes of one batch each (envs that terminate early are refused: a batch must be
+    one whole episode).
 
     Args:
         learner: The trained learner (SAC and the model).
@@ -129,7 +130,20 @@ class ModelErrorProbe(AgentBase):
         return {"learner": self.learner, "loop": self.loop}
 
     def observe(self, batch: TensorDictBase) -> dict[str, Any]:
-        """Keep the episode under the source that acted in it."""
+        """Keep the episode under the source that acted in it.
+
+        Raises:
+            ValueError: If the batch is not one whole episode (an env that terminates
+                early: the probe counts one batch as one episode).
+        """
+        done = batch[keys.NEXT, keys.DONE].reshape(-1)
+        if not bool(done[-1]) or bool(done[:-1].any()):
+            raise ValueError(
+                "ModelErrorProbe: a collected batch is not one whole episode (an episode "
+                f"ended at step {int(done.nonzero()[0]) + 1 if done.any() else '-'} of "
+                f"{done.numel()}); the probe needs envs whose episodes run to "
+                "env.max_episode_steps, such as HalfCheetah"
+            )
         source = SOURCES[0] if self.policy.done < self.episodes else SOURCES[1]
         self.groups[source].append(batch.reshape(-1))
         self.policy.done += 1

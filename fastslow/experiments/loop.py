@@ -311,7 +311,7 @@ def run_agent(ctx: RunContext, envs: RealEnvs, agent: AgentBase) -> dict[str, An
     cfg = ctx.cfg
     log = EpisodeLog(ctx, envs, agent.timer)
     parts = {"envs": envs, "log": log, **agent.parts()}
-    if agent.evaluate_first and not ctx.checkpoints.resuming:
+    if agent.evaluate_first and not ctx.checkpoints.resuming and ctx.checkpoints.init is None:
         log.last_eval = envs.evaluate(ctx, agent.evaluation().policy, 0)
         log.next_eval = cfg.agent.eval_every
     policy = log.timed_policy(agent.policy)

@@ -20,13 +20,14 @@ from __future__ import annotations
 import copy
 import hashlib
 import json
+import re
 import shutil
 import tempfile
 from datetime import datetime, timezone
 from pathlib import Path
 from typing import Any
 
-from fastslow.config import from_dict, to_dict
+from fastslow.config import ConfigError, from_dict, to_dict
 from fastslow.experiments.checkpoint import CheckpointError, CheckpointStore
 
 __all__ = ["PACKAGED", "PREFIX", "export_pretrained", "load_packaged", "packaged_path"]
@@ -43,7 +44,7 @@ def packaged_path(name: str) -> Path:
 
 def _rebuild(meta: dict[str, Any] | None, name: str) -> str:
     meta = meta or {}
-    pretrain = meta.get("pretrain_command") or "fastslow run recipes/paper/fig5_sac_cpu.yaml"
+    pretrain = meta.get("pretrain_command") or "fastslow run <a model-based SAC recipe>"
     return (
         f"rebuild it: pretrain with `{pretrain}`, then `fastslow package RUN_DIR {name}` "
         "on that run's directory (docs/quickstart.md)"
@@ -71,7 +72,17 @@ def load_packaged(spec: str) -> tuple[Path, dict[str, Any], dict[str, Any]]:
     name = spec.removeprefix(PREFIX)
     path = packaged_path(name)
     side = path.with_suffix(".json")
-    meta = json.loads(side.read_text(encoding="utf-8")) if side.is_file() else None
+    meta = None
+    if side.is_file():
+        try:
+            meta = json.loads(side.read_text(encoding="utf-8"))
+            if not isinstance(meta, dict) or "config" not in meta or "sha256" not in meta:
+                raise ValueError("it lacks 'config' or 'sha256'")
+        except (OSError, ValueError) as exc:  # JSONDecodeError is a ValueError
+            raise CheckpointError(
+                f"run.init_from: {spec}: sidecar {side} is unreadable ({exc}); "
+                + _rebuild(None, name)
+            ) from exc
     if not path.is_file() or meta is None:
         missing = path if not path.is_file() else side
         known = sorted(p.stem for p in PACKAGED.glob("*.pt")) if PACKAGED.is_dir() else []
@@ -118,6 +129,10 @@ def export_pretrained(
     """
     from fastslow.experiments.pretrained import load_pretrained
 
+    if not re.fullmatch(r"[A-Za-z0-9][A-Za-z0-9._-]*", name):
+        raise ValueError(f"package name {name!r}: use letters, digits, '.', '_' and '-'")
+    if keep_real < 0:
+        raise ValueError(f"--keep-real must be >= 0, got {keep_real}")
     pre = load_pretrained(run_dir)
     payload = copy.copy(pre.payload)
     parts = dict(payload["parts"])
@@ -126,7 +141,22 @@ def export_pretrained(
             f"{run_dir}: no SAC learner in its checkpoint (a {pre.cfg.agent.kind} run)"
         )
     learner = dict(parts["learner"])
-    learner["d_real"] = _trim_buffer(learner["d_real"], keep_real)
+    real = learner["d_real"]
+    capacity = pre.cfg.agent.buffer_size
+    if real["writer"].get("_write_count", 0) > capacity:
+        raise ValueError(
+            f"{run_dir}: its D_real has wrapped (more than agent.buffer_size = {capacity} "
+            "transitions); packaging keeps the newest rows by position and cannot do that here"
+        )
+    n_rows = 0 if real["rows"] is None else int(real["rows"].shape[0])
+    learner["d_real"] = _trim_buffer(real, keep_real)
+    kept = 0 if learner["d_real"]["rows"] is None else int(learner["d_real"]["rows"].shape[0])
+    if "trainer" in learner:  # the kept rows keep their holdout assignment
+        trainer = dict(learner["trainer"])
+        trainer["row_offset"] = int(trainer.get("row_offset", 0)) + n_rows - kept
+        # the split was drawn from the pretraining's seed (older checkpoints lack the key)
+        trainer.setdefault("split_seed", pre.cfg.run.seed)
+        learner["trainer"] = trainer
     if "d_art" in learner:
         learner["d_art"] = _trim_buffer(None, 0)
         learner["rolled"] = False  # the first rollout refills D_art with rollouts_initial
@@ -151,9 +181,7 @@ def export_pretrained(
         "eval_episodes": pre.cfg.agent.eval_episodes,
         "source_run": str(Path(run_dir).resolve()),
         "source_commit": (status.get("source") or {}).get("commit"),
-        "kept_real_transitions": int(learner["d_real"]["rows"].shape[0])
-        if learner["d_real"]["rows"] is not None
-        else 0,
+        "kept_real_transitions": kept,
         "created": datetime.now(timezone.utc).isoformat(timespec="seconds"),
         "pretrain_command": " ".join(
             ["fastslow run", str(status.get("recipe")), *status.get("overrides", [])]
@@ -167,5 +195,15 @@ def export_pretrained(
 
 
 def packaged_config(meta: dict[str, Any]) -> Any:
-    """The pretraining run's config from a sidecar."""
-    return from_dict(meta["config"], source=f"{meta['name']}.json")
+    """The pretraining run's config from a sidecar.
+
+    Raises:
+        CheckpointError: If this fastslow cannot read that config (e.g. a renamed key).
+    """
+    name = str(meta.get("name", "?"))
+    try:
+        return from_dict(meta["config"], source=f"{name}.json")
+    except ConfigError as exc:
+        raise CheckpointError(
+            f"run.init_from: pretrained:{name}: {exc}; " + _rebuild(meta, name)
+        ) from exc

@@ -69,7 +69,7 @@ def plot_run(run_dir: str | Path, out: str | Path | None = None) -> Path:
     """Eval return over real steps, slow-mode spans shaded, gravity on a second axis.
 
     A run that started from another (``run.init_from``) gets a second panel: its own
-    steps, from the last evaluation of the pretraining on.
+    steps, from the step it started at (the pretraining's last evaluation) on.
 
     Args:
         run_dir: The run directory.

@@ -34,6 +34,7 @@ from pathlib import Path
 from typing import Any, Protocol
 
 from fastslow.config import ConfigError, load_config
+from fastslow.experiments.package import PREFIX
 from fastslow.experiments.pretrained import resolve_path
 
 __all__ = ["LocalLauncher", "Point", "RayLauncher", "SweepError", "plan_sweep", "run_sweep"]
@@ -161,7 +162,7 @@ def plan_sweep(
                 cfg = load_config(recipe, ov)
             except ConfigError as exc:
                 raise ConfigError(f"sweep point {name}: {exc}") from exc
-            if cfg.run.init_from is not None:
+            if cfg.run.init_from is not None and not cfg.run.init_from.startswith(PREFIX):
                 pre = resolve_path(cfg.run.init_from, seed)
                 if not (pre / "config.yaml").is_file() and not pre.is_file():
                     raise SweepError(

@@ -184,6 +184,10 @@ class EnsembleTrainer:
         self.batch_size, self.holdout_ratio = batch_size, holdout_ratio
         self.max_epochs, self.patience, self.max_holdout = max_epochs, patience, max_holdout
         self.logvar_penalty = logvar_penalty
+        #: Rows dropped from the front of the data this trainer's split was drawn for
+        #: (a packaged checkpoint keeps only the newest ``D_real`` rows): row ``i`` keeps
+        #: the assignment of row ``i + row_offset``.
+        self.row_offset = 0
         self.refit_steps = refit_steps
         self.split_seed = split_seed
         #: Fits done so far (those after the first are capped at ``refit_steps``
@@ -205,6 +209,7 @@ class EnsembleTrainer:
             "optimizer": self.optimizer.state_dict(),
             "fits": self.fits,
             "split_seed": self.split_seed,
+            "row_offset": self.row_offset,
         }
 
     def load_state_dict(self, state: dict[str, Any]) -> None:
@@ -214,6 +219,7 @@ class EnsembleTrainer:
         # the holdout belongs to the data: a run that continues another's D_real keeps
         # its split (run.init_from checks holdout_ratio and holdout_split agree)
         self.split_seed = int(state.get("split_seed", self.split_seed))
+        self.row_offset = int(state.get("row_offset", 0))
 
     def holdout_mask(self, n: int) -> Tensor:
         """``[n]`` bool: which rows are held out, the same for row ``i`` at every ``n``.
@@ -227,11 +233,12 @@ class EnsembleTrainer:
             >>> bool((trainer.holdout_mask(3000)[:1000] == trainer.holdout_mask(1000)).all())
             True
         """
+        n_all = n + self.row_offset  # row i here was row i + row_offset of the data
         blocks = []
-        for b in range((n + self.SPLIT_BLOCK - 1) // self.SPLIT_BLOCK):
+        for b in range((n_all + self.SPLIT_BLOCK - 1) // self.SPLIT_BLOCK):
             gen = torch.Generator().manual_seed(self.split_seed * 1_000_003 + b)
             blocks.append(torch.rand(self.SPLIT_BLOCK, generator=gen))
-        u = torch.cat(blocks)[:n] if blocks else torch.zeros(0)
+        u = torch.cat(blocks)[self.row_offset : n_all] if blocks else torch.zeros(0)
         return u < self.holdout_ratio
 
     # -------------------------------------------------------------------------- loss

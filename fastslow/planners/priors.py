@@ -16,8 +16,6 @@ from fastslow.types import ActionFn
 
 __all__ = ["ActionFn", "PolicyPrior", "ZeroPrior"]
 
-#: A plain-tensor policy: observations ``[N, obs_dim]`` -> actions ``[N, act_dim]``.
-
 
 class ZeroPrior:
     """No prior: the planner starts from its warm start, or the action range's centre.
