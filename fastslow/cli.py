@@ -12,6 +12,7 @@ import json
 import sys
 import warnings
 from collections.abc import Sequence
+from pathlib import Path
 
 from fastslow import __version__
 
@@ -165,13 +166,23 @@ def _parser() -> argparse.ArgumentParser:
         description="Make a small checkpoint of a pretraining run's last good checkpoint "
         "inside the package (fastslow/data/pretrained/NAME.pt, with a provenance sidecar "
         "NAME.json holding its sha256): the learner whole, the newest D_real "
-        "transitions, no D_art. Runs start from it with run.init_from=pretrained:NAME.",
-        epilog="example: fastslow package runs/fig5_sac_cpu/s1 halfcheetah-mbpo-30k",
+        "transitions, no D_art. Runs start from it with run.init_from=pretrained:NAME "
+        "(with --out DIR: run.init_from=DIR/NAME.pt).",
+        epilog="examples:\n  fastslow package runs/fig5_sac_cpu/s1 halfcheetah-mbpo-30k\n"
+        "  fastslow package runs/fig5_sac_cpu/s0 fig5_sac_cpu-s0 --keep-real 30000 "
+        "--out docs/results/pretrained",
+        formatter_class=argparse.RawDescriptionHelpFormatter,
     )
     pkg.add_argument("run_dir", help="the pretraining run directory (model-based SAC)")
     pkg.add_argument("name", help="the package name, e.g. halfcheetah-mbpo-30k")
     pkg.add_argument(
         "--keep-real", type=int, default=10_000, metavar="N", help="newest D_real rows kept"
+    )
+    pkg.add_argument(
+        "--out",
+        metavar="DIR",
+        help="write DIR/NAME.pt and its sidecar instead of into the package "
+        "(run.init_from=DIR/NAME.pt)",
     )
 
     ref = sub.add_parser(
@@ -194,7 +205,6 @@ def _fail(message: str) -> int:
 
 def _update_reference(path: str, text: str) -> int:
     import re
-    from pathlib import Path
 
     file = Path(path)
     old = file.read_text(encoding="utf-8")
@@ -289,7 +299,12 @@ def main(argv: Sequence[str] | None = None) -> int:
         from fastslow.experiments.pretrained import InitError
 
         try:
-            path = export_pretrained(args.run_dir, args.name, keep_real=args.keep_real)
+            path = export_pretrained(
+                args.run_dir,
+                args.name,
+                keep_real=args.keep_real,
+                out_dir=None if args.out is None else Path(args.out),
+            )
         except (InitError, ValueError) as exc:
             return _fail(str(exc))
         meta = json.loads(path.with_suffix(".json").read_text(encoding="utf-8"))

@@ -547,10 +547,11 @@ class RunConfig:
     init_from: str | None = _f(
         None,
         help="Start from another run's last good checkpoint (its run directory, or one "
-        "checkpoint file), or from a packaged one (pretrained:NAME, made by `fastslow "
-        "package`): the model, D_real, SAC (when both agents have one), the step "
-        "count and the metrics so far are taken over; envs, planners and RNGs start "
-        "fresh from run.seed. The shared pretraining of the paper's Figs. 6-8.",
+        "checkpoint file), or from a packaged one (pretrained:NAME, or DIR/NAME.pt for "
+        "one written with `fastslow package --out DIR`): the model, D_real, SAC (when "
+        "both agents have one), the step count and the metrics so far are taken over; "
+        "envs, planners and RNGs start fresh from run.seed. The shared pretraining of "
+        "the paper's Figs. 6-8.",
         paper="Sec. IV-D: identical model and SAC policy at the change",
     )
 

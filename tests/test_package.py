@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import json
 import shutil
 from pathlib import Path
 
@@ -92,3 +93,36 @@ def test_the_documented_command_packages_a_run_that_a_new_run_starts_from(
     modes = [r["agent/mode"] for r in rows if r.get("step", 0) > 400 and "agent/mode" in r]
     # the change at the init step is flagged in the first episode: slow from the next
     assert modes[:2] == ["fast", "slow"] and "model/holdout_mse" in rows[-1]
+
+
+def test_a_package_written_elsewhere_starts_a_planner_as_its_run_directory_does(
+    pretrain: Path,  # noqa: F811
+    root: str,
+    tmp_path: Path,
+) -> None:
+    """``--out DIR`` keeps a pretraining outside the package: ``run.init_from`` takes the
+    file's path (``{seed}`` replaced); with all of ``D_real`` kept, a planner run (which
+    uses no ``D_art``) gives the same metrics from the file as from the run directory."""
+    out = tmp_path / "kept"
+    argv = ["package", str(pretrain), "pre-s0", "--keep-real", "400", "--out", str(out)]
+    assert main(argv) == 0
+    meta = json.loads((out / "pre-s0.json").read_text())
+    assert meta["command"].endswith(f"--out {out}") and meta["kept_real_transitions"] == 400
+    assert not (package.PACKAGED / "pre-s0.pt").exists()
+    change = ["agent.kind=planner", "planner.prior=zero", "agent.total_steps=500",
+              "env.shifts=[{at_step: 400, gravity: 3.0}]"]  # fmt: skip
+    runs = [
+        _run(root, tmp_path, name, *change, f"run.init_from={src}").run_dir.path
+        for name, src in (("dir", pretrain), ("file", out / "pre-s{seed}.pt"))
+    ]
+    strip = [
+        {k: v for k, v in r.items() if not k.startswith("time")} for run in runs
+        for r in read_metrics(run)
+    ]  # fmt: skip
+    half = len(strip) // 2
+    assert strip[:half] == strip[half:] and any("eval/return_mean" in r for r in strip)
+    bad = bytearray((out / "pre-s0.pt").read_bytes())
+    bad[-100] ^= 0xFF
+    (out / "pre-s0.pt").write_bytes(bytes(bad))
+    with pytest.raises(InitError, match=r"pre-s0\.pt is corrupted"):
+        load_pretrained(out / "pre-s{seed}.pt", seed=0)

@@ -12,7 +12,11 @@ newest ``keep_real`` transitions of ``D_real`` (enough for the refits after a ch
 no ``D_art`` (refilled by the first rollouts), the run's metrics lines up to the
 checkpoint and its timings. Make one with::
 
-    fastslow package RUN_DIR NAME [--keep-real 10000]
+    fastslow package RUN_DIR NAME [--keep-real 10000] [--out DIR]
+
+With ``--out DIR`` the file goes to ``DIR/<name>.pt`` instead, beside its sidecar, and
+runs start from it with ``run.init_from: DIR/<name>.pt`` (the paper's CPU-scale
+pretrainings are kept that way, in ``docs/results/pretrained/``).
 """
 
 from __future__ import annotations
@@ -30,7 +34,14 @@ from typing import Any
 from fastslow.config import ConfigError, from_dict, to_dict
 from fastslow.experiments.checkpoint import CheckpointError, CheckpointStore
 
-__all__ = ["PACKAGED", "PREFIX", "export_pretrained", "load_packaged", "packaged_path"]
+__all__ = [
+    "PACKAGED",
+    "PREFIX",
+    "export_pretrained",
+    "is_packaged_file",
+    "load_packaged",
+    "packaged_path",
+]
 
 PREFIX = "pretrained:"
 #: Where packaged checkpoints live.
@@ -55,11 +66,19 @@ def _sha256(path: Path) -> str:
     return hashlib.sha256(path.read_bytes()).hexdigest()
 
 
-def load_packaged(spec: str) -> tuple[Path, dict[str, Any], dict[str, Any]]:
+def is_packaged_file(path: Path) -> bool:
+    """Whether ``path`` is a packaged checkpoint file (a ``.pt`` with its ``.json`` sidecar).
+
+    A run's own checkpoint (``<run>/checkpoints/ckpt-*.pt``) has no sidecar.
+    """
+    return path.suffix == ".pt" and path.with_suffix(".json").is_file()
+
+
+def load_packaged(spec: str | Path) -> tuple[Path, dict[str, Any], dict[str, Any]]:
     """Read and verify a packaged checkpoint.
 
     Args:
-        spec: ``pretrained:<name>``.
+        spec: ``pretrained:<name>``, or the path of a packaged file made with ``--out``.
 
     Returns:
         The file, its sidecar (provenance and config) and the checkpoint payload.
@@ -69,8 +88,12 @@ def load_packaged(spec: str) -> tuple[Path, dict[str, Any], dict[str, Any]]:
             not the sidecar's (a corrupted or replaced file); the message names the file
             and the command that rebuilds it.
     """
-    name = spec.removeprefix(PREFIX)
-    path = packaged_path(name)
+    if str(spec).startswith(PREFIX):
+        name = str(spec).removeprefix(PREFIX)
+        path = packaged_path(name)
+    else:
+        path = Path(spec)
+        name = path.stem
     side = path.with_suffix(".json")
     meta = None
     if side.is_file():
@@ -85,7 +108,8 @@ def load_packaged(spec: str) -> tuple[Path, dict[str, Any], dict[str, Any]]:
             ) from exc
     if not path.is_file() or meta is None:
         missing = path if not path.is_file() else side
-        known = sorted(p.stem for p in PACKAGED.glob("*.pt")) if PACKAGED.is_dir() else []
+        folder = path.parent
+        known = sorted(p.stem for p in folder.glob("*.pt")) if folder.is_dir() else []
         raise CheckpointError(
             f"run.init_from: {spec}: {missing} does not exist (packaged: {known or 'none'}); "
             + _rebuild(meta, name)
@@ -122,7 +146,8 @@ def export_pretrained(
         name: The package name (``run.init_from: pretrained:<name>``).
         keep_real: Newest ``D_real`` transitions kept.
         out_dir: Where the file and its sidecar go (default: the package's own
-            ``fastslow/data/pretrained``).
+            ``fastslow/data/pretrained``); runs start from a file elsewhere with
+            ``run.init_from: <out_dir>/<name>.pt``.
 
     Returns:
         The checkpoint file.
@@ -186,7 +211,8 @@ def export_pretrained(
         "pretrain_command": " ".join(
             ["fastslow run", str(status.get("recipe")), *status.get("overrides", [])]
         ),
-        "command": f"fastslow package {run_dir} {name} --keep-real {keep_real}",
+        "command": f"fastslow package {run_dir} {name} --keep-real {keep_real}"
+        + ("" if out_dir == PACKAGED else f" --out {out_dir}"),
         "sha256": _sha256(path),
         "config": to_dict(pre.cfg),
     }

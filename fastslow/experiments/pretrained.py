@@ -30,7 +30,12 @@ from typing import Any
 
 from fastslow.config import Config, ConfigError, load_config
 from fastslow.experiments.checkpoint import CheckpointError, CheckpointStore, load_into
-from fastslow.experiments.package import PREFIX, load_packaged, packaged_config
+from fastslow.experiments.package import (
+    PREFIX,
+    is_packaged_file,
+    load_packaged,
+    packaged_config,
+)
 
 __all__ = ["InitError", "Pretrained", "check_compatible", "init_parts", "load_pretrained"]
 
@@ -101,7 +106,8 @@ def load_pretrained(spec: str | Path, seed: int = 0) -> Pretrained:
 
     Args:
         spec: A run directory (its newest readable checkpoint), a checkpoint file
-            inside one, or ``pretrained:<name>``, a checkpoint that ships with fastslow
+            inside one, ``pretrained:<name>`` (a checkpoint that ships with fastslow) or
+            the path of a packaged file with its sidecar beside it
             (:mod:`fastslow.experiments.package`); ``{seed}`` is replaced by ``seed``.
         seed: The new run's seed.
 
@@ -110,14 +116,14 @@ def load_pretrained(spec: str | Path, seed: int = 0) -> Pretrained:
             packaged checkpoint is missing or corrupted.
     """
     key = "run.init_from"
-    if str(spec).startswith(PREFIX):
+    path = resolve_path(spec, seed)
+    if str(spec).startswith(PREFIX) or is_packaged_file(path):
         try:
-            file, meta, payload = load_packaged(str(spec))
+            file, meta, payload = load_packaged(str(spec) if str(spec).startswith(PREFIX) else path)
             cfg = packaged_config(meta)
         except (CheckpointError, ConfigError) as exc:
             raise InitError(str(exc)) from exc
         return Pretrained(path=file, run_dir=file.parent, cfg=cfg, payload=payload)
-    path = resolve_path(spec, seed)
     if path.is_file():
         run_dir, ckpt = path.parent.parent, path
     else:

@@ -166,7 +166,8 @@ def plan_sweep(
                 pre = resolve_path(cfg.run.init_from, seed)
                 if not (pre / "config.yaml").is_file() and not pre.is_file():
                     raise SweepError(
-                        f"sweep point {name}: run.init_from {pre} is not a run directory; "
+                        f"sweep point {name}: run.init_from {pre} is not a run directory "
+                        "or a packaged checkpoint file; "
                         "run the pretraining first (its recipe's comment says how)"
                     )
             points.append(Point(name=name, overrides=ov, path=sweep_dir / name))
