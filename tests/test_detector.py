@@ -116,3 +116,66 @@ def test_a_primed_oracle_flags_only_the_scheduled_change() -> None:
     oracle.prime(shift.scheduled_values(2))
     flags = env.rollout(10)["next", "change"].reshape(-1).tolist()
     assert flags == [False] * 4 + [True] + [False] * 5  # steps 4..13: the change at 8
+
+
+def _detectors() -> dict[str, Any]:
+    from fastslow.switching import OracleDetector
+    from fastslow.switching.learned import EpisodeErrorDetector
+    from fastslow.switching.mbcd import MBCDDetector
+
+    torch.manual_seed(0)
+    model = GaussianEnsemble(2, 1, members=3, elites=2, hidden_size=8)
+    return {
+        "oracle": OracleDetector,
+        "model_error": lambda: ModelErrorDetector(model, calibration_steps=10, min_threshold=1),
+        "episode_error": lambda: EpisodeErrorDetector(
+            model, calibration_episodes=2, min_threshold=0.5, drift=-1.0
+        ),
+        "mbcd": lambda: MBCDDetector(model, threshold=-1.0, min_steps=5, max_std=10.0),
+    }
+
+
+@pytest.mark.parametrize("kind", ["oracle", "model_error", "episode_error", "mbcd"])
+def test_a_detector_on_a_batched_env_keeps_each_envs_state(kind: str) -> None:
+    """Appended to a TorchRL SerialEnv of 2, a detector flags and scores each env as a
+    detector watching that env alone does (same seeds), and checkpoints both states."""
+    from tensordict.nn import TensorDictModule
+    from torchrl.envs import SerialEnv, TransformedEnv
+
+    from fastslow import keys
+    from fastslow.config import EnvConfig, ShiftConfig
+    from fastslow.envs import make_env
+
+    cfg = EnvConfig(
+        name="fastslow/PointMass-v0",
+        max_episode_steps=20,
+        shifts=[ShiftConfig(at_step=30, gravity=3.0)],
+    )
+    make = _detectors()[kind]
+    policy = TensorDictModule(
+        lambda o: (0.3 - o[..., :1]).clamp(-1, 1), [keys.OBSERVATION], [keys.ACTION]
+    )
+    batched = TransformedEnv(SerialEnv(2, lambda: make_env(cfg)), make())
+    batched.set_seed(0)
+    out = batched.rollout(80, policy, break_when_any_done=False)
+    seed, alone = 0, []
+    for _ in range(2):  # SerialEnv seeds env i+1 with what env i's set_seed returned
+        env = TransformedEnv(make_env(cfg), make())
+        first, seed = seed, env.set_seed(seed)
+        alone.append(env.rollout(80, policy, break_when_any_done=False))
+        assert first is not None
+    flags = out[keys.NEXT, keys.CHANGE]
+    for i in range(2):
+        assert torch.equal(out[i][keys.OBSERVATION], alone[i][keys.OBSERVATION])
+        assert torch.equal(flags[i], alone[i][keys.NEXT, keys.CHANGE]), i
+        assert torch.allclose(
+            out[i][keys.NEXT, keys.CHANGE_SCORE], alone[i][keys.NEXT, keys.CHANGE_SCORE]
+        )
+    assert flags.any(), "no env raised a change: the test would not tell envs apart"
+    state = batched.transform.state_dict()
+    again = make()
+    again.load_state_dict(state)
+    assert again.get_extra_state() == batched.transform.get_extra_state()
+    assert len(again.get_extra_state()["last" if kind == "oracle" else "envs"]) == 2
+    with pytest.raises(ValueError, match="state of 2 env"):
+        TransformedEnv(make_env(cfg), again).rollout(3, policy)

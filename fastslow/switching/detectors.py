@@ -8,11 +8,19 @@ change detection; these are ours.
   the dynamics change. It watches the ``("dynamics", <param>)`` entries that
   :class:`~fastslow.envs.DynamicsShift` writes and flags the step at which any of them
   takes a new value; the score is the largest relative change.
+
+Every detector keeps its state per env: on a batched env (a TorchRL ``SerialEnv`` or
+``ParallelEnv`` with the detector appended to the batch, ``batch_size [n]``) each of the
+``n`` envs has its own statistic, calibration and alarms, and env ``i``'s flags are those
+the detector would raise watching env ``i`` alone. The state is sized on the first batch
+it sees; the scalar attributes (``statistic``, ``alarms``, ...) and :meth:`update` read
+and drive env 0, the one env of an unbatched env.
 """
 
 from __future__ import annotations
 
-from typing import Any
+from collections.abc import Callable, Iterator, Sequence
+from typing import Any, Generic, TypeVar
 
 import torch
 from tensordict import TensorDictBase
@@ -22,7 +30,67 @@ from torchrl.envs import Transform
 
 from fastslow import keys
 
-__all__ = ["DetectorTransform", "OracleDetector"]
+__all__ = ["DetectorTransform", "OracleDetector", "PerEnv"]
+
+S = TypeVar("S")
+
+
+def env_count(td: TensorDictBase) -> int:
+    """How many envs a TensorDict holds: 1 for ``batch_size []``, else its numel."""
+    return max(1, td.batch_size.numel())
+
+
+def reset_mask(td: TensorDictBase | None, n: int) -> list[bool]:
+    """Which of ``n`` envs a reset TensorDict resets (TorchRL's ``_reset``; all without)."""
+    mask = None if td is None else td.get("_reset", None)
+    return [True] * n if mask is None else [bool(m) for m in mask.reshape(n, -1).any(-1)]
+
+
+class PerEnv(Generic[S]):
+    """One state object per env, sized on the first batch a detector sees.
+
+    Args:
+        new: Makes a fresh state.
+        fresh: Whether a state has seen nothing yet (so that it may be re-sized).
+
+    Examples:
+        >>> states = PerEnv(lambda: {"seen": 0}, fresh=lambda s: s["seen"] == 0)
+        >>> states.resize(3)
+        >>> len(states), states[0]
+        (3, {'seen': 0})
+    """
+
+    def __init__(self, new: Callable[[], S], fresh: Callable[[S], bool]) -> None:
+        self.new, self.fresh = new, fresh
+        self.states: list[S] = [new()]
+
+    def __len__(self) -> int:
+        return len(self.states)
+
+    def __getitem__(self, i: int) -> S:
+        return self.states[i]
+
+    def __iter__(self) -> Iterator[S]:
+        return iter(self.states)
+
+    def resize(self, n: int, owner: str = "detector") -> None:
+        """Hold ``n`` states; only fresh states may be re-sized.
+
+        Raises:
+            ValueError: If the states have seen data of another number of envs.
+        """
+        if len(self.states) == n:
+            return
+        if not all(self.fresh(s) for s in self.states):
+            raise ValueError(
+                f"{owner}: it holds the state of {len(self.states)} env(s) and was given a "
+                f"batch of {n}; use one detector per batched env"
+            )
+        self.states = [self.new() for _ in range(n)]
+
+    def replace(self, states: Sequence[S]) -> None:
+        """Take ``states`` as they are (a checkpoint's)."""
+        self.states = list(states)
 
 
 class DetectorTransform(Transform):
@@ -50,21 +118,22 @@ class DetectorTransform(Transform):
         else:
             super().__setattr__(name, value)
 
-    def _write(self, td: TensorDictBase, flag: bool, score: float) -> TensorDictBase:
-        td.set(
-            keys.CHANGE, torch.full((*td.batch_size, 1), flag, dtype=torch.bool, device=td.device)
-        )
-        td.set(
-            keys.CHANGE_SCORE,
-            torch.full((*td.batch_size, 1), score, dtype=torch.float32, device=td.device),
-        )
+    def _write(
+        self, td: TensorDictBase, flags: Sequence[bool], scores: Sequence[float]
+    ) -> TensorDictBase:
+        """Write each env's flag and score (``len(flags) == env_count(td)``)."""
+        shape = (*td.batch_size, 1)
+        flag = torch.tensor(list(flags), dtype=torch.bool, device=td.device).reshape(shape)
+        score = torch.tensor(list(scores), dtype=torch.float32, device=td.device)
+        td.set(keys.CHANGE, flag)
+        td.set(keys.CHANGE_SCORE, score.reshape(shape))
         return td
 
     def transform_observation_spec(self, observation_spec: Composite) -> Composite:
         """Declare ``change`` (bool) and ``change_score`` (float), shape ``[1]``."""
-        device = observation_spec.device
-        observation_spec[keys.CHANGE] = Categorical(2, shape=(1,), dtype=torch.bool, device=device)
-        observation_spec[keys.CHANGE_SCORE] = Unbounded(shape=(1,), device=device)
+        device, shape = observation_spec.device, (*observation_spec.shape, 1)
+        observation_spec[keys.CHANGE] = Categorical(2, shape=shape, dtype=torch.bool, device=device)
+        observation_spec[keys.CHANGE_SCORE] = Unbounded(shape=shape, device=device)
         return observation_spec
 
     def forward(self, tensordict: TensorDictBase) -> TensorDictBase:  # noqa: D102
@@ -92,47 +161,57 @@ class OracleDetector(DetectorTransform):
 
     def __init__(self) -> None:
         super().__init__(in_keys=[keys.DYNAMICS], out_keys=[keys.CHANGE, keys.CHANGE_SCORE])
-        self._last: dict[str, float] | None = None
-        self._primed: dict[str, float] | None = None
+        #: Per env: the parameter values at its last step (``None`` before its first).
+        self.last: PerEnv[dict[str, float] | None] = PerEnv(lambda: None, lambda v: v is None)
+        self._primed: list[dict[str, float] | None] = [None]
         self.changes = 0
 
     def prime(self, values: dict[str, float]) -> None:
-        """Compare the first step with ``values``, the physics before this env started.
+        """Compare each env's first step with ``values``, the physics before it started.
 
         A run that starts from another run's checkpoint (``run.init_from``) at the step
         of a scheduled change starts under the new values; primed with the old ones, the
         oracle flags its first transition (one step after the change: that transition
         already ran under the new values).
         """
-        self._primed = dict(values)
+        self._primed = [dict(values)] * len(self.last)
 
     def get_extra_state(self) -> dict[str, Any]:  # noqa: D102 (nn.Module state hook)
-        return {"last": self._last, "changes": self.changes}
+        return {"last": list(self.last), "changes": self.changes}
 
     def set_extra_state(self, state: dict[str, Any]) -> None:  # noqa: D102
-        self._last, self.changes = state["last"], state["changes"]
+        last = state["last"]  # one env's dict (or None) in checkpoints before per-env state
+        self.last.replace(last if isinstance(last, list) else [last])
+        self.changes = state["changes"]
 
-    def _values(self, td: TensorDictBase) -> dict[str, float]:
+    def _values(self, td: TensorDictBase, n: int) -> list[dict[str, float]]:
         dyn = td.get(keys.DYNAMICS, None)
         if dyn is None:
             raise KeyError(
                 "OracleDetector: the TensorDict has no 'dynamics' entry; put a "
                 "DynamicsShift transform before it"
             )
-        return {k: float(v.reshape(-1)[0]) for k, v in dyn.items()}
+        cols = {k: v.reshape(n, -1)[:, 0].tolist() for k, v in dyn.items()}
+        return [{k: float(c[i]) for k, c in cols.items()} for i in range(n)]
 
     def _detect(self, td: TensorDictBase, primed: bool = False) -> TensorDictBase:
-        now = self._values(td)
-        last, self._last = self._last, now
-        if primed and self._primed is not None:
-            last, self._primed = self._primed, None
-        if last is None:
-            return self._write(td, False, 0.0)
-        score = max(abs(now[k] - last[k]) / max(abs(last[k]), 1e-8) for k in now)
-        changed = score > self.TOLERANCE
-        if changed:
-            self.changes += 1
-        return self._write(td, changed, score if changed else 0.0)
+        n = env_count(td)
+        primes = self._primed if len(self._primed) == n else [self._primed[0]] * n
+        self.last.resize(n, "OracleDetector")
+        flags, scores = [], []
+        for i, now in enumerate(self._values(td, n)):
+            last, self.last.states[i] = self.last[i], now
+            if primed and primes[i] is not None:
+                last, primes[i] = primes[i], None
+            score = 0.0
+            if last is not None:
+                score = max(abs(now[k] - last[k]) / max(abs(last[k]), 1e-8) for k in now)
+            changed = score > self.TOLERANCE
+            self.changes += changed
+            flags.append(changed)
+            scores.append(score if changed else 0.0)
+        self._primed = primes
+        return self._write(td, flags, scores)
 
     def _reset(
         self, tensordict: TensorDictBase, tensordict_reset: TensorDictBase

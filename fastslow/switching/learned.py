@@ -25,6 +25,7 @@ itself: ``margin`` times the largest excursion the calibration data produced.
 from __future__ import annotations
 
 import copy
+import dataclasses
 import math
 from typing import Any
 
@@ -33,9 +34,9 @@ from tensordict import TensorDictBase
 
 from fastslow import keys
 from fastslow.models import GaussianEnsemble
-from fastslow.switching.detectors import DetectorTransform
+from fastslow.switching.detectors import DetectorTransform, PerEnv, env_count, reset_mask
 
-__all__ = ["ModelErrorDetector", "surprise"]
+__all__ = ["CusumState", "EpisodeErrorDetector", "ModelErrorDetector", "surprise"]
 
 
 @torch.no_grad()
@@ -63,6 +64,31 @@ def surprise(
     total = var.mean(0) + mean.var(0, unbiased=False)
     real = torch.cat([next_obs - obs, reward], -1)
     return torch.log(((real - pred) ** 2 / total.clamp_min(1e-12)).mean(-1) + 1e-12)
+
+
+@dataclasses.dataclass
+class CusumState:
+    """One env's CUSUM on surprise: its calibration stretch, level, statistic, alarms.
+
+    Examples:
+        >>> c = CusumState(threshold=8.0)
+        >>> c.cal.append(0.5); c.recalibrate(); c.cal
+        []
+    """
+
+    cal: list[float] = dataclasses.field(default_factory=list)
+    mean: float = 0.0
+    std: float = 1.0
+    statistic: float = 0.0
+    threshold: float = 0.0
+    alarms: list[int] = dataclasses.field(default_factory=list)
+    seen: int = 0
+    #: The current episode's surprise values (:class:`EpisodeErrorDetector`).
+    episode: list[float] = dataclasses.field(default_factory=list)
+
+    def recalibrate(self) -> None:
+        """Forget the stationary level (after an alarm, or a refitted model)."""
+        self.cal, self.mean, self.std, self.statistic = [], 0.0, 1.0, 0.0
 
 
 class ModelErrorDetector(DetectorTransform):
@@ -104,81 +130,91 @@ class ModelErrorDetector(DetectorTransform):
         self.model = model
         self.calibration_steps, self.drift = calibration_steps, drift
         self.min_threshold, self.margin, self.clip = min_threshold, margin, clip
-        self.threshold = min_threshold
-        self.recalibrate()
-        self.alarms: list[int] = []
-        self.seen = 0
+        #: Each env's CUSUM (:class:`CusumState`); env 0's is read by the attributes below.
+        self.envs: PerEnv[CusumState] = PerEnv(
+            lambda: CusumState(threshold=min_threshold), lambda c: c.seen == 0 and not c.episode
+        )
+
+    # env 0's state, the one env of an unbatched env
+    statistic = property(lambda self: self.envs[0].statistic)
+    threshold = property(lambda self: self.envs[0].threshold)
+    alarms = property(lambda self: self.envs[0].alarms)
+    seen = property(lambda self: self.envs[0].seen)
 
     def get_extra_state(self) -> dict[str, Any]:  # noqa: D102 (nn.Module state hook)
-        return {
-            k: copy.deepcopy(getattr(self, k))
-            for k in ("_cal", "_mean", "_std", "statistic", "threshold", "alarms", "seen")
-        }
+        return {"envs": [dataclasses.asdict(c) for c in self.envs]}
 
     def set_extra_state(self, state: dict[str, Any]) -> None:  # noqa: D102
-        for k, v in state.items():
-            setattr(self, k, copy.deepcopy(v))
+        if "envs" not in state:  # one env's flat state, before per-env state
+            state = {"envs": [{k.lstrip("_"): v for k, v in state.items()}]}
+        self.envs.replace([CusumState(**copy.deepcopy(c)) for c in state["envs"]])
 
     def recalibrate(self) -> None:
-        """Forget the stationary level (e.g. after the model was refitted)."""
-        self._cal: list[float] = []
-        self._mean = 0.0
-        self._std = 1.0
-        self.statistic = 0.0
+        """Forget every env's stationary level (e.g. after the model was refitted)."""
+        for c in self.envs:
+            c.recalibrate()
 
     @property
     def calibrated(self) -> bool:
-        """Whether the stationary level is known."""
-        return len(self._cal) >= self.calibration_steps
+        """Whether env 0's stationary level is known."""
+        return self._calibrated(self.envs[0])
 
-    def _excess(self, z: float) -> float:
-        return min((z - self._mean) / self._std, self.clip) - self.drift
+    def _calibrated(self, c: CusumState) -> bool:
+        return len(c.cal) >= self.calibration_steps
 
-    def update(self, z: float) -> bool:
-        """Feed one surprise value; True if it raises a change."""
-        self.seen += 1
-        if not self.calibrated:
-            self._cal.append(z)
-            if self.calibrated:
-                t = torch.tensor(self._cal, dtype=torch.float64)
-                self._mean, self._std = float(t.mean()), max(float(t.std()), 1e-6)
+    def _excess(self, c: CusumState, z: float) -> float:
+        return min((z - c.mean) / c.std, self.clip) - self.drift
+
+    def update(self, z: float, env: int = 0) -> bool:
+        """Feed env ``env`` one surprise value; True if it raises a change."""
+        c = self.envs[env]
+        c.seen += 1
+        if not self._calibrated(c):
+            c.cal.append(z)
+            if self._calibrated(c):
+                t = torch.tensor(c.cal, dtype=torch.float64)
+                c.mean, c.std = float(t.mean()), max(float(t.std()), 1e-6)
                 # threshold from the stationary data: the largest CUSUM excursion the
                 # calibration stretch itself produced, times a margin
                 stat, worst = 0.0, 0.0
-                for z_cal in self._cal:
-                    stat = max(0.0, stat + self._excess(z_cal))
+                for z_cal in c.cal:
+                    stat = max(0.0, stat + self._excess(c, z_cal))
                     worst = max(worst, stat)
-                self.threshold = max(self.min_threshold, self.margin * worst)
+                c.threshold = max(self.min_threshold, self.margin * worst)
             return False
-        self.statistic = max(0.0, self.statistic + self._excess(z))
-        if self.statistic > self.threshold:
-            self.alarms.append(self.seen)
-            self.recalibrate()
+        c.statistic = max(0.0, c.statistic + self._excess(c, z))
+        if c.statistic > c.threshold:
+            c.alarms.append(c.seen)
+            c.recalibrate()
             return True
         return False
 
     def _reset(
         self, tensordict: TensorDictBase, tensordict_reset: TensorDictBase
     ) -> TensorDictBase:
-        return self._write(tensordict_reset, False, self.statistic)
+        n = env_count(tensordict_reset)
+        self.envs.resize(n, type(self).__name__)
+        return self._write(tensordict_reset, [False] * n, [c.statistic for c in self.envs])
 
     def _surprise(
         self, tensordict: TensorDictBase, next_tensordict: TensorDictBase
-    ) -> float | None:
-        """The transition's surprise, or ``None`` without a model or if not finite."""
+    ) -> list[float | None]:
+        """Each env's surprise, or ``None`` without a model or where not finite."""
+        n = env_count(next_tensordict)
+        self.envs.resize(n, type(self).__name__)
         if self.model is None:
-            return None
-        obs = tensordict.get(keys.OBSERVATION).reshape(1, -1).float()
-        act = tensordict.get(keys.ACTION).reshape(1, -1).float()
-        nxt = next_tensordict.get(keys.OBSERVATION).reshape(1, -1).float()
-        rew = next_tensordict.get(keys.REWARD).reshape(1, -1).float()
-        z = float(surprise(self.model, obs, act, nxt, rew)[0])
-        return z if math.isfinite(z) else None
+            return [None] * n
+        obs = tensordict.get(keys.OBSERVATION).reshape(n, -1).float()
+        act = tensordict.get(keys.ACTION).reshape(n, -1).float()
+        nxt = next_tensordict.get(keys.OBSERVATION).reshape(n, -1).float()
+        rew = next_tensordict.get(keys.REWARD).reshape(n, -1).float()
+        z = surprise(self.model, obs, act, nxt, rew).tolist()
+        return [v if math.isfinite(v) else None for v in z]
 
     def _step(self, tensordict: TensorDictBase, next_tensordict: TensorDictBase) -> TensorDictBase:
-        z = self._surprise(tensordict, next_tensordict)
-        flag = self.update(z) if z is not None else False
-        return self._write(next_tensordict, flag, self.statistic)
+        zs = self._surprise(tensordict, next_tensordict)
+        flags = [self.update(z, i) if z is not None else False for i, z in enumerate(zs)]
+        return self._write(next_tensordict, flags, [c.statistic for c in self.envs])
 
 
 class EpisodeErrorDetector(ModelErrorDetector):
@@ -227,24 +263,29 @@ class EpisodeErrorDetector(ModelErrorDetector):
             margin=margin,
             clip=clip,
         )
-        self._episode: list[float] = []
-
-    def get_extra_state(self) -> dict[str, Any]:
-        return {**super().get_extra_state(), "_episode": list(self._episode)}
 
     def _reset(
         self, tensordict: TensorDictBase, tensordict_reset: TensorDictBase
     ) -> TensorDictBase:
-        self._episode = []
-        return self._write(tensordict_reset, False, self.statistic)
+        n = env_count(tensordict_reset)
+        self.envs.resize(n, type(self).__name__)
+        for c, reset in zip(self.envs, reset_mask(tensordict, n), strict=True):
+            if reset:
+                c.episode = []
+        return self._write(tensordict_reset, [False] * n, [c.statistic for c in self.envs])
 
     def _step(self, tensordict: TensorDictBase, next_tensordict: TensorDictBase) -> TensorDictBase:
-        flag = False
-        z = self._surprise(tensordict, next_tensordict)
-        if z is not None:
-            self._episode.append(z)
+        zs = self._surprise(tensordict, next_tensordict)
+        n = len(zs)
         done = next_tensordict.get(keys.DONE, None)
-        if done is not None and bool(done.any()) and self._episode:
-            flag = self.update(sum(self._episode) / len(self._episode))
-            self._episode = []
-        return self._write(next_tensordict, flag, self.statistic)
+        ends = [False] * n if done is None else done.reshape(n, -1).any(-1).tolist()
+        flags = []
+        for i, (c, z, end) in enumerate(zip(self.envs, zs, ends, strict=True)):
+            if z is not None:
+                c.episode.append(z)
+            flag = False
+            if end and c.episode:
+                flag = self.update(sum(c.episode) / len(c.episode), i)
+                c.episode = []
+            flags.append(flag)
+        return self._write(next_tensordict, flags, [c.statistic for c in self.envs])

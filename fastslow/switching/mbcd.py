@@ -31,6 +31,7 @@ members of ours.
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from typing import Any
 
@@ -39,9 +40,9 @@ from tensordict import TensorDictBase
 
 from fastslow import keys
 from fastslow.models import GaussianEnsemble
-from fastslow.switching.detectors import DetectorTransform
+from fastslow.switching.detectors import DetectorTransform, PerEnv, env_count
 
-__all__ = ["MBCDDetector", "mbcd_evidence"]
+__all__ = ["MBCDDetector", "MBCDState", "mbcd_evidence"]
 
 _LOG_FLOOR = math.log(1e-8)
 
@@ -93,12 +94,22 @@ def mbcd_evidence(
     return llr.float(), disagreement.float()
 
 
+@dataclasses.dataclass
+class MBCDState:
+    """One env's MBCD CUSUM: the statistic, the context's step count, alarms."""
+
+    statistic: float = 0.0
+    context_steps: int = 0
+    alarms: list[int] = dataclasses.field(default_factory=list)
+    seen: int = 0
+
+
 class MBCDDetector(DetectorTransform):
     """MBCD's CUSUM on a shifted-Gaussian likelihood ratio, behind its novelty gate.
 
     Writes ``change`` and ``change_score`` (the CUSUM statistic) like the other
-    detectors. Until ``model`` is set it never alarms. One env (the detectors of the
-    fast-slow agent watch its single training env).
+    detectors. Until ``model`` is set it never alarms. State per env
+    (:mod:`fastslow.switching.detectors`).
 
     Args:
         model: The dynamics model (may be set later through :attr:`model`).
@@ -130,69 +141,86 @@ class MBCDDetector(DetectorTransform):
         self.model = model
         self.threshold, self.num_stds = threshold, num_stds
         self.max_std, self.min_steps = max_std, min_steps
-        self.statistic = 0.0
-        self.context_steps = 0
-        self.alarms: list[int] = []
-        self.seen = 0
+        #: Each env's CUSUM (:class:`MBCDState`); env 0's is read by the attributes below.
+        self.envs: PerEnv[MBCDState] = PerEnv(MBCDState, lambda c: c.seen == 0)
+        self._continued: int | None = None  # continue_context's count, for later envs
+
+    # env 0's state, the one env of an unbatched env
+    statistic = property(lambda self: self.envs[0].statistic)
+    context_steps = property(lambda self: self.envs[0].context_steps)
+    alarms = property(lambda self: self.envs[0].alarms)
+    seen = property(lambda self: self.envs[0].seen)
 
     def get_extra_state(self) -> dict[str, Any]:  # noqa: D102 (nn.Module state hook)
-        return {
-            "statistic": self.statistic,
-            "context_steps": self.context_steps,
-            "alarms": list(self.alarms),
-            "seen": self.seen,
-        }
+        return {"envs": [dataclasses.asdict(c) for c in self.envs]}
 
     def set_extra_state(self, state: dict[str, Any]) -> None:  # noqa: D102
-        self.statistic, self.context_steps = state["statistic"], state["context_steps"]
-        self.alarms, self.seen = list(state["alarms"]), state["seen"]
+        if "envs" not in state:  # one env's flat state, before per-env state
+            state = {"envs": [state]}
+        self.envs.replace([MBCDState(**{**c, "alarms": list(c["alarms"])}) for c in state["envs"]])
 
     def continue_context(self, steps: int) -> None:
-        """Count ``steps`` already taken in the current context (``run.init_from``).
+        """Count ``steps`` already taken in every env's context (``run.init_from``).
 
         A run that starts from another run's checkpoint continues that run's context, as
         MBCD's own ``load`` does (it sets the count past ``min_steps``).
         """
-        self.context_steps = steps
+        for c in self.envs:
+            c.context_steps = steps
+        self._continued = steps
 
     def recalibrate(self) -> None:
-        """Start a new context: the statistic and the context's step count restart."""
-        self.statistic = 0.0
-        self.context_steps = 0
+        """Start a new context in every env: statistics and step counts restart."""
+        for c in self.envs:
+            c.statistic, c.context_steps = 0.0, 0
 
-    def update(self, llr: float, disagreement: float) -> bool:
-        """Feed one transition's evidence; True if it raises a change.
+    def update(self, llr: float, disagreement: float, env: int = 0) -> bool:
+        """Feed env ``env`` one transition's evidence; True if it raises a change.
 
         MBCD's order: the gate reads the step count before this transition is counted.
         """
-        self.seen += 1
-        if disagreement < self.max_std and self.context_steps > self.min_steps:
-            self.statistic = max(0.0, self.statistic + llr)
-        self.context_steps += 1
-        if self.statistic > self.threshold:
-            self.alarms.append(self.seen)
-            self.recalibrate()
+        c = self.envs[env]
+        c.seen += 1
+        if disagreement < self.max_std and c.context_steps > self.min_steps:
+            c.statistic = max(0.0, c.statistic + llr)
+        c.context_steps += 1
+        if c.statistic > self.threshold:
+            c.alarms.append(c.seen)
+            c.statistic, c.context_steps = 0.0, 0
             return True
         return False
+
+    def _resize(self, n: int) -> None:
+        fresh = len(self.envs) != n
+        self.envs.resize(n, "MBCDDetector")
+        if fresh and self._continued is not None:
+            for c in self.envs:  # a continued context holds for each env
+                c.context_steps = self._continued
 
     def _reset(
         self, tensordict: TensorDictBase, tensordict_reset: TensorDictBase
     ) -> TensorDictBase:
-        return self._write(tensordict_reset, False, self.statistic)
+        n = env_count(tensordict_reset)
+        self._resize(n)
+        return self._write(tensordict_reset, [False] * n, [c.statistic for c in self.envs])
 
     def _step(self, tensordict: TensorDictBase, next_tensordict: TensorDictBase) -> TensorDictBase:
-        flag = False
-        llr = dis = math.nan
+        n = env_count(next_tensordict)
+        self._resize(n)
+        llr, dis = [math.nan] * n, [math.nan] * n
         if self.model is not None:
-            obs = tensordict.get(keys.OBSERVATION).reshape(1, -1)
-            act = tensordict.get(keys.ACTION).reshape(1, -1)
-            nxt = next_tensordict.get(keys.OBSERVATION).reshape(1, -1)
-            rew = next_tensordict.get(keys.REWARD).reshape(1, -1)
+            obs = tensordict.get(keys.OBSERVATION).reshape(n, -1)
+            act = tensordict.get(keys.ACTION).reshape(n, -1)
+            nxt = next_tensordict.get(keys.OBSERVATION).reshape(n, -1)
+            rew = next_tensordict.get(keys.REWARD).reshape(n, -1)
             llr_t, dis_t = mbcd_evidence(self.model, obs, act, nxt, rew.float(), self.num_stds)
-            llr, dis = float(llr_t[0]), float(dis_t[0])
-        if math.isfinite(llr):
-            flag = self.update(llr, dis)
-        else:  # no model yet (or no finite score): the step still counts in the context
-            self.seen += 1
-            self.context_steps += 1
-        return self._write(next_tensordict, flag, self.statistic)
+            llr, dis = llr_t.tolist(), dis_t.tolist()
+        flags = []
+        for i, c in enumerate(self.envs):
+            if math.isfinite(llr[i]):
+                flags.append(self.update(llr[i], dis[i], i))
+            else:  # no model yet (or no finite score): the step still counts in the context
+                c.seen += 1
+                c.context_steps += 1
+                flags.append(False)
+        return self._write(next_tensordict, flags, [c.statistic for c in self.envs])
