@@ -451,6 +451,14 @@ class SwitchingConfig:
         "the published baseline; its keys: switching.mbcd).",
         paper="Sec. IV-D (oracle); Sec. VI names detection as open",
     )
+    watch: list[Literal["learned", "mbcd"]] = _f(
+        factory=list,
+        help="Detectors that only watch the training env, beside the agent's own, on any "
+        "model-based agent: each scores every real transition with the agent's model, "
+        "acts on nothing and logs watch/<name>/alarms, alarm_at and score per episode "
+        "(fastslow.switching.DetectorWatch; how detectors are measured, "
+        "docs/fast_slow.md). Their settings are those of switching.detector's.",
+    )
     mbcd: MBCDConfig = _f(factory=MBCDConfig, help="MBCD detector (switching.detector: mbcd).")
     learned: LearnedDetectorConfig = _f(
         factory=LearnedDetectorConfig,
@@ -499,6 +507,8 @@ class SwitchingConfig:
     )
 
     def _check(self) -> list[tuple[str, str]]:
+        if len(set(self.watch)) != len(self.watch):
+            return [("watch", f"detectors repeat: {self.watch}")]
         if not self.switch_back:
             return [("switch_back", "name at least one criterion: budget, return, model_error")]
         if len(set(self.switch_back)) != len(self.switch_back):
@@ -661,6 +671,16 @@ class Config:
                     "planner.prior",
                     "the planner-only agent has no SAC policy to centre on; "
                     "set planner.prior: zero",
+                )
+            ]
+        model_free = self.agent.kind == "sac" and not self.sac.model_based
+        if self.switching.watch and (self.agent.kind in ("random", "model_error") or model_free):
+            what = "model-free SAC" if model_free else f"agent.kind {self.agent.kind!r}"
+            return [
+                (
+                    "switching.watch",
+                    f"{what} fits no dynamics model for detectors to read, or does not "
+                    "learn; watch from a model-based agent (sac, planner, fast_slow)",
                 )
             ]
         return []

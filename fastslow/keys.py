@@ -43,6 +43,8 @@ MODE: Final = "mode"  #: FastSlowPolicy: which system acted, an index into MODES
 MODES: Final = ("fast", "slow")  #: Names of the systems, by MODE index.
 CHANGE: Final = "change"  #: Change detectors: True on the step a change is detected.
 CHANGE_SCORE: Final = "change_score"  #: Change detectors: the detection statistic.
+#: Watching detectors (DetectorWatch): ``(WATCH, <name>, CHANGE)`` and ``(..., CHANGE_SCORE)``.
+WATCH: Final = "watch"
 COLLECTED_AT: Final = "collected_at"  #: Global real step at which a transition was taken.
 
 

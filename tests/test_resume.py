@@ -23,7 +23,9 @@ from fastslow.experiments import read_metrics
 AGENTS = {
     "sac": ["agent.kind=sac", "agent.total_steps=1200", "env.shifts=[]"],
     "planner": ["agent.kind=planner", "planner.prior=zero", "agent.total_steps=1200"],
-    "fast_slow": [],  # the change at 800 (slow) and the switch back at 1400 lie after the kill
+    # the change at 800 (slow) and the switch back at 1400 lie after the kill; an MBCD
+    # detector watches (its state, in the env's, resumes too)
+    "fast_slow": ["switching.watch=[mbcd]", "switching.mbcd.min_steps=300"],
 }
 KILL_AFTER = "ckpt-000000800.pt"
 

@@ -34,6 +34,7 @@ READ_ELSEWHERE = {
     "sac.art_capacity": "D_art's capacity",
     "planner.prior": "make_planner: zero or SAC prior",
     "switching.detector": "make_detector picks the detector",
+    "switching.watch": "make_watch: the watching detectors",
 }
 
 

@@ -133,6 +133,13 @@ class AgentBase:
     def begin(self) -> None:
         """Called once after a restore (resume or ``init_from``), before the first batch."""
 
+    def fitted_model(self) -> Any:
+        """The agent's dynamics model once fitted (what watching detectors read), else None.
+
+        Model-free agents have none; the model-based ones override this.
+        """
+        return None
+
     def end_batch(self, evaluation: dict[str, Any] | None) -> dict[str, Any]:
         """Close the batch after any evaluation; nothing to add by default."""
         return {}

@@ -114,6 +114,10 @@ class FastSlowAgent(AgentBase):
         self.policy.mode = self.loop.mode  # fast, or where a restored run left off
         self._arm_detector()
 
+    def fitted_model(self) -> Any:
+        """The shared model once fitted."""
+        return self.learner.model if self.learner.fitted else None
+
     def _arm_detector(self) -> None:  # a learned detector needs a fitted model
         if isinstance(self.detector, (EpisodeErrorDetector, MBCDDetector)) and self.learner.fitted:
             self.detector.model = self.learner.model

@@ -86,6 +86,10 @@ class PlannerAgent(AgentBase):
         """The evaluation planner, its episodes batched."""
         return Evaluation(self.eval_planner, batched=True)
 
+    def fitted_model(self) -> Any:
+        """The planner's model once fitted."""
+        return self.model if self.loop.fitted else None
+
     def observe(self, batch: TensorDictBase) -> dict[str, Any]:
         """Add the planner's (or the burn-in's) episode to ``D_real``; refit the model."""
         extend_real(self.d_real, batch, self.loop.step)

@@ -72,6 +72,11 @@ class SACAgent(AgentBase):
         """The learner and the step count."""
         return {"learner": self.learner, "loop": self.loop}
 
+    def fitted_model(self) -> Any:
+        """The MBPO model once fitted (None for model-free SAC)."""
+        ok = self.learner.model_based and self.learner.fitted
+        return self.learner.model if ok else None
+
     def observe(self, batch: TensorDictBase) -> dict[str, Any]:
         """Steps 1-4 on one collected episode."""
         learner, watch, n = self.learner, self.timer, batch.numel()

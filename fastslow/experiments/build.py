@@ -41,6 +41,7 @@ from fastslow.planners import (
 )
 from fastslow.sac import SACModules, SACUpdate, done_fn_for, make_sac
 from fastslow.switching import EpisodeErrorDetector, MBCDDetector, OracleDetector, SwitchBack
+from fastslow.switching.watch import DetectorWatch
 from fastslow.timing import Stopwatch
 
 if TYPE_CHECKING:
@@ -250,13 +251,26 @@ def make_learner(cfg: Config, envs: RealEnvs, *, model_based: bool) -> MBPOLearn
     return MBPOLearner(sac, update, d_real, mbpo, schedule=schedule, seed=cfg.run.seed)
 
 
-def make_detector(cfg: Config) -> OracleDetector | EpisodeErrorDetector | MBCDDetector:
-    """The change detector of ``switching.detector``."""
-    if cfg.switching.detector == "oracle":
+def make_detector(
+    cfg: Config, kind: str | None = None
+) -> OracleDetector | EpisodeErrorDetector | MBCDDetector:
+    """The change detector ``kind`` (default ``switching.detector``), from the recipe."""
+    kind = cfg.switching.detector if kind is None else kind
+    if kind == "oracle":
         return OracleDetector()
-    if cfg.switching.detector == "mbcd":
+    if kind == "mbcd":
         return construct(cfg, MBCDDetector)
     return construct(cfg, EpisodeErrorDetector)
+
+
+def make_watch(cfg: Config, envs: RealEnvs) -> DetectorWatch | None:
+    """``switching.watch``'s detectors, appended to the training env (None if empty)."""
+    if not cfg.switching.watch:
+        return None
+    watch = DetectorWatch({kind: make_detector(cfg, kind) for kind in cfg.switching.watch})
+    for det in watch:
+        envs.env.append_transform(det)
+    return watch
 
 
 def _planner(
@@ -277,13 +291,19 @@ def build_agent(cfg: Config, envs: RealEnvs, timer: Stopwatch | None = None) -> 
 
     Args:
         cfg: The resolved config.
-        envs: The run's real envs (a fast–slow agent's detector is appended to the
-            training env here).
+        envs: The run's real envs (a fast–slow agent's detector, then the watching
+            detectors of ``switching.watch``, are appended to the training env here).
         timer: Where the agent times its steps.
 
     Returns:
         The agent.
     """
+    agent = _build_agent(cfg, envs, timer)
+    envs.watch = make_watch(cfg, envs)
+    return agent
+
+
+def _build_agent(cfg: Config, envs: RealEnvs, timer: Stopwatch | None) -> AgentBase:
     kind = cfg.agent.kind
     shift_steps = [s.at_step for s in cfg.env.shifts]
     if kind == "random":

@@ -33,6 +33,7 @@ from fastslow.config import Config
 from fastslow.envs import DynamicsShift, make_env
 from fastslow.experiments.context import RunContext
 from fastslow.seeding import EVAL_SEED_OFFSET
+from fastslow.switching.watch import DetectorWatch
 from fastslow.timing import Stopwatch
 
 __all__ = ["EpisodeLog", "RealEnvs", "run_agent"]
@@ -51,6 +52,8 @@ class RealEnvs:
     #: seeds below 1000); built by :meth:`batch_eval_env`.
     batch_envs: list[TransformedEnv] = field(default_factory=list)
     _batch_env: SerialEnv | None = None
+    #: Detectors that only watch the training env (``switching.watch``), or None.
+    watch: DetectorWatch | None = None
 
     @classmethod
     def make(cls, cfg: Config) -> RealEnvs:
@@ -319,10 +322,17 @@ def run_agent(ctx: RunContext, envs: RealEnvs, agent: AgentBase) -> dict[str, An
         parts, lambda: envs.collector(cfg, policy, agent.random_steps)
     )
     agent.begin()
+    watch = envs.watch
+    if watch is not None:
+        watch.arm(agent.fitted_model())
     try:
         for batch in collector:
             metrics = log.start(batch)
+            first = agent.step
             metrics.update(agent.observe(batch))
+            if watch is not None:  # scored during collection; the refitted model next
+                metrics.update(watch.observe(batch, first))
+                watch.arm(agent.fitted_model())
             step = agent.step
             ev = agent.evaluation()
             evaluated = log.finish(

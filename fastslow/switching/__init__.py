@@ -5,8 +5,10 @@ from fastslow.switching.detectors import OracleDetector
 from fastslow.switching.learned import EpisodeErrorDetector, ModelErrorDetector, surprise
 from fastslow.switching.mbcd import MBCDDetector, mbcd_evidence
 from fastslow.switching.policy import FastSlowPolicy
+from fastslow.switching.watch import DetectorWatch
 
 __all__ = [
+    "DetectorWatch",
     "EpisodeErrorDetector",
     "FastSlowPolicy",
     "MBCDDetector",

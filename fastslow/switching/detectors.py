@@ -125,15 +125,29 @@ class DetectorTransform(Transform):
         shape = (*td.batch_size, 1)
         flag = torch.tensor(list(flags), dtype=torch.bool, device=td.device).reshape(shape)
         score = torch.tensor(list(scores), dtype=torch.float32, device=td.device)
-        td.set(keys.CHANGE, flag)
-        td.set(keys.CHANGE_SCORE, score.reshape(shape))
+        td.set(self.out_keys[0], flag)
+        td.set(self.out_keys[1], score.reshape(shape))
         return td
 
+    def watch_as(self, name: str) -> DetectorTransform:
+        """Write under ``("watch", name, ...)``: a detector that only watches.
+
+        The flag and score go to ``("watch", name, "change")`` and ``("watch", name,
+        "change_score")`` instead of ``change`` and ``change_score``, beside the agent's
+        own detector (:class:`~fastslow.switching.watch.DetectorWatch`).
+
+        Returns:
+            The detector itself.
+        """
+        self.out_keys = [(keys.WATCH, name, keys.CHANGE), (keys.WATCH, name, keys.CHANGE_SCORE)]
+        return self
+
     def transform_observation_spec(self, observation_spec: Composite) -> Composite:
-        """Declare ``change`` (bool) and ``change_score`` (float), shape ``[1]``."""
+        """Declare the flag (bool) and the score (float), shape ``[*batch, 1]``."""
         device, shape = observation_spec.device, (*observation_spec.shape, 1)
-        observation_spec[keys.CHANGE] = Categorical(2, shape=shape, dtype=torch.bool, device=device)
-        observation_spec[keys.CHANGE_SCORE] = Unbounded(shape=shape, device=device)
+        change, score = self.out_keys[0], self.out_keys[1]
+        observation_spec[change] = Categorical(2, shape=shape, dtype=torch.bool, device=device)
+        observation_spec[score] = Unbounded(shape=shape, device=device)
         return observation_spec
 
     def forward(self, tensordict: TensorDictBase) -> TensorDictBase:  # noqa: D102

@@ -1,0 +1,127 @@
+"""Detection delay and false alarms of watching detectors, from run directories.
+
+    python benchmarks/detector_table.py RUN_OR_SWEEP_DIR... [--out docs/results/data/detector.csv]
+
+Each run must have watched with ``switching.watch`` (e.g. ``switching.watch=[mbcd,
+learned]`` on model-based SAC runs, some with a shift and some without). Per run and
+watching detector, one row:
+
+* ``shift``: the run's first scheduled change, as ``gravity=4.81``, ``body_mass=1.5``
+  or ``friction=0.5`` (``none`` for a stationary run);
+* ``delay_steps``: real steps from the change to the detector's first alarm after it
+  (empty where it never flagged the change within the run);
+* ``false_alarms``: alarms before the change (the whole run if there is none);
+* ``stationary_steps``: the real steps the detector watched before the change (from the
+  run's own first step: a run from ``run.init_from`` counts from its start step).
+
+The ``detector`` column is the watch name (``mbcd`` is MBCD's detector, the baseline).
+Prints the table grouped by detector and shift.
+"""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import json
+from pathlib import Path
+
+from fastslow.config import load_config
+from fastslow.experiments import read_metrics
+
+COLUMNS = [
+    "detector",
+    "shift",
+    "seed",
+    "delay_steps",
+    "false_alarms",
+    "stationary_steps",
+    "change_step",
+    "start_step",
+    "total_steps",
+    "run",
+    "commit",
+]
+_SHIFT_NAMES = {"gravity": "gravity", "body_mass_scale": "body_mass", "friction_scale": "friction"}
+
+
+def _runs(paths: list[Path]) -> list[Path]:
+    out: list[Path] = []
+    for p in paths:
+        if (p / "metrics.jsonl").is_file():
+            out.append(p)
+        elif p.is_dir():
+            out += sorted(q for q in p.iterdir() if (q / "metrics.jsonl").is_file())
+    return out
+
+
+def run_rows(run: Path) -> list[dict]:
+    """The rows of one run (one per watching detector)."""
+    cfg = load_config(run / "config.yaml")
+    status = json.loads((run / "run.json").read_text(encoding="utf-8"))
+    start = int((status.get("init_from") or {}).get("step", 0))
+    rows = [r for r in read_metrics(run) if r.get("step", 0) > start and "agent/mode" in r]
+    last = rows[-1]["step"] if rows else start
+    shifts = [s for s in cfg.env.shifts if s.at_step >= start]
+    change = shifts[0].at_step if shifts else None
+    if change is None:
+        shift = "none"
+    else:
+        values = {k: v for k, v in shifts[0].changes().items()}
+        shift = ",".join(f"{_SHIFT_NAMES.get(k, k)}={v:g}" for k, v in values.items())
+    out = []
+    for name in cfg.switching.watch:
+        key = f"watch/{name}/alarm_at"
+        # an episode's alarms all lie inside it; one that holds the change counts as
+        # before it only if its first alarm does
+        before = sum(
+            r[f"watch/{name}/alarms"]
+            for r in rows
+            if change is None or (r["step"] <= change) or (r.get(key, change + 1) <= change)
+        )
+        after = [r[key] for r in rows if change is not None and r.get(key, 0) > change]
+        out.append(
+            {
+                "detector": name,
+                "shift": shift,
+                "seed": cfg.run.seed,
+                "delay_steps": after[0] - change if after and change is not None else "",
+                "false_alarms": before,
+                "stationary_steps": (change if change is not None else last) - start,
+                "change_step": "" if change is None else change,
+                "start_step": start,
+                "total_steps": last,
+                "run": f"{run.parent.name}/{run.name}",
+                "commit": (status.get("source") or {}).get("commit", ""),
+            }
+        )
+    return out
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    parser.add_argument("runs", nargs="+", type=Path, help="run or sweep directories")
+    parser.add_argument("--out", type=Path, help="CSV to write")
+    args = parser.parse_args()
+    rows = [row for run in _runs(args.runs) for row in run_rows(run)]
+    if args.out:
+        args.out.parent.mkdir(parents=True, exist_ok=True)
+        with args.out.open("w", newline="", encoding="utf-8") as f:
+            w = csv.DictWriter(f, COLUMNS)
+            w.writeheader()
+            w.writerows(rows)
+    groups: dict[tuple[str, str], list[dict]] = {}
+    for r in rows:
+        groups.setdefault((r["detector"], r["shift"]), []).append(r)
+    print("detector  shift            seeds  delays (steps)        false alarms / 10k stationary")
+    for (det, shift), rs in sorted(groups.items()):
+        delays = ", ".join(
+            "-" if shift == "none" else str(r["delay_steps"]) or "missed" for r in rs
+        )
+        fa = sum(r["false_alarms"] for r in rs)
+        stat = sum(r["stationary_steps"] for r in rs)
+        rate = 1e4 * fa / stat if stat else float("nan")
+        print(f"{det:9} {shift:16} {len(rs):5}  {delays:21} {fa} in {stat} ({rate:.2f})")
+
+
+if __name__ == "__main__":
+    main()

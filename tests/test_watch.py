@@ -1,0 +1,62 @@
+"""Watching detectors (switching.watch): they see every transition and change nothing."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import pytest
+from test_fast_slow import LEARNED
+
+from fastslow.config import ConfigError, load_config
+from fastslow.experiments import read_metrics, run_experiment
+
+
+def _sac_run(root: str, tmp_path: Path, name: str, *extra: str) -> list[dict]:
+    """Model-based SAC on the point mass, gravity 9.81 -> 3 at step 900."""
+    drop = ("switching.detector", "model.holdout_split", "model.refit_steps", "env.shifts")
+    drop += ("agent.total_steps",)
+    cfg = load_config(
+        f"{root}/recipes/quickstart_scratch.yaml",
+        [
+            *[o for o in LEARNED if not o.startswith(drop)],
+            "agent.kind=sac",
+            "env.shifts=[{at_step: 900, gravity: 3.0}]",
+            "agent.total_steps=1200",
+            "switching.mbcd.min_steps=300",
+            "run.threads=1",
+            f"logging.root_dir={tmp_path}",
+            f"logging.run_name={name}",
+            *extra,
+        ],
+    )
+    return read_metrics(run_experiment(cfg, recipe="q.yaml").run_dir.path)
+
+
+def test_watching_detectors_log_their_alarms_and_change_no_metric(
+    root: str, tmp_path: Path
+) -> None:
+    plain = _sac_run(root, tmp_path, "plain")
+    watched = _sac_run(root, tmp_path, "watched", "switching.watch=[mbcd, learned]")
+
+    def strip(rows: list[dict]) -> list[dict]:
+        drop = ("time", "watch/")
+        return [{k: v for k, v in r.items() if not k.startswith(drop)} for r in rows]
+
+    assert strip(watched) == strip(plain)  # the agent did exactly the same
+    episodes = [r for r in watched if "agent/mode" in r]
+    for name in ("mbcd", "learned"):
+        assert all(f"watch/{name}/alarms" in r for r in episodes)
+    # both flag the change at 900 and raised no false alarm before it. Measured, seeds
+    # 0-3: MBCD (context from step 300) at 905 / 963 / 1,015 / missed within 300 steps;
+    # the learned detector (10 calibration episodes) at 1,050 / 1,150 / 1,050 / 1,150
+    for name, latest in (("mbcd", 1000), ("learned", 1100)):
+        alarms = [r[f"watch/{name}/alarm_at"] for r in episodes if f"watch/{name}/alarm_at" in r]
+        assert alarms and 900 < alarms[0] <= latest, (name, alarms)
+
+
+def test_watch_needs_a_model_based_agent(root: str) -> None:
+    recipe = f"{root}/recipes/quickstart_scratch.yaml"
+    with pytest.raises(ConfigError, match=r"switching\.watch.*model-free SAC"):
+        load_config(recipe, ["agent.kind=sac", "sac.model_based=false", "switching.watch=[mbcd]"])
+    with pytest.raises(ConfigError, match=r"switching\.watch.*repeat"):
+        load_config(recipe, ["switching.watch=[mbcd, mbcd]"])
