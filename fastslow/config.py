@@ -451,13 +451,15 @@ class SwitchingConfig:
         "the published baseline; its keys: switching.mbcd).",
         paper="Sec. IV-D (oracle); Sec. VI names detection as open",
     )
-    watch: list[Literal["learned", "mbcd"]] = _f(
+    watch: list[Literal["learned", "mbcd", "evidence"]] = _f(
         factory=list,
         help="Detectors that only watch the training env, beside the agent's own, on any "
         "model-based agent: each scores every real transition with the agent's model, "
         "acts on nothing and logs watch/<name>/alarms, alarm_at and score per episode "
         "(fastslow.switching.DetectorWatch; how detectors are measured, "
-        "docs/fast_slow.md). Their settings are those of switching.detector's.",
+        "docs/fast_slow.md). Their settings are those of switching.detector's. "
+        "`evidence` never alarms: it logs each episode's mean signed residuals, novelty "
+        "and surprise (fastslow.switching.EvidenceRecorder), to design detectors on.",
     )
     mbcd: MBCDConfig = _f(factory=MBCDConfig, help="MBCD detector (switching.detector: mbcd).")
     learned: LearnedDetectorConfig = _f(

@@ -36,7 +36,7 @@ def test_watching_detectors_log_their_alarms_and_change_no_metric(
     root: str, tmp_path: Path
 ) -> None:
     plain = _sac_run(root, tmp_path, "plain")
-    watched = _sac_run(root, tmp_path, "watched", "switching.watch=[mbcd, learned]")
+    watched = _sac_run(root, tmp_path, "watched", "switching.watch=[mbcd, learned, evidence]")
 
     def strip(rows: list[dict]) -> list[dict]:
         drop = ("time", "watch/")
@@ -52,6 +52,19 @@ def test_watching_detectors_log_their_alarms_and_change_no_metric(
     for name, latest in (("mbcd", 1000), ("learned", 1100)):
         alarms = [r[f"watch/{name}/alarm_at"] for r in episodes if f"watch/{name}/alarm_at" in r]
         assert alarms and 900 < alarms[0] <= latest, (name, alarms)
+    # the evidence: the signed residuals turn systematic after the change. Measured
+    # (seed 0): the largest |mean residual| of a dimension per episode averages 0.21
+    # over the 14 scored episodes before the change and 1.66 over the 6 after it
+    dims = [k for k in episodes[-1] if k.startswith("watch/evidence/r") and "rg" not in k]
+    assert len(dims) == 3  # the point mass: position, velocity, reward
+
+    def bias(r: dict) -> float:
+        return max(abs(r[k]) for k in dims)
+
+    scored = [r for r in episodes if dims[0] in r]
+    before = [bias(r) for r in scored if r["step"] <= 900]
+    after = [bias(r) for r in scored if r["step"] > 900]
+    assert sum(after) / len(after) > 3 * sum(before) / len(before), (before, after)
 
 
 def test_watch_needs_a_model_based_agent(root: str) -> None:

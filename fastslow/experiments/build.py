@@ -41,6 +41,7 @@ from fastslow.planners import (
 )
 from fastslow.sac import SACModules, SACUpdate, done_fn_for, make_sac
 from fastslow.switching import EpisodeErrorDetector, MBCDDetector, OracleDetector, SwitchBack
+from fastslow.switching.evidence import EvidenceRecorder
 from fastslow.switching.watch import DetectorWatch
 from fastslow.timing import Stopwatch
 
@@ -253,11 +254,13 @@ def make_learner(cfg: Config, envs: RealEnvs, *, model_based: bool) -> MBPOLearn
 
 def make_detector(
     cfg: Config, kind: str | None = None
-) -> OracleDetector | EpisodeErrorDetector | MBCDDetector:
+) -> OracleDetector | EpisodeErrorDetector | MBCDDetector | EvidenceRecorder:
     """The change detector ``kind`` (default ``switching.detector``), from the recipe."""
     kind = cfg.switching.detector if kind is None else kind
     if kind == "oracle":
         return OracleDetector()
+    if kind == "evidence":
+        return EvidenceRecorder()
     if kind == "mbcd":
         return construct(cfg, MBCDDetector)
     return construct(cfg, EpisodeErrorDetector)

@@ -13,7 +13,9 @@ keys, so a run with watchers logs the same metrics as one without, plus, per epi
 * ``watch/<name>/alarms``: how many changes the detector raised in the episode;
 * ``watch/<name>/alarm_at``: the real step after its first flagged transition (as
   ``switch/change_detected_at``), only in episodes with an alarm;
-* ``watch/<name>/score``: its statistic at the episode's last step.
+* ``watch/<name>/score``: its statistic at the episode's last step;
+* for the evidence recorder (``evidence``, :mod:`fastslow.switching.evidence`), which
+  never alarms, the episode's mean residuals, novelty and surprise.
 
 After an alarm a detector recalibrates and goes on watching, so a run counts every
 false alarm, not only the first. ``benchmarks/detector_table.py`` turns runs into the
@@ -29,6 +31,7 @@ from tensordict import TensorDictBase
 
 from fastslow import keys
 from fastslow.switching.detectors import DetectorTransform
+from fastslow.switching.evidence import EvidenceRecorder
 
 __all__ = ["DetectorWatch"]
 
@@ -66,11 +69,13 @@ class DetectorWatch:
     def observe(self, batch: TensorDictBase, first_step: int) -> dict[str, Any]:
         """The batch's alarms per detector; ``first_step``: real steps before the batch."""
         out: dict[str, Any] = {}
-        for name in self.detectors:
+        for name, det in self.detectors.items():
             flags = batch[keys.NEXT, keys.WATCH, name, keys.CHANGE].reshape(-1)
             score = batch[keys.NEXT, keys.WATCH, name, keys.CHANGE_SCORE].reshape(-1)
             out[f"watch/{name}/alarms"] = int(flags.sum())
             if flags.any():
                 out[f"watch/{name}/alarm_at"] = first_step + int(flags.nonzero()[0]) + 1
             out[f"watch/{name}/score"] = float(score[-1])
+            if isinstance(det, EvidenceRecorder):
+                out.update(det.summary(batch, f"watch/{name}"))
         return out

@@ -5,6 +5,12 @@
 # 5,000 planner steps after the change (the paper: 10,000); the planner of every
 # CPU-scale recipe; 5 evaluation episodes every 500 steps.
 # Measured wall clock: see docs/results.md (CPU-scale protocol).
+# The pretraining of each seed is kept in the repository, made small with all of its
+# D_real (docs/results/pretrained/fig5_sac_cpu-s<seed>.pt; run from the repository root).
+# Seeds without a file there: pretrain and package them first:
+#   fastslow sweep recipes/paper/fig5_sac_cpu.yaml --seeds 3 --threads 1
+#   fastslow package runs/fig5_sac_cpu/s3 fig5_sac_cpu-s3 --keep-real 30000 \
+#       --out docs/results/pretrained
 env:
   name: HalfCheetah-v5
   max_episode_steps: 250
@@ -32,4 +38,4 @@ checkpoint:
   every: 2500
 run:
   seed: 0
-  init_from: runs/fig5_sac_cpu/s{seed}
+  init_from: docs/results/pretrained/fig5_sac_cpu-s{seed}.pt

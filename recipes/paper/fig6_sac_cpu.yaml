@@ -9,6 +9,12 @@
 # Measured wall clock on the 2-core dev machine, one thread, two runs at a time: 542-722 s
 # per run after the pretraining (6 runs, 2026-12-14/15; wall_clock_s in
 # docs/results/data/fig6.csv).
+# The pretraining of each seed is kept in the repository, made small with all of its
+# D_real (docs/results/pretrained/fig5_sac_cpu-s<seed>.pt; run from the repository root).
+# Seeds without a file there: pretrain and package them first:
+#   fastslow sweep recipes/paper/fig5_sac_cpu.yaml --seeds 3 --threads 1
+#   fastslow package runs/fig5_sac_cpu/s3 fig5_sac_cpu-s3 --keep-real 30000 \
+#       --out docs/results/pretrained
 env:
   name: HalfCheetah-v5
   max_episode_steps: 250
@@ -32,4 +38,4 @@ checkpoint:
   every: 2500
 run:
   seed: 0
-  init_from: runs/fig5_sac_cpu/s{seed}
+  init_from: docs/results/pretrained/fig5_sac_cpu-s{seed}.pt

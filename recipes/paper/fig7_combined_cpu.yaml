@@ -8,6 +8,12 @@
 # steps after the change (paper 2,500; 625 scaled, rounded up to the episode), then SAC
 # acting. 5 evaluation episodes every 500 steps (the paper: 10 every 2,500).
 # Measured wall clock: see docs/results.md (CPU-scale protocol).
+# The pretraining of each seed is kept in the repository, made small with all of its
+# D_real (docs/results/pretrained/fig5_sac_cpu-s<seed>.pt; run from the repository root).
+# Seeds without a file there: pretrain and package them first:
+#   fastslow sweep recipes/paper/fig5_sac_cpu.yaml --seeds 3 --threads 1
+#   fastslow package runs/fig5_sac_cpu/s3 fig5_sac_cpu-s3 --keep-real 30000 \
+#       --out docs/results/pretrained
 env:
   name: HalfCheetah-v5
   max_episode_steps: 250
@@ -44,4 +50,4 @@ checkpoint:
   every: 2500
 run:
   seed: 0
-  init_from: runs/fig5_sac_cpu/s{seed}
+  init_from: docs/results/pretrained/fig5_sac_cpu-s{seed}.pt

@@ -4,6 +4,12 @@
 #   fastslow sweep recipes/paper/fig8_model_error_cpu.yaml --seeds 0 1 2 --threads 1
 # Measured wall clock (one thread): 8-9 s per seed after the pretraining, seeds 0-2
 # (wall_clock_s in docs/results/data/fig8.csv).
+# The pretraining of each seed is kept in the repository, made small with all of its
+# D_real (docs/results/pretrained/fig5_sac_cpu-s<seed>.pt; run from the repository root).
+# Seeds without a file there: pretrain and package them first:
+#   fastslow sweep recipes/paper/fig5_sac_cpu.yaml --seeds 3 --threads 1
+#   fastslow package runs/fig5_sac_cpu/s3 fig5_sac_cpu-s3 --keep-real 30000 \
+#       --out docs/results/pretrained
 env:
   name: HalfCheetah-v5
   max_episode_steps: 250
@@ -19,4 +25,4 @@ sac:
   rollouts_per_epoch: 5000
 run:
   seed: 0
-  init_from: runs/fig5_sac_cpu/s{seed}
+  init_from: docs/results/pretrained/fig5_sac_cpu-s{seed}.pt
