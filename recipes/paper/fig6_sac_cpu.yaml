@@ -7,8 +7,8 @@
 # it: 1,250 steps instead of 2,500 (sac.retrain_delay). 5 evaluation episodes every
 # 500 steps (the paper: 10 every 2,500; its window has 4 evaluations, ours 10).
 # Measured wall clock on the 2-core dev machine, one thread, two runs at a time: 542-722 s
-# per run after the pretraining (6 runs, 2026-12-14/15; wall_clock_s in
-# docs/results/data/fig6.csv).
+# per run after the pretraining (6 runs from the first pretraining, 2026-12-14/15;
+# wall_clock_s in docs/results/data/archive/fig6-first-pretraining.csv).
 # The pretraining of each seed is kept in the repository, made small with all of its
 # D_real (docs/results/pretrained/fig5_sac_cpu-s<seed>.pt; run from the repository root).
 # Seeds without a file there: pretrain and package them first:
