@@ -14,7 +14,10 @@ watching detector, one row:
 * ``stationary_steps``: the real steps the detector watched before the change (from the
   run's own first step: a run from ``run.init_from`` counts from its start step).
 
-The ``detector`` column is the watch name (``mbcd`` is MBCD's detector, the baseline).
+The ``detector`` column is the watch name (``mbcd`` is MBCD's detector, the baseline);
+the ``evidence`` recorder, which never alarms, has no row. Each episode logs its first
+alarm's step only: an episode that holds the change and a false alarm before it would
+hide the detection, so runs should shift at an episode boundary (every recipe here does).
 Prints the table grouped by detector and shift.
 """
 
@@ -70,6 +73,8 @@ def run_rows(run: Path) -> list[dict]:
         shift = ",".join(f"{_SHIFT_NAMES.get(k, k)}={v:g}" for k, v in values.items())
     out = []
     for name in cfg.switching.watch:
+        if name == "evidence":  # records, never alarms
+            continue
         key = f"watch/{name}/alarm_at"
         # an episode's alarms all lie inside it; one that holds the change counts as
         # before it only if its first alarm does

@@ -439,29 +439,72 @@ class LearnedDetectorConfig:
 
 
 @dataclass
+class BiasDetectorConfig:
+    """The residual-bias CUSUM detector (fastslow.switching.BiasDetector)."""
+
+    calibration_episodes: int = _f(
+        10,
+        help="Scored episodes that make the reference level: those before the newest "
+        "`lag` earlier ones (so the first decision comes after calibration_episodes + lag "
+        "scored episodes, and after each alarm again).",
+        ge=2,
+    )
+    lag: int = _f(
+        5,
+        help="The newest earlier episodes kept out of the reference: it follows a learning "
+        "agent's slow drift while a change, faster, accumulates.",
+        ge=0,
+    )
+    gate: float = _f(
+        1.0,
+        help="A transition counts where the elites' disagreement over the noise they "
+        "predict (mean epistemic / aleatoric variance) is below this.",
+        gt=0,
+    )
+    min_share: float = _f(
+        0.5, help="Episodes with a smaller share of gated transitions are skipped.", ge=0, le=1
+    )
+    drift: float = _f(1.0, help="CUSUM drift, in calibration standard deviations.", ge=0)
+    min_threshold: float = _f(10.0, help="Lower bound of the CUSUM threshold.", gt=0)
+    margin: float = _f(
+        1.5,
+        help="The threshold is margin x the largest excursion of the calibration episodes "
+        "(or min_threshold if larger).",
+        gt=0,
+    )
+    clip: float = _f(5.0, help="The most one episode adds to a CUSUM.", gt=0)
+
+
+@dataclass
 class SwitchingConfig:
     """When to switch from fast to slow and back (Algorithm 1)."""
 
-    detector: Literal["oracle", "learned", "mbcd"] = _f(
+    detector: Literal["oracle", "learned", "mbcd", "bias"] = _f(
         "oracle",
         help="Change detector: `oracle` reads the env.shifts schedule (the paper's "
         "setting); `learned` runs a CUSUM on the model's mean surprise per episode "
         "(beyond the paper; fastslow.switching.EpisodeErrorDetector); `mbcd` is MBCD's "
         "likelihood-ratio CUSUM behind a novelty gate (fastslow.switching.MBCDDetector, "
-        "the published baseline; its keys: switching.mbcd).",
+        "the published baseline; its keys: switching.mbcd); `bias` runs per-dimension "
+        "CUSUMs on each episode's novelty-gated mean signed residual (beyond the paper; "
+        "fastslow.switching.BiasDetector; its keys: switching.bias).",
         paper="Sec. IV-D (oracle); Sec. VI names detection as open",
     )
-    watch: list[Literal["learned", "mbcd", "evidence"]] = _f(
+    watch: list[Literal["learned", "mbcd", "bias", "evidence"]] = _f(
         factory=list,
         help="Detectors that only watch the training env, beside the agent's own, on any "
         "model-based agent: each scores every real transition with the agent's model, "
         "acts on nothing and logs watch/<name>/alarms, alarm_at and score per episode "
         "(fastslow.switching.DetectorWatch; how detectors are measured, "
-        "docs/fast_slow.md). Their settings are those of switching.detector's. "
+        "docs/fast_slow.md). Each kind's settings are its own section's (switching.mbcd, "
+        "switching.learned with switching.calibration_episodes, switching.bias). "
         "`evidence` never alarms: it logs each episode's mean signed residuals, novelty "
         "and surprise (fastslow.switching.EvidenceRecorder), to design detectors on.",
     )
     mbcd: MBCDConfig = _f(factory=MBCDConfig, help="MBCD detector (switching.detector: mbcd).")
+    bias: BiasDetectorConfig = _f(
+        factory=BiasDetectorConfig, help="Residual-bias detector (switching.detector: bias)."
+    )
     learned: LearnedDetectorConfig = _f(
         factory=LearnedDetectorConfig,
         help="Learned detector (switching.detector: learned); its calibration length is "

@@ -119,7 +119,7 @@ def test_a_primed_oracle_flags_only_the_scheduled_change() -> None:
 
 
 def _detectors() -> dict[str, Any]:
-    from fastslow.switching import OracleDetector
+    from fastslow.switching import BiasDetector, OracleDetector
     from fastslow.switching.learned import EpisodeErrorDetector
     from fastslow.switching.mbcd import MBCDDetector
 
@@ -132,10 +132,19 @@ def _detectors() -> dict[str, Any]:
             model, calibration_episodes=2, min_threshold=0.5, drift=-1.0
         ),
         "mbcd": lambda: MBCDDetector(model, threshold=-1.0, min_steps=5, max_std=10.0),
+        "bias": lambda: BiasDetector(
+            model,
+            calibration_episodes=2,
+            lag=0,
+            min_share=0.0,
+            gate=1e9,
+            drift=-1.0,
+            min_threshold=0.5,
+        ),
     }
 
 
-@pytest.mark.parametrize("kind", ["oracle", "model_error", "episode_error", "mbcd"])
+@pytest.mark.parametrize("kind", ["oracle", "model_error", "episode_error", "mbcd", "bias"])
 def test_a_detector_on_a_batched_env_keeps_each_envs_state(kind: str) -> None:
     """Appended to a TorchRL SerialEnv of 2, a detector flags and scores each env as a
     detector watching that env alone does (same seeds), and checkpoints both states."""
@@ -146,20 +155,27 @@ def test_a_detector_on_a_batched_env_keeps_each_envs_state(kind: str) -> None:
     from fastslow.config import EnvConfig, ShiftConfig
     from fastslow.envs import make_env
 
-    cfg = EnvConfig(
-        name="fastslow/PointMass-v0",
-        max_episode_steps=20,
-        shifts=[ShiftConfig(at_step=30, gravity=3.0)],
-    )
+    cfgs = [  # the envs differ: episode ends (partial resets) and the change's step
+        EnvConfig(
+            name="fastslow/PointMass-v0",
+            max_episode_steps=20,
+            shifts=[ShiftConfig(at_step=30, gravity=3.0)],
+        ),
+        EnvConfig(
+            name="fastslow/PointMass-v0",
+            max_episode_steps=15,
+            shifts=[ShiftConfig(at_step=50, gravity=15.0)],
+        ),
+    ]
     make = _detectors()[kind]
     policy = TensorDictModule(
         lambda o: (0.3 - o[..., :1]).clamp(-1, 1), [keys.OBSERVATION], [keys.ACTION]
     )
-    batched = TransformedEnv(SerialEnv(2, lambda: make_env(cfg)), make())
+    batched = TransformedEnv(SerialEnv(2, [lambda c=c: make_env(c) for c in cfgs]), make())
     batched.set_seed(0)
     out = batched.rollout(80, policy, break_when_any_done=False)
     seed, alone = 0, []
-    for _ in range(2):  # SerialEnv seeds env i+1 with what env i's set_seed returned
+    for cfg in cfgs:  # SerialEnv seeds env i+1 with what env i's set_seed returned
         env = TransformedEnv(make_env(cfg), make())
         first, seed = seed, env.set_seed(seed)
         alone.append(env.rollout(80, policy, break_when_any_done=False))
@@ -178,4 +194,4 @@ def test_a_detector_on_a_batched_env_keeps_each_envs_state(kind: str) -> None:
     assert again.get_extra_state() == batched.transform.get_extra_state()
     assert len(again.get_extra_state()["last" if kind == "oracle" else "envs"]) == 2
     with pytest.raises(ValueError, match="state of 2 env"):
-        TransformedEnv(make_env(cfg), again).rollout(3, policy)
+        TransformedEnv(make_env(cfgs[0]), again).rollout(3, policy)

@@ -26,19 +26,13 @@ from fastslow import keys
 from fastslow.agents.base import AgentBase, Evaluation
 from fastslow.agents.mbpo_learner import MBPOLearner
 from fastslow.planners import PlannerPolicy
-from fastslow.switching import (
-    EpisodeErrorDetector,
-    FastSlowPolicy,
-    MBCDDetector,
-    OracleDetector,
-    SlowPhase,
-    SwitchBack,
-)
+from fastslow.switching import FastSlowPolicy, OracleDetector, SlowPhase, SwitchBack
+from fastslow.switching.detectors import DetectorTransform
 from fastslow.timing import Stopwatch
 
 __all__ = ["FastSlowAgent"]
 
-Detector = OracleDetector | EpisodeErrorDetector | MBCDDetector
+Detector = DetectorTransform
 
 
 def _mean(values: list[float]) -> float | None:
@@ -119,7 +113,7 @@ class FastSlowAgent(AgentBase):
         return self.learner.model if self.learner.fitted else None
 
     def _arm_detector(self) -> None:  # a learned detector needs a fitted model
-        if isinstance(self.detector, (EpisodeErrorDetector, MBCDDetector)) and self.learner.fitted:
+        if not isinstance(self.detector, OracleDetector) and self.learner.fitted:
             self.detector.model = self.learner.model
 
     def observe(self, batch: TensorDictBase) -> dict[str, Any]:

@@ -41,6 +41,8 @@ from fastslow.planners import (
 )
 from fastslow.sac import SACModules, SACUpdate, done_fn_for, make_sac
 from fastslow.switching import EpisodeErrorDetector, MBCDDetector, OracleDetector, SwitchBack
+from fastslow.switching.bias import BiasDetector
+from fastslow.switching.detectors import DetectorTransform
 from fastslow.switching.evidence import EvidenceRecorder
 from fastslow.switching.watch import DetectorWatch
 from fastslow.timing import Stopwatch
@@ -126,6 +128,16 @@ WIRING: dict[Callable[..., Any], dict[str, str]] = {
         "num_stds": "switching.mbcd.num_stds",
         "max_std": "switching.mbcd.max_std",
         "min_steps": "switching.mbcd.min_steps",
+    },
+    BiasDetector: {
+        "calibration_episodes": "switching.bias.calibration_episodes",
+        "lag": "switching.bias.lag",
+        "gate": "switching.bias.gate",
+        "min_share": "switching.bias.min_share",
+        "drift": "switching.bias.drift",
+        "min_threshold": "switching.bias.min_threshold",
+        "margin": "switching.bias.margin",
+        "clip": "switching.bias.clip",
     },
     EpisodeErrorDetector: {
         "calibration_episodes": "switching.calibration_episodes",
@@ -252,9 +264,7 @@ def make_learner(cfg: Config, envs: RealEnvs, *, model_based: bool) -> MBPOLearn
     return MBPOLearner(sac, update, d_real, mbpo, schedule=schedule, seed=cfg.run.seed)
 
 
-def make_detector(
-    cfg: Config, kind: str | None = None
-) -> OracleDetector | EpisodeErrorDetector | MBCDDetector | EvidenceRecorder:
+def make_detector(cfg: Config, kind: str | None = None) -> DetectorTransform:
     """The change detector ``kind`` (default ``switching.detector``), from the recipe."""
     kind = cfg.switching.detector if kind is None else kind
     if kind == "oracle":
@@ -263,6 +273,8 @@ def make_detector(
         return EvidenceRecorder()
     if kind == "mbcd":
         return construct(cfg, MBCDDetector)
+    if kind == "bias":
+        return construct(cfg, BiasDetector)
     return construct(cfg, EpisodeErrorDetector)
 
 

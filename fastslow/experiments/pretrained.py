@@ -117,7 +117,11 @@ def load_pretrained(spec: str | Path, seed: int = 0) -> Pretrained:
     """
     key = "run.init_from"
     path = resolve_path(spec, seed)
-    if str(spec).startswith(PREFIX) or is_packaged_file(path):
+    # a .pt outside a run's checkpoints/ is a packaged file (load_packaged names a
+    # missing sidecar)
+    packaged = is_packaged_file(path)
+    packaged = packaged or (path.suffix == ".pt" and path.parent.name != "checkpoints")
+    if str(spec).startswith(PREFIX) or packaged:
         try:
             file, meta, payload = load_packaged(str(spec) if str(spec).startswith(PREFIX) else path)
             cfg = packaged_config(meta)

@@ -1,15 +1,20 @@
 """Switching between the systems: change detectors, switch-back criteria, the policy."""
 
+from fastslow.switching.bias import BiasDetector
 from fastslow.switching.criteria import SlowPhase, SwitchBack, should_switch_back
-from fastslow.switching.detectors import OracleDetector
+from fastslow.switching.detectors import DetectorTransform, OracleDetector
+from fastslow.switching.evidence import EvidenceRecorder
 from fastslow.switching.learned import EpisodeErrorDetector, ModelErrorDetector, surprise
 from fastslow.switching.mbcd import MBCDDetector, mbcd_evidence
 from fastslow.switching.policy import FastSlowPolicy
 from fastslow.switching.watch import DetectorWatch
 
 __all__ = [
+    "BiasDetector",
+    "DetectorTransform",
     "DetectorWatch",
     "EpisodeErrorDetector",
+    "EvidenceRecorder",
     "FastSlowPolicy",
     "MBCDDetector",
     "ModelErrorDetector",

@@ -208,12 +208,18 @@ class OracleDetector(DetectorTransform):
         cols = {k: v.reshape(n, -1)[:, 0].tolist() for k, v in dyn.items()}
         return [{k: float(c[i]) for k, c in cols.items()} for i in range(n)]
 
-    def _detect(self, td: TensorDictBase, primed: bool = False) -> TensorDictBase:
+    def _detect(
+        self, td: TensorDictBase, primed: bool = False, mask: Sequence[bool] | None = None
+    ) -> TensorDictBase:
         n = env_count(td)
         primes = self._primed if len(self._primed) == n else [self._primed[0]] * n
         self.last.resize(n, "OracleDetector")
         flags, scores = [], []
         for i, now in enumerate(self._values(td, n)):
+            if mask is not None and not mask[i]:  # not reset: its entries are not its own
+                flags.append(False)
+                scores.append(0.0)
+                continue
             last, self.last.states[i] = self.last[i], now
             if primed and primes[i] is not None:
                 last, primes[i] = primes[i], None
@@ -230,7 +236,9 @@ class OracleDetector(DetectorTransform):
     def _reset(
         self, tensordict: TensorDictBase, tensordict_reset: TensorDictBase
     ) -> TensorDictBase:
-        return self._detect(tensordict_reset)
+        return self._detect(
+            tensordict_reset, mask=reset_mask(tensordict, env_count(tensordict_reset))
+        )
 
     def _step(self, tensordict: TensorDictBase, next_tensordict: TensorDictBase) -> TensorDictBase:
         return self._detect(next_tensordict, primed=True)

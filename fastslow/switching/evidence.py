@@ -33,6 +33,7 @@ from torchrl.data import Composite, Unbounded
 from fastslow import keys
 from fastslow.models import GaussianEnsemble
 from fastslow.switching.detectors import DetectorTransform, env_count
+from fastslow.switching.learned import elite_moments
 
 __all__ = ["EvidenceRecorder", "residual_evidence"]
 
@@ -59,14 +60,9 @@ def residual_evidence(
         >>> r.shape, nov.shape
         (torch.Size([4, 3]), torch.Size([4]))
     """
-    k = model.num_elites
-    x = model.normalize_inputs(obs.float(), action.float())
-    mean, logvar = model(x.expand(k, *x.shape), model.elite_idx)
-    mean = mean.float() * model.out_std + model.out_mean
-    alea = (torch.exp(logvar.float()) * model.out_std**2).mean(0)
-    epi = mean.var(0, unbiased=False)
+    pred, alea, epi = elite_moments(model, obs.float(), action.float())
     real = torch.cat([next_obs - obs, reward], -1).float()
-    residual = (real - mean.mean(0)) / (alea + epi).clamp_min(1e-12).sqrt()
+    residual = (real - pred) / (alea + epi).clamp_min(1e-12).sqrt()
     novelty = (epi / alea.clamp_min(1e-12)).mean(-1)
     return residual, novelty
 

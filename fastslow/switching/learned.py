@@ -36,7 +36,31 @@ from fastslow import keys
 from fastslow.models import GaussianEnsemble
 from fastslow.switching.detectors import DetectorTransform, PerEnv, env_count, reset_mask
 
-__all__ = ["CusumState", "EpisodeErrorDetector", "ModelErrorDetector", "surprise"]
+__all__ = [
+    "CusumState",
+    "EpisodeErrorDetector",
+    "ModelErrorDetector",
+    "elite_moments",
+    "surprise",
+]
+
+
+@torch.no_grad()
+def elite_moments(
+    model: GaussianEnsemble, obs: torch.Tensor, action: torch.Tensor
+) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+    """The elites' prediction of ``(s' - s, r)`` in env units, each ``[N, D]``.
+
+    Returns:
+        ``(mean, aleatoric, epistemic)``: the elites' mean prediction, their mean
+        predicted variance and the variance of their means.
+    """
+    k = model.num_elites
+    x = model.normalize_inputs(obs, action)
+    mean, logvar = model(x.expand(k, *x.shape), model.elite_idx)
+    mean = mean.float() * model.out_std + model.out_mean
+    var = torch.exp(logvar.float()) * model.out_std**2
+    return mean.mean(0), var.mean(0), mean.var(0, unbiased=False)
 
 
 @torch.no_grad()
@@ -55,13 +79,8 @@ def surprise(
         ...          torch.zeros(3, 1)).shape
         torch.Size([3])
     """
-    k = model.num_elites
-    x = model.normalize_inputs(obs, action)
-    mean, logvar = model(x.expand(k, *x.shape), model.elite_idx)
-    mean = mean.float() * model.out_std + model.out_mean
-    var = torch.exp(logvar.float()) * model.out_std**2
-    pred = mean.mean(0)
-    total = var.mean(0) + mean.var(0, unbiased=False)
+    pred, aleatoric, epistemic = elite_moments(model, obs, action)
+    total = aleatoric + epistemic
     real = torch.cat([next_obs - obs, reward], -1)
     return torch.log(((real - pred) ** 2 / total.clamp_min(1e-12)).mean(-1) + 1e-12)
 

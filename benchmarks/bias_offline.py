@@ -1,0 +1,82 @@
+"""Replay the residual-bias detector on the evidence runs logged (``switching.watch: [evidence]``).
+
+    python benchmarks/bias_offline.py PRETRAIN_RUN [CONTINUATION_RUN ...] [KEY=VALUE ...]
+
+:class:`~fastslow.switching.BiasDetector` decides from each episode's novelty-gated mean
+residual and gated share only, which the ``evidence`` watcher logs
+(``watch/evidence/rg<d>``, ``watch/evidence/gated``; its gate is the detector's default
+1.0). So its alarms can be replayed on runs already made, as if it had watched them:
+through the pretraining run from its first scored episode, then — for each continuation
+started from that pretraining's end (``run.init_from``, e.g. the Fig. 6 SAC runs of the
+same seed) — on through that run's episodes, the detector's state carried across the
+boundary as a detector that kept watching would carry it. ``KEY=VALUE`` sets detector
+arguments (e.g. ``drift=0.5``). Prints, per continuation, the alarms before the change
+(false alarms, counted over the pretraining's and the run's stationary steps) and the
+delay of the first alarm after it.
+"""
+
+from __future__ import annotations
+
+import copy
+import json
+import sys
+from pathlib import Path
+
+from fastslow.config import load_config
+from fastslow.switching import BiasDetector
+
+
+def _episodes(run: Path, after: int = 0) -> list[dict]:
+    rows = [json.loads(x) for x in (run / "metrics.jsonl").read_text().splitlines() if x]
+    return [r for r in rows if r["step"] > after and "watch/evidence/gated" in r]
+
+
+def _feed(det: BiasDetector, episodes: list[dict]) -> list[int]:
+    alarms = []
+    for r in episodes:
+        dims = sorted(
+            int(k.rsplit("rg", 1)[1]) for k in r if k.startswith("watch/evidence/rg")
+        )  # fmt: skip
+        m = [r[f"watch/evidence/rg{d}"] for d in dims] if dims else [float("nan")]
+        if det.update(m, r["watch/evidence/gated"]):
+            alarms.append(r["step"])
+    return alarms
+
+
+def main() -> None:
+    paths = [Path(a) for a in sys.argv[1:] if "=" not in a]
+    kwargs = {k: float(v) for k, v in (a.split("=", 1) for a in sys.argv[1:] if "=" in a)}
+    if "gate" in kwargs:  # the evidence watcher's gated means were taken at 1.0
+        raise SystemExit("gate cannot be replayed: watch/evidence/rg<d> were gated at 1.0")
+    for k in ("calibration_episodes", "lag"):
+        if k in kwargs:
+            kwargs[k] = int(kwargs[k])
+    pre, runs = paths[0], paths[1:]
+    det = BiasDetector(**kwargs)  # type: ignore[arg-type]
+    pre_eps = _episodes(pre)
+    pre_alarms = _feed(det, pre_eps)
+    episode = load_config(pre / "config.yaml").env.max_episode_steps
+    first = pre_eps[0]["step"] - episode if pre_eps else 0  # the first scored episode's start
+    end = pre_eps[-1]["step"] if pre_eps else 0
+    print(f"{pre}: {len(pre_eps)} scored episodes {first}-{end}, alarms {pre_alarms}")
+    for run in runs:
+        cfg = load_config(run / "config.yaml")
+        start = json.loads((run / "run.json").read_text())["init_from"]["step"]
+        change = next((s.at_step for s in cfg.env.shifts if s.at_step >= start), None)
+        d = copy.deepcopy(det)
+        eps = _episodes(run, after=start)
+        alarms = _feed(d, eps)
+        last = eps[-1]["step"] if eps else start
+        before = [a for a in alarms if change is None or a <= change]
+        after = [a for a in alarms if change is not None and a > change]
+        delay = after[0] - change if after and change is not None else None
+        print(
+            f"{run.name}: change at {change}; false alarms {len(pre_alarms) + len(before)} "
+            f"in {end - first + (change if change is not None else last) - start} stationary "
+            f"steps; delay {delay} "
+            f"(alarms {alarms})"
+        )
+
+
+if __name__ == "__main__":
+    main()

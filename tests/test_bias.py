@@ -1,0 +1,70 @@
+"""The residual-bias detector: a real shift flagged, novelty while SAC learns not."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import pytest
+from test_detector import point_mass_shift_rollout
+from test_watch import _sac_run
+
+from fastslow.switching import BiasDetector
+
+
+@pytest.mark.parametrize(("seed", "gravity"), [(0, 3.0), (3, 15.0)])
+def test_flags_a_real_shift_on_a_fixed_policy_and_is_quiet_before(
+    seed: int, gravity: float
+) -> None:
+    """A model fitted to 1,000 random point-mass transitions, then 5,000 random steps with
+    gravity changed at 4,000. Measured (defaults; seeds 0-3, g = 3, 15, 3, 15): flagged
+    at 4,150 / 4,150 / 4,150 / 4,250, nothing before (MBCD there: 309, 856, 167 steps
+    after, and missed once)."""
+    td = point_mass_shift_rollout(lambda m: BiasDetector(m), seed, gravity)
+    flags = (td["next", "change"].reshape(-1).nonzero().flatten() + 1).tolist()
+    assert flags, "the shift was never flagged"
+    assert 4000 < flags[0] <= 4300, flags
+
+
+@pytest.mark.parametrize("shifts", ["[{at_step: 900, gravity: 3.0}]", "[]"], ids=["g3", "none"])
+def test_a_learning_agents_novelty_raises_no_alarm_and_a_change_does(
+    shifts: str, root: str, tmp_path: Path
+) -> None:
+    """Model-based SAC learning on the point mass, the bias detector watching. Seed 3:
+    where the surprise detector raised its false alarm inside the agent and MBCD missed
+    the change. Measured (seeds 0-5, benchmarks/results/bias-pointmass.txt): the change
+    at 900 flagged at 1,100 / 1,100 / 1,200 / 1,100 / 1,200 / missed; with no change no
+    alarm in any seed over 1,200 steps — but over 2,500 steps false alarms in 5 of 6
+    (docs/fast_slow.md); MBCD flagged at 905 / 963 / 1,015 / missed / 906 / 949."""
+    rows = _sac_run(
+        root, tmp_path, "bias", "switching.watch=[bias]", "run.seed=3", f"env.shifts={shifts}"
+    )
+    alarms = [r["watch/bias/alarm_at"] for r in rows if "watch/bias/alarm_at" in r]
+    if shifts == "[]":
+        assert alarms == []
+    else:
+        assert alarms and 900 < alarms[0] <= 1100, alarms
+
+
+def test_its_state_survives_a_checkpoint() -> None:
+    det = BiasDetector(calibration_episodes=3, lag=0, min_threshold=5.0)
+    for m in ([0.1, 0.0], [-0.1, 0.1], [0.0, -0.1], [0.5, 0.0]):
+        det.update(m, share=1.0)
+    again = BiasDetector(calibration_episodes=3, lag=0, min_threshold=5.0)
+    again.load_state_dict(det.state_dict())
+    assert again.get_extra_state() == det.get_extra_state() and again.calibrated
+    assert [again.update([2.0, 0.0], 1.0) for _ in range(3)] == [
+        det.update([2.0, 0.0], 1.0) for _ in range(3)
+    ]
+    assert det.alarms and again.alarms == det.alarms
+    assert not det.update([9.0, 9.0], share=0.2)  # too few known transitions: no evidence
+
+
+def test_the_reference_leaves_out_the_newest_lag_episodes() -> None:
+    """calibration 3, lag 1: the 5th episode is standardised by episodes 1-3; the 4th
+    (an outlier here) stays out of the reference, so it cannot hide the 5th's bias."""
+    det = BiasDetector(calibration_episodes=3, lag=1, drift=0.0, clip=100.0)
+    for m in ([0.1], [-0.1], [0.0], [50.0]):
+        assert not det.update(m, share=1.0)
+    assert det.statistic == 0.0 and det.calibrated
+    det.update([1.0], share=1.0)
+    assert det.statistic == pytest.approx(10.0)  # (1.0 - 0.0) / 0.1: episodes 1-3 only
