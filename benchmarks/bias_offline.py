@@ -1,6 +1,7 @@
 """Replay the residual-bias detector on the evidence runs logged (``switching.watch: [evidence]``).
 
-    python benchmarks/bias_offline.py PRETRAIN_RUN [CONTINUATION_RUN ...] [KEY=VALUE ...]
+    python benchmarks/bias_offline.py PRETRAIN_RUN [CONTINUATION_RUN ...] [KEY=VALUE ...] \
+        [--append docs/results/data/detector.csv]
 
 :class:`~fastslow.switching.BiasDetector` decides from each episode's novelty-gated mean
 residual and gated share only, which the ``evidence`` watcher logs
@@ -12,12 +13,15 @@ same seed) — on through that run's episodes, the detector's state carried acro
 boundary as a detector that kept watching would carry it. ``KEY=VALUE`` sets detector
 arguments (e.g. ``drift=0.5``). Prints, per continuation, the alarms before the change
 (false alarms, counted over the pretraining's and the run's stationary steps) and the
-delay of the first alarm after it.
+delay of the first alarm after it; ``--append CSV`` adds one row per continuation to a
+``benchmarks/detector_table.py`` table (``detector`` = ``bias``, ``run`` naming both runs
+and "replay").
 """
 
 from __future__ import annotations
 
 import copy
+import csv
 import json
 import sys
 from pathlib import Path
@@ -44,8 +48,13 @@ def _feed(det: BiasDetector, episodes: list[dict]) -> list[int]:
 
 
 def main() -> None:
-    paths = [Path(a) for a in sys.argv[1:] if "=" not in a]
-    kwargs = {k: float(v) for k, v in (a.split("=", 1) for a in sys.argv[1:] if "=" in a)}
+    args = sys.argv[1:]  # run directories (they may hold "=", e.g. gravity=6.81-s2)
+    append = None
+    if "--append" in args:
+        i = args.index("--append")
+        append, args = Path(args[i + 1]), args[:i] + args[i + 2 :]
+    paths = [Path(a) for a in args if Path(a).exists()]
+    kwargs = {k: float(v) for k, v in (a.split("=", 1) for a in args if not Path(a).exists())}
     if "gate" in kwargs:  # the evidence watcher's gated means were taken at 1.0
         raise SystemExit("gate cannot be replayed: watch/evidence/rg<d> were gated at 1.0")
     for k in ("calibration_episodes", "lag"):
@@ -70,10 +79,23 @@ def main() -> None:
         before = [a for a in alarms if change is None or a <= change]
         after = [a for a in alarms if change is not None and a > change]
         delay = after[0] - change if after and change is not None else None
+        stationary = end - first + (change if change is not None else last) - start
+        if append is not None:
+            status = json.loads((run / "run.json").read_text())
+            shift = "none" if change is None else ",".join(
+                f"{k.removesuffix('_scale')}={v:g}"
+                for k, v in next(x for x in cfg.env.shifts if x.at_step == change).changes().items()
+            )  # fmt: skip
+            with append.open("a", newline="", encoding="utf-8") as f:
+                csv.writer(f).writerow([
+                    "bias", shift, cfg.run.seed, "" if delay is None else delay,
+                    len(pre_alarms) + len(before), stationary, "" if change is None else change,
+                    first, last, f"{pre.parent.name}/{pre.name} + {run.parent.name}/{run.name} "
+                    "(replay)", (status.get("source") or {}).get("commit", ""),
+                ])  # fmt: skip
         print(
             f"{run.name}: change at {change}; false alarms {len(pre_alarms) + len(before)} "
-            f"in {end - first + (change if change is not None else last) - start} stationary "
-            f"steps; delay {delay} "
+            f"in {stationary} stationary steps; delay {delay} "
             f"(alarms {alarms})"
         )
 

@@ -1,6 +1,7 @@
 """Detection delay and false alarms of watching detectors, from run directories.
 
-    python benchmarks/detector_table.py RUN_OR_SWEEP_DIR... [--out docs/results/data/detector.csv]
+    python benchmarks/detector_table.py RUN_OR_SWEEP_DIR... [--out docs/results/data/detector.csv] \
+        [--evidence docs/results/data/evidence_cpu.csv]
 
 Each run must have watched with ``switching.watch`` (e.g. ``switching.watch=[mbcd,
 learned]`` on model-based SAC runs, some with a shift and some without). Per run and
@@ -13,6 +14,10 @@ watching detector, one row:
 * ``false_alarms``: alarms before the change (the whole run if there is none);
 * ``stationary_steps``: the real steps the detector watched before the change (from the
   run's own first step: a run from ``run.init_from`` counts from its start step).
+
+``--evidence CSV`` also writes the per-episode evidence of runs that watched with
+``evidence`` (one row per scored episode: ``run, seed, shift, step``, the gated mean
+residual of every dimension ``rg<d>``, ``gated``, ``novelty``, ``surprise``).
 
 The ``detector`` column is the watch name (``mbcd`` is MBCD's detector, the baseline);
 the ``evidence`` recorder, which never alarms, has no row. Each episode logs its first
@@ -102,12 +107,38 @@ def run_rows(run: Path) -> list[dict]:
     return out
 
 
+def evidence_rows(run: Path) -> list[dict]:
+    """One row per episode the ``evidence`` watcher scored."""
+    cfg = load_config(run / "config.yaml")
+    if "evidence" not in cfg.switching.watch:
+        return []
+    shift = run_rows(run)[0]["shift"] if len(cfg.switching.watch) > 1 else ""
+    out = []
+    for r in read_metrics(run):
+        if "watch/evidence/gated" not in r:
+            continue
+        row = {"run": f"{run.parent.name}/{run.name}", "seed": cfg.run.seed, "shift": shift}
+        row["step"] = r["step"]
+        row.update({k.removeprefix("watch/evidence/"): v for k, v in r.items()
+                    if k.startswith("watch/evidence/")})  # fmt: skip
+        out.append(row)
+    return out
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     parser.add_argument("runs", nargs="+", type=Path, help="run or sweep directories")
     parser.add_argument("--out", type=Path, help="CSV to write")
+    parser.add_argument("--evidence", type=Path, help="CSV of the per-episode evidence")
     args = parser.parse_args()
     rows = [row for run in _runs(args.runs) for row in run_rows(run)]
+    if args.evidence:
+        ev = [row for run in _runs(args.runs) for row in evidence_rows(run)]
+        names = list(dict.fromkeys(k for r in ev for k in r))
+        with args.evidence.open("w", newline="", encoding="utf-8") as f:
+            w = csv.DictWriter(f, names)
+            w.writeheader()
+            w.writerows(ev)
     if args.out:
         args.out.parent.mkdir(parents=True, exist_ok=True)
         with args.out.open("w", newline="", encoding="utf-8") as f:
