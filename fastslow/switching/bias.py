@@ -204,10 +204,7 @@ class BiasDetector(DetectorTransform):
         n = env_count(next_tensordict)
         self.envs.resize(n, "BiasDetector")
         if self.model is not None:
-            obs = tensordict.get(keys.OBSERVATION).reshape(n, -1)
-            act = tensordict.get(keys.ACTION).reshape(n, -1)
-            nxt = next_tensordict.get(keys.OBSERVATION).reshape(n, -1)
-            rew = next_tensordict.get(keys.REWARD).reshape(n, -1)
+            obs, act, nxt, rew = self._transitions(tensordict, next_tensordict, n)
             residual, novelty = residual_evidence(self.model, obs, act, nxt, rew)
             for c, r, nov in zip(self.envs, residual.double(), novelty.tolist(), strict=True):
                 if not (math.isfinite(nov) and bool(torch.isfinite(r).all())):

@@ -129,6 +129,18 @@ class DetectorTransform(Transform):
         td.set(self.out_keys[1], score.reshape(shape))
         return td
 
+    @staticmethod
+    def _transitions(
+        tensordict: TensorDictBase, next_tensordict: TensorDictBase, n: int
+    ) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor, torch.Tensor]:
+        """``(obs, action, next_obs, reward)`` of the step, each ``[n, dim]``."""
+        return (
+            tensordict.get(keys.OBSERVATION).reshape(n, -1),
+            tensordict.get(keys.ACTION).reshape(n, -1),
+            next_tensordict.get(keys.OBSERVATION).reshape(n, -1),
+            next_tensordict.get(keys.REWARD).reshape(n, -1),
+        )
+
     def watch_as(self, name: str) -> DetectorTransform:
         """Write under ``("watch", name, ...)``: a detector that only watches.
 

@@ -129,10 +129,7 @@ class EvidenceRecorder(DetectorTransform):
         n = env_count(next_tensordict)
         residual = novelty = None
         if self.model is not None:
-            obs = tensordict.get(keys.OBSERVATION).reshape(n, -1)
-            act = tensordict.get(keys.ACTION).reshape(n, -1)
-            nxt = next_tensordict.get(keys.OBSERVATION).reshape(n, -1)
-            rew = next_tensordict.get(keys.REWARD).reshape(n, -1)
+            obs, act, nxt, rew = self._transitions(tensordict, next_tensordict, n)
             residual, novelty = residual_evidence(self.model, obs, act, nxt, rew)
         self._write_evidence(next_tensordict, residual, novelty)
         return self._write(next_tensordict, [False] * n, [0.0] * n)

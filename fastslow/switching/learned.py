@@ -223,10 +223,7 @@ class ModelErrorDetector(DetectorTransform):
         self.envs.resize(n, type(self).__name__)
         if self.model is None:
             return [None] * n
-        obs = tensordict.get(keys.OBSERVATION).reshape(n, -1).float()
-        act = tensordict.get(keys.ACTION).reshape(n, -1).float()
-        nxt = next_tensordict.get(keys.OBSERVATION).reshape(n, -1).float()
-        rew = next_tensordict.get(keys.REWARD).reshape(n, -1).float()
+        obs, act, nxt, rew = (t.float() for t in self._transitions(tensordict, next_tensordict, n))
         z = surprise(self.model, obs, act, nxt, rew).tolist()
         return [v if math.isfinite(v) else None for v in z]
 

@@ -209,10 +209,7 @@ class MBCDDetector(DetectorTransform):
         self._resize(n)
         llr, dis = [math.nan] * n, [math.nan] * n
         if self.model is not None:
-            obs = tensordict.get(keys.OBSERVATION).reshape(n, -1)
-            act = tensordict.get(keys.ACTION).reshape(n, -1)
-            nxt = next_tensordict.get(keys.OBSERVATION).reshape(n, -1)
-            rew = next_tensordict.get(keys.REWARD).reshape(n, -1)
+            obs, act, nxt, rew = self._transitions(tensordict, next_tensordict, n)
             llr_t, dis_t = mbcd_evidence(self.model, obs, act, nxt, rew.float(), self.num_stds)
             llr, dis = llr_t.tolist(), dis_t.tolist()
         flags = []
