@@ -113,8 +113,9 @@ class FastSlowAgent(AgentBase):
         return self.learner.model if self.learner.fitted else None
 
     def _arm_detector(self) -> None:  # a learned detector needs a fitted model
-        if not isinstance(self.detector, OracleDetector) and self.learner.fitted:
-            self.detector.model = self.learner.model
+        model = self.fitted_model()
+        if not isinstance(self.detector, OracleDetector) and model is not None:
+            self.detector.model = model
 
     def observe(self, batch: TensorDictBase) -> dict[str, Any]:
         """One episode of Algorithm 1: learn in the current mode; fast -> slow on a change."""
