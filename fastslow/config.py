@@ -594,9 +594,9 @@ class RunConfig:
     seed: int = _f(0, help="Seeds torch, numpy, random and the envs.", ge=0)
     device: str = _f(
         "cpu",
-        help="Torch device of the run. Only `cpu` runs today: the components take a "
-        "device, but the agents do not place them on one yet, so any other value is "
-        "refused at load time (an unavailable device names what is missing).",
+        help="Torch device of the model, SAC, D_real, D_art and the planners (`cpu`, "
+        "`cuda`, `cuda:1`, ...); the envs, their transforms and the collector stay on the "
+        "CPU. A device this machine does not have is refused at load time.",
     )
     threads: int | None = _f(None, help="torch.set_num_threads; None keeps torch's default.", ge=1)
     init_from: str | None = _f(
@@ -622,7 +622,7 @@ class RunConfig:
             return []
         import torch
 
-        kind = self.device.split(":")[0]
+        kind, _, index = self.device.partition(":")
         backend = getattr(torch, kind, None)
         available = bool(backend is not None and backend.is_available())
         if not available:
@@ -633,14 +633,17 @@ class RunConfig:
                     f"(torch.{kind}.is_available() is False); use run.device=cpu",
                 )
             ]
-        return [
-            (
-                "device",
-                f"{self.device!r}: the agents run on the CPU only so far (the "
-                "runner does not place models, SAC and planners on another device "
-                "yet); use run.device=cpu",
-            )
-        ]
+        if index:
+            count = int(getattr(backend, "device_count", lambda: 1)())
+            if not index.isdigit() or int(index) >= count:
+                return [
+                    (
+                        "device",
+                        f"{self.device!r}: this machine has {count} {kind} device(s), "
+                        f"{kind}:0 to {kind}:{count - 1}",
+                    )
+                ]
+        return []
 
 
 @dataclass

@@ -39,7 +39,8 @@ def buffer_state(buffer: ReplayBuffer) -> dict[str, Any]:
     """
     n = len(buffer)
     return {
-        "rows": buffer.storage[:n].clone() if n else None,
+        # on the CPU (a GPU storage's rows too): checkpoints load on the CPU
+        "rows": buffer.storage[:n].cpu().clone() if n else None,
         "writer": buffer.writer.state_dict(),
     }
 
@@ -55,6 +56,11 @@ def load_buffer_state(buffer: ReplayBuffer, state: dict[str, Any]) -> None:
                 f"load_buffer_state: {rows.shape[0]} saved rows exceed the buffer's "
                 f"capacity {buffer.storage.max_size}"
             )
+        if rows.device is not None and rows.device.type != "cpu":
+            # saved from a GPU storage by an older version and loaded with
+            # map_location="cpu": CPU tensors under a GPU label; drop the label so the
+            # storage moves them to its own device
+            rows = rows.clear_device_()
         buffer.extend(rows)
     buffer.writer.load_state_dict(state["writer"])
 

@@ -16,7 +16,7 @@ PKG = Path(__file__).resolve().parent.parent / "fastslow"
 
 COMPONENTS = {
     "envs", "models", "planners", "sac", "switching", "types",
-    "keys", "validation", "seeding", "state", "timing", "perf",
+    "keys", "validation", "seeding", "state", "timing", "perf", "devices",
 }  # fmt: skip
 AGENTS = {"agents"}
 APP = {"config", "experiments", "cli", "bench", "__main__", "__init__"}

@@ -100,12 +100,12 @@ ERRORS = [
     ("env:\n  name: HalfCheetah-v9\n", [], ["env.name", "'HalfCheetah-v5'"]),
     ("model:\n  weight_decay: .nan\n", [], ["model.weight_decay", "finite"]),
     ("run:\n  device: gpu\n", [], ["run.device", "'gpu'"]),
-    # a device that is not there, or not wired yet, fails at load time (it ran on the
-    # CPU and exited 0 before 2026-12-15)
+    # a device that is not there fails at load time (it ran on the CPU and exited 0
+    # before 2026-12-15); cuda:99 is missing on a GPU machine too
     (
         "",
-        ["run.device=cuda"],
-        ["run.device", "'cuda'", "use run.device=cpu"],
+        ["run.device=cuda:99"],
+        ["run.device", "'cuda:99'"],
     ),
     ("agent: [1, 2]\n", [], ["agent", "expected a mapping"]),
     ("- a\n- b\n", [], ["expected a mapping of sections"]),

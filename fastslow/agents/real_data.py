@@ -15,14 +15,14 @@ __all__ = ["TRANSITION_KEYS", "extend_real", "make_real_buffer"]
 TRANSITION_KEYS = (*keys.TRANSITION, keys.COLLECTED_AT)
 
 
-def make_real_buffer(capacity: int) -> TensorDictReplayBuffer:
-    """``D_real``: a TorchRL replay buffer of real transitions.
+def make_real_buffer(capacity: int, device: torch.device | str = "cpu") -> TensorDictReplayBuffer:
+    """``D_real``: a TorchRL replay buffer of real transitions, stored on ``device``.
 
     Examples:
         >>> len(make_real_buffer(1000))
         0
     """
-    return TensorDictReplayBuffer(storage=LazyTensorStorage(capacity))
+    return TensorDictReplayBuffer(storage=LazyTensorStorage(capacity, device=device))
 
 
 def extend_real(buffer: TensorDictReplayBuffer, batch: TensorDictBase, first_step: int) -> None:

@@ -7,7 +7,9 @@ raw gymnasium loop), ``e2e`` (the quickstart recipe: steps/s and where the time 
 ``e2e_paper`` (every reduced paper recipe: hours, so only when asked for by name
 with ``--only e2e_paper``) and ``peers`` (model-free SAC on HalfCheetah end to end:
 ours vs TorchRL's sota-implementations loop and Stable-Baselines3; ``--only peers``,
-``pip install 'fastslow[peers]'``). The result is written as JSON (``{"machine":
+``pip install 'fastslow[peers]'``) and ``device`` (the model, SAC and planner on a GPU
+against the CPU: equal results and speed; ``--only device``, where CUDA is). The result
+is written as JSON (``{"machine":
 {date, source, cpu, threads, …}, "command": …, "results": [{name, unit, ours,
 baseline, baseline_name, ratio}, …]}``, an entry with ``measured`` figures and a
 ``failed`` flag where it has them) and printed as a table; ``ratio > 1`` means ours is
@@ -62,6 +64,12 @@ def _peers(quick: bool) -> list[Result]:
     return run(quick=quick)
 
 
+def _device(quick: bool) -> list[Result]:
+    from fastslow.bench.device import run
+
+    return run(quick=quick)
+
+
 def _e2e_paper(quick: bool) -> list[Result]:
     from fastslow.bench.e2e import run_paper
 
@@ -77,6 +85,7 @@ GROUPS: dict[str, Callable[[bool], list[Result]]] = {
     "e2e": _e2e,
     "e2e_paper": _e2e_paper,
     "peers": _peers,
+    "device": _device,
 }
 
 #: The groups a plain ``fastslow bench`` runs (``e2e_paper`` takes hours, ``peers``

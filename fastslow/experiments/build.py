@@ -224,7 +224,10 @@ def make_planner(
         >>> policy.optimizer.population, policy.optimizer.horizon
         (16, 30)
     """
-    optimizer = construct(cfg, CEMOptimizer, low=low, high=high, generator=generator)
+    device = model.in_mean.device  # the bounds go where the model is
+    optimizer = construct(
+        cfg, CEMOptimizer, low=low.to(device), high=high.to(device), generator=generator
+    )
     objective = construct(cfg, ModelReturn, model)
     if cfg.planner.prior == "sac":
         if sac is None:
@@ -241,22 +244,30 @@ def make_learner(cfg: Config, envs: RealEnvs, *, model_based: bool) -> MBPOLearn
     """SAC, ``D_real`` and (model-based) the model, its trainer and ``D_art``.
 
     Built in this order (each draws its initial weights from the global RNG): SAC, its
-    update, ``D_real``, the model, its trainer, ``D_art``.
+    update, ``D_real``, the model, its trainer, ``D_art``; each on ``run.device`` (the
+    weights are drawn on the CPU and moved, so they are the same on every device).
     """
     low, high = envs.bounds
+    device = torch.device(cfg.run.device)
     obs_dim = envs.env.observation_spec[keys.OBSERVATION].shape[-1]
-    sac = construct(cfg, make_sac, obs_dim, low, high)
+    sac = construct(cfg, make_sac, obs_dim, low, high)  # drawn by the CPU RNG, as on the CPU
+    if device.type != "cpu":  # the same weights on the device (.to() would part FastSACLoss's
+        on_device = construct(cfg, make_sac, obs_dim, low, high, device=device)  # shared ones)
+        on_device.loss.load_state_dict(sac.loss.state_dict())
+        sac = on_device
     update = construct(cfg, SACUpdate, sac)
-    d_real = make_real_buffer(cfg.agent.buffer_size)
+    d_real = make_real_buffer(cfg.agent.buffer_size, device=device)
     mbpo = None
     if model_based:
-        model = construct(cfg, GaussianEnsemble, obs_dim, low.numel())
+        model = construct(cfg, GaussianEnsemble, obs_dim, low.numel()).to(device)
         mbpo = construct(
             cfg,
             MBPOModel,
             model=model,
             trainer=construct(cfg, EnsembleTrainer, model, split_seed=cfg.run.seed),
-            d_art=TensorDictReplayBuffer(storage=LazyTensorStorage(cfg.sac.art_capacity)),
+            d_art=TensorDictReplayBuffer(
+                storage=LazyTensorStorage(cfg.sac.art_capacity, device=device)
+            ),
             done_fn=done_fn_for(cfg.env.name),
             weights=construct(cfg, SampleWeighting),
         )
@@ -297,7 +308,7 @@ def _planner(
 ) -> PlannerPolicy:
     """A planner on ``model`` with its own generator (``run.seed + offset``)."""
     low, high = envs.bounds
-    gen = torch.Generator().manual_seed(cfg.run.seed + offset)
+    gen = torch.Generator().manual_seed(cfg.run.seed + offset)  # CPU: see fastslow.devices
     return make_planner(cfg, model, low, high, sac=sac, generator=gen)
 
 
@@ -326,6 +337,7 @@ def _build_agent(cfg: Config, envs: RealEnvs, timer: Stopwatch | None) -> AgentB
     if kind == "planner":
         obs_dim = envs.env.observation_spec[keys.OBSERVATION].shape[-1]
         model = construct(cfg, GaussianEnsemble, obs_dim, envs.bounds[0].numel())
+        model = model.to(torch.device(cfg.run.device))
         trainer = construct(cfg, EnsembleTrainer, model, split_seed=cfg.run.seed)
         return construct(
             cfg,
@@ -334,7 +346,7 @@ def _build_agent(cfg: Config, envs: RealEnvs, timer: Stopwatch | None) -> AgentB
             trainer,
             _planner(cfg, model, envs, 1),
             _planner(cfg, model, envs, 2),
-            make_real_buffer(cfg.agent.buffer_size),
+            make_real_buffer(cfg.agent.buffer_size, device=model.in_mean.device),
             weights=construct(cfg, SampleWeighting),
             shift_steps=shift_steps,
             seed=cfg.run.seed,

@@ -172,7 +172,9 @@ class CheckpointStore:
                 "the file is truncated or corrupted"
             )
         try:
-            return torch.load(io.BytesIO(payload), weights_only=False)
+            # on the CPU whatever device saved it; load_state_dict moves each part to
+            # where the run keeps it (a checkpoint resumes on another run.device)
+            return torch.load(io.BytesIO(payload), weights_only=False, map_location="cpu")
         except Exception as exc:  # a hash-clean payload that torch cannot read
             raise CheckpointError(f"checkpoint {path}: cannot unpickle ({exc})") from exc
 

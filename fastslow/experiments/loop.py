@@ -30,6 +30,7 @@ from torchrl.envs import SerialEnv, TransformedEnv
 from fastslow import keys
 from fastslow.agents import AgentBase, ModelErrorProbe, evaluate, evaluate_batch
 from fastslow.config import Config
+from fastslow.devices import on_device
 from fastslow.envs import DynamicsShift, make_env
 from fastslow.experiments.context import RunContext
 from fastslow.seeding import EVAL_SEED_OFFSET
@@ -170,6 +171,7 @@ class RealEnvs:
                 ``agent.planner_eval_batch > 1``): one planning call per step for all.
         """
         self.eval_shift.set_values(self.shift.values)
+        policy = on_device(policy, ctx.device)  # the envs are on the CPU
         kw = {"episodes": ctx.cfg.agent.eval_episodes, "max_steps": ctx.cfg.env.max_episode_steps}
         if batched and self.batch_envs:
             for e in self.batch_envs:
@@ -317,7 +319,7 @@ def run_agent(ctx: RunContext, envs: RealEnvs, agent: AgentBase) -> dict[str, An
     if agent.evaluate_first and not ctx.checkpoints.resuming and ctx.checkpoints.init is None:
         log.last_eval = envs.evaluate(ctx, agent.evaluation().policy, 0)
         log.next_eval = cfg.agent.eval_every
-    policy = log.timed_policy(agent.policy)
+    policy = log.timed_policy(on_device(agent.policy, ctx.device))
     collector = ctx.checkpoints.start(
         parts, lambda: envs.collector(cfg, policy, agent.random_steps)
     )
@@ -361,7 +363,10 @@ def _run_probe(ctx: RunContext, envs: RealEnvs, agent: ModelErrorProbe) -> dict[
     agent.begin()
     steps = cfg.env.max_episode_steps
     collector = Collector(
-        envs.env, agent.policy, frames_per_batch=steps, total_frames=agent.probe_episodes * steps
+        envs.env,
+        on_device(agent.policy, ctx.device),
+        frames_per_batch=steps,
+        total_frames=agent.probe_episodes * steps,
     )
     try:
         for batch in collector:

@@ -22,6 +22,8 @@ import torch
 import torch.nn.functional as F
 from torch import Tensor, nn
 
+from fastslow.devices import randn, randperm
+
 __all__ = ["EnsembleLinear", "FoldedMeanModel", "GaussianEnsemble", "Propagation"]
 
 #: How a rollout picks the member that predicts each particle's next step:
@@ -302,9 +304,7 @@ class GaussianEnsemble(nn.Module):
         mean, logvar = self(self.normalize_inputs(obs, action), members, mean_only=deterministic)
         mean = mean.float()
         if not deterministic:
-            noise = torch.randn(
-                mean.shape, device=mean.device, dtype=mean.dtype, generator=generator
-            )
+            noise = randn(*mean.shape, device=mean.device, dtype=mean.dtype, generator=generator)
             mean = mean + noise * torch.exp(0.5 * logvar.float())
         out = mean * self.out_std + self.out_mean
         return obs + out[..., : self.obs_dim], out[..., self.obs_dim :]
@@ -317,7 +317,7 @@ class GaussianEnsemble(nn.Module):
         """
         reps = -(-n // self.num_elites)
         idx = self.elite_idx.repeat(reps)[:n]
-        return idx[torch.randperm(n, generator=generator, device=idx.device)]
+        return idx[randperm(n, generator=generator, device=idx.device)]
 
     @torch.no_grad()
     def predict(

@@ -29,6 +29,8 @@ from typing import Any, Literal
 import torch
 from torch import Tensor
 
+from fastslow.devices import randn
+
 __all__ = ["CEMOptimizer", "PlanResult", "colored_noise"]
 
 Objective = Callable[[Tensor], Tensor]
@@ -65,7 +67,7 @@ def colored_noise(
         1.0
     """
     if beta == 0 or horizon < 2:
-        return torch.randn(*shape, horizon, generator=generator, device=device)
+        return randn(*shape, horizon, generator=generator, device=device)
     # Spectral noise is periodic: its first and last steps are strongly correlated,
     # which keeps a plan from ramping across the horizon. Draw twice the length, keep
     # the first half (still stationary, still unit variance).
@@ -79,8 +81,8 @@ def colored_noise(
     coef[0] = 2.0
     coef[-1] = 2.0  # n is even: the Nyquist bin
     sigma = torch.sqrt((coef * scale**2).sum()) / n
-    re = torch.randn(*shape, f.numel(), generator=generator, device=device) * scale
-    im = torch.randn(*shape, f.numel(), generator=generator, device=device) * scale
+    re = randn(*shape, f.numel(), generator=generator, device=device) * scale
+    im = randn(*shape, f.numel(), generator=generator, device=device) * scale
     im[..., -1] = 0.0
     re[..., -1] *= math.sqrt(2.0)
     im[..., 0] = 0.0
@@ -241,8 +243,11 @@ class CEMOptimizer:
                     "CEMOptimizer.load_state_dict: the state has an RNG; this optimizer has none"
                 )
             self.generators[i].set_state(g)  # type: ignore[union-attr]
-        self._mean = list(state["means"]) + self._mean[len(gens) :]
-        self._kept = list(state["kept"]) + self._kept[len(gens) :]
+        # onto this optimizer's device (checkpoints load on the CPU: fastslow.devices)
+        here = [None if t is None else t.to(self.low.device) for t in state["means"]]
+        kept = [None if t is None else t.to(self.low.device) for t in state["kept"]]
+        self._mean = here + self._mean[len(gens) :]
+        self._kept = kept + self._kept[len(gens) :]
 
     @property
     def warm_mean(self) -> Tensor | None:

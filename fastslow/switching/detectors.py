@@ -129,17 +129,26 @@ class DetectorTransform(Transform):
         td.set(self.out_keys[1], score.reshape(shape))
         return td
 
-    @staticmethod
     def _transitions(
-        tensordict: TensorDictBase, next_tensordict: TensorDictBase, n: int
+        self, tensordict: TensorDictBase, next_tensordict: TensorDictBase, n: int
     ) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor, torch.Tensor]:
-        """``(obs, action, next_obs, reward)`` of the step, each ``[n, dim]``."""
-        return (
+        """``(obs, action, next_obs, reward)`` of the step, each ``[n, dim]``.
+
+        On the device of the detector's model, where it has one (the env's TensorDicts
+        stay on the CPU when ``run.device`` is a GPU; :mod:`fastslow.devices`).
+        """
+        parts = (
             tensordict.get(keys.OBSERVATION).reshape(n, -1),
             tensordict.get(keys.ACTION).reshape(n, -1),
             next_tensordict.get(keys.OBSERVATION).reshape(n, -1),
             next_tensordict.get(keys.REWARD).reshape(n, -1),
         )
+        model = getattr(self, "model", None)
+        if model is None:
+            return parts
+        device = model.in_mean.device
+        obs, act, nxt, rew = (t.to(device) for t in parts)
+        return obs, act, nxt, rew
 
     def watch_as(self, name: str) -> DetectorTransform:
         """Write under ``("watch", name, ...)``: a detector that only watches.
