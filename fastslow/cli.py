@@ -225,6 +225,7 @@ def _sweep(args: argparse.Namespace) -> int:
         SweepError,
         plan_sweep,
         run_sweep,
+        stopped,
     )
 
     try:
@@ -252,11 +253,17 @@ def _sweep(args: argparse.Namespace) -> int:
     except KeyboardInterrupt:
         print("fastslow: sweep interrupted; launch it again to go on", file=sys.stderr)
         return 130
-    failed = [p for p in points if (p.rc not in (None, 0)) or p.action == "failed"]
+    halted = [p for p in points if stopped(p.rc)]
+    failed = [
+        p for p in points if (p.rc not in (None, 0) and not stopped(p.rc)) or p.action == "failed"
+    ]
     ran = sum(p.rc == 0 for p in points)
     skipped = sum(p.action == "skip" for p in points)
-    print(f"sweep {sweep_dir}: {ran} ran, {skipped} skipped, {len(failed)} failed")
-    return 1 if failed else 0
+    print(
+        f"sweep {sweep_dir}: {ran} ran, {skipped} skipped, {len(failed)} failed"
+        + (f", {len(halted)} stopped (launch it again to resume)" if halted else "")
+    )
+    return 1 if failed else 130 if halted else 0
 
 
 def main(argv: Sequence[str] | None = None) -> int:

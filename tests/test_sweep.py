@@ -151,3 +151,21 @@ def test_sweep_overrides_may_follow_the_options(
     with pytest.raises(SystemExit):
         _sweep(root, tmp_path, "--seeds", "0", "--dry-run", "stray")
     assert "unrecognized arguments: stray" in capsys.readouterr().err
+
+
+class _StoppingLauncher:
+    """Every run 'exits' 130, as ``fastslow run`` does when Ctrl-C stops it."""
+
+    def launch(self, jobs, done) -> None:
+        for i, _ in enumerate(jobs):
+            done(i, 130, 1.0)
+
+
+def test_a_run_stopped_by_ctrl_c_is_reported_as_stopped_not_failed(
+    root: str, tmp_path: Path
+) -> None:
+    sweep_dir, points = plan_sweep(_recipe(root), overrides=TINY, seeds=[0], root=tmp_path)
+    said: list[str] = []
+    run_sweep(_recipe(root), points, _StoppingLauncher(), sweep_dir=sweep_dir, echo=said.append)
+    assert any("stopped (exit 130" in line for line in said), said
+    assert not any("FAILED" in line for line in said), said

@@ -37,7 +37,15 @@ from fastslow.config import ConfigError, load_config
 from fastslow.experiments.package import PREFIX
 from fastslow.experiments.pretrained import resolve_path
 
-__all__ = ["LocalLauncher", "Point", "RayLauncher", "SweepError", "plan_sweep", "run_sweep"]
+__all__ = [
+    "LocalLauncher",
+    "Point",
+    "RayLauncher",
+    "SweepError",
+    "plan_sweep",
+    "run_sweep",
+    "stopped",
+]
 
 
 class SweepError(ValueError):
@@ -184,6 +192,18 @@ def plan_sweep(
         else:  # a failed run to retry, or a directory with nothing to resume from
             p.action = "restart"
     return sweep_dir, points
+
+
+def stopped(rc: int | None) -> bool:
+    """Whether a run's exit status says it was stopped by Ctrl-C (130, or SIGINT itself).
+
+    ``fastslow run`` checkpoints and exits 130 on Ctrl-C; its directory then resumes.
+
+    Examples:
+        >>> stopped(130), stopped(-2), stopped(1), stopped(0)
+        (True, True, False, False)
+    """
+    return rc in (130, -2)
 
 
 def _set_aside(path: Path) -> Path:
@@ -360,7 +380,12 @@ def run_sweep(
         count[0] += 1
         ret = p.summary.get("eval/return_mean")
         extra = f", eval return {ret:.1f}" if isinstance(ret, (int, float)) else ""
-        word = "done" if rc == 0 else f"FAILED (exit {rc}; log {sweep_dir / (p.name + '.log')})"
+        if rc == 0:
+            word = "done"
+        elif stopped(rc):  # Ctrl-C: the run checkpointed; the next launch resumes it
+            word = f"stopped (exit {rc}; launched again, the sweep resumes it)"
+        else:
+            word = f"FAILED (exit {rc}; log {sweep_dir / (p.name + '.log')})"
         echo(f"[{count[0]}/{len(todo)}] {word:6s} {p.name} in {seconds:.0f} s{extra}")
 
     for p in todo:
