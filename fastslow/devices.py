@@ -105,12 +105,6 @@ class OnDevice(TensorDictModuleBase):
         home = tensordict.device if tensordict.device is not None else torch.device("cpu")
         return tensordict.update(out.to(home))
 
-    def __getattr__(self, name: str) -> object:
-        try:
-            return super().__getattr__(name)
-        except AttributeError:  # the wrapped policy's own attributes (mode, reset, ...)
-            return getattr(self.__dict__["_modules"]["policy"], name)
-
 
 def on_device(policy: object, device: torch.device | str) -> object:
     """``policy`` wrapped in :class:`OnDevice`, or as it is on the CPU.

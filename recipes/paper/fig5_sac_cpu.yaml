@@ -10,9 +10,11 @@
 # paper's 100 epochs with early stopping for the first fit, then refits bounded by
 # model.refit_steps (docs/model.md). 10 evaluation episodes every 2,500 steps, as in
 # the paper's figures. Six seeds: Fig. 7 needs six independent combined agents.
-# Measured wall clock (2-core dev machine, one thread, two runs at a time): 2,238-3,523 s
-# per seed, seeds 0-2 (docs/results/data/refits_cpu.csv, summary rows; the longest with
-# tests sharing the cores); docs/results.md (CPU-scale protocol).
+# Measured wall clock (2-core dev machine, one thread, two runs at a time): 2,275-2,620 s
+# per seed, seeds 0-2 of the kept pretraining (2026-12-17, AMD EPYC; wall_clock_s in
+# docs/results/data/pretrain_kept.csv); 2,238-3,523 s on an Intel Xeon, 2026-12-15
+# (docs/results/data/refits_cpu.csv, summary rows; the longest with tests sharing the
+# cores); docs/results.md (CPU-scale protocol).
 env:
   name: HalfCheetah-v5
   max_episode_steps: 250

@@ -3,7 +3,9 @@
 # scratch (the first episode random).
 #   fastslow sweep recipes/paper/fig6_planner_fresh_cpu.yaml --seeds 0 1 2 \
 #       --threads 1 --grid env.shifts.0.gravity=6.81,12.81
-# Measured wall clock: see docs/results.md (CPU-scale protocol).
+# Measured wall clock on the 2-core dev machine, one thread, two runs at a time: 621 s
+# (one run, g = 6.81 seed 0, 2026-12-17, AMD EPYC; wall_clock_s in
+# docs/results/data/fig6.csv).
 env:
   name: HalfCheetah-v5
   max_episode_steps: 250

@@ -6,9 +6,10 @@
 # after the change instead of 10,000, with the paper's model-only burn-in scaled with
 # it: 1,250 steps instead of 2,500 (sac.retrain_delay). 5 evaluation episodes every
 # 500 steps (the paper: 10 every 2,500; its window has 4 evaluations, ours 10).
-# Measured wall clock on the 2-core dev machine, one thread, two runs at a time: 542-722 s
-# per run after the pretraining (6 runs from the first pretraining, 2026-12-14/15;
-# wall_clock_s in docs/results/data/archive/fig6-first-pretraining.csv).
+# Measured wall clock on the 2-core dev machine, one thread, two runs at a time: 363-459 s
+# per run after the pretraining (6 runs from the kept pretraining, 2026-12-17, AMD EPYC;
+# wall_clock_s in docs/results/data/fig6.csv; 542-722 s from the first pretraining on an
+# Intel Xeon, docs/results/data/archive/fig6-first-pretraining.csv).
 # The pretraining of each seed is kept in the repository, made small with all of its
 # D_real (docs/results/pretrained/fig5_sac_cpu-s<seed>.pt; run from the repository root).
 # Seeds without a file there: pretrain and package them first:
