@@ -174,3 +174,10 @@ def test_wall_clock_of_a_run_started_from_a_checkpoint_leaves_the_earlier_run_ou
     later = SimpleNamespace(rows=[*earlier, {"step": 750, "time": 31.0}])
     assert _wall_clock(later, {"init_from": {"step": 500}}) == 11.0
     assert _wall_clock(later, {}) == 31.0
+
+
+def test_the_committed_fig6_data_replots_with_its_planner_agents(root: str, tmp_path: Path) -> None:
+    """``--from-data`` on the planner-only agents (their recipes centre on no SAC policy)."""
+    out = plot_figure([], 6, tmp_path, from_data=Path(root) / "docs/results/data/fig6.csv")
+    agents = {r["agent"] for r in out["table"]}
+    assert {"CEM, SAC-trained model", "CEM, fresh model", "SAC", "SAC-adjusted CEM"} <= agents

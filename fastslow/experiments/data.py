@@ -219,6 +219,8 @@ def read_data(path: str | Path) -> list[Any]:
         }
         if kind == "model_error":  # a probe names the run it measured
             spec["run"]["init_from"] = first["run"]
+        if kind == "planner":  # planner-only: no SAC policy to centre on (the recipes' own)
+            spec["planner"] = {"prior": "zero"}
         cfg = from_dict(spec, source=str(path))
         metric_rows: list[dict[str, Any]] = []
         error = None
