@@ -60,6 +60,19 @@ def _equal(name: str, what: str, diff: float, tol: float) -> Result:
     )
 
 
+def _speed(name: str, unit: str, rates: dict[str, float], what: str, note: str) -> Result:
+    """A speed entry: the device side against the CPU side, better-is-bigger."""
+    return Result(
+        f"device/{name}",
+        unit,
+        rates["dev"],
+        rates["cpu"],
+        what,
+        rates["dev"] / rates["cpu"],
+        note=note,
+    )
+
+
 def _transitions(n: int, gen: torch.Generator) -> dict[str, torch.Tensor]:
     return {
         "obs": torch.randn(n, OBS, generator=gen),
@@ -72,8 +85,9 @@ def _transitions(n: int, gen: torch.Generator) -> dict[str, torch.Tensor]:
 def _components(dev: torch.device, quick: bool) -> list[Result]:
     from tensordict import TensorDict
 
+    from fastslow.bench.planner import paper_icem
     from fastslow.models import EnsembleTrainer, GaussianEnsemble
-    from fastslow.planners import CEMOptimizer, ModelReturn, PlannerPolicy, PolicyPrior
+    from fastslow.planners import ModelReturn, PlannerPolicy, PolicyPrior
     from fastslow.sac import SACUpdate, make_sac
 
     on = {"cpu": torch.device("cpu"), "dev": dev}  # two sides, even where dev is the CPU
@@ -112,14 +126,12 @@ def _components(dev: torch.device, quick: bool) -> list[Result]:
 
     rates = {d: _rate(update(d), n, on[d].type == "cuda") for d in sacs}
     out.append(
-        Result(
-            "device/sac_update",
+        _speed(
+            "sac_update",
             "updates/s",
-            rates["dev"],
-            rates[cpu],
+            rates,
             "the same SACUpdate on the CPU",
-            rates["dev"] / rates[cpu],
-            note="256x256 nets, batch 256, FastSACLoss, fused Adam",
+            "256x256 nets, batch 256, FastSACLoss, fused Adam",
         )
     )
 
@@ -144,33 +156,14 @@ def _components(dev: torch.device, quick: bool) -> list[Result]:
             torch.cuda.synchronize()
         fit[d] = epochs / (time.perf_counter() - start)
     out.append(
-        Result(
-            "device/model_fit",
-            "epochs/s",
-            fit["dev"],
-            fit[cpu],
-            "the same fit on the CPU",
-            fit["dev"] / fit[cpu],
-            note="7 x 4x200 ensemble, 2,000 transitions",
-        )
+        _speed("model_fit", "epochs/s", fit, "the same fit on the CPU", "7 x 4x200, 2,000 rows")
     )
     models["dev"].load_state_dict(models[cpu].state_dict())
     sacs["dev"].loss.load_state_dict(sacs[cpu].loss.state_dict())  # the updates drew apart
 
     # the SAC-adjusted planner: same weights, same CPU generator seed
     def planner(d: str) -> PlannerPolicy:
-        opt = CEMOptimizer(
-            15,
-            low.to(on[d]),
-            high.to(on[d]),
-            population=64,
-            elites=8,
-            iterations=3,
-            noise_beta=2.0,
-            population_decay=1.25,
-            keep_elites=0.3,
-            generator=torch.Generator().manual_seed(3),
-        )
+        opt = paper_icem(low.to(on[d]), high.to(on[d]), torch.Generator().manual_seed(3))
         prior = PolicyPrior(models[d], sacs[d].act, 15)
         return PlannerPolicy(opt, ModelReturn(models[d], deterministic=True), prior)
 
@@ -193,14 +186,12 @@ def _components(dev: torch.device, quick: bool) -> list[Result]:
 
     prate = {d: _rate(plan(d), m, on[d].type == "cuda") for d in plans}
     out.append(
-        Result(
-            "device/plan",
+        _speed(
+            "plan",
             "plans/s",
-            prate["dev"],
-            prate[cpu],
+            prate,
             "the same planner on the CPU",
-            prate["dev"] / prate[cpu],
-            note="iCEM 64x15x3 on the 7 x 4x200 ensemble's elites, one env",
+            "iCEM 64x15x3 on the 7 x 4x200 ensemble's elites, one env",
         )
     )
     return out

@@ -655,6 +655,22 @@ def run(quick: bool = False, *, size: Size | None = None) -> list[Result]:
     return results
 
 
+def paper_icem(low: Tensor, high: Tensor, generator: torch.Generator) -> CEMOptimizer:
+    """The CPU-scale recipes' iCEM (64 x 15 x 3, colored noise, decay, kept elites)."""
+    return CEMOptimizer(
+        15,
+        low,
+        high,
+        population=64,
+        elites=8,
+        iterations=3,
+        noise_beta=2.0,
+        population_decay=1.25,
+        keep_elites=0.3,
+        generator=generator,
+    )
+
+
 def _eval_batched(
     data: TensorDict,
     quick: bool,
@@ -695,18 +711,7 @@ def _eval_batched(
     )
 
     def policy() -> PlannerPolicy:
-        opt = CEMOptimizer(
-            15,
-            -torch.ones(ACT),
-            torch.ones(ACT),
-            population=64,
-            elites=8,
-            iterations=3,
-            noise_beta=2.0,
-            population_decay=1.25,
-            keep_elites=0.3,
-            generator=torch.Generator().manual_seed(0),
-        )
+        opt = paper_icem(-torch.ones(ACT), torch.ones(ACT), torch.Generator().manual_seed(0))
         return PlannerPolicy(opt, ModelReturn(model))
 
     cfg = EnvConfig(max_episode_steps=steps)
