@@ -63,8 +63,9 @@ def randperm(
     """A random permutation of ``range(n)`` from ``generator``, on ``device`` (as :func:`randn`).
 
     Examples:
-        >>> randperm(4, generator=torch.Generator().manual_seed(0), device="cpu").tolist()
-        [2, 0, 1, 3]
+        >>> a = randperm(6, generator=torch.Generator().manual_seed(0), device="cpu")
+        >>> a.tolist() == torch.randperm(6, generator=torch.Generator().manual_seed(0)).tolist()
+        True
     """
     device = torch.device(device)
     if generator is None or _same(generator.device, device):
