@@ -29,6 +29,7 @@ def test_planner_agent_beats_random_on_pendulum(root: str, tmp_path: Path) -> No
         [
             *PENDULUM,
             "agent.total_steps=2000",
+            "agent.eval_every=2000",  # one evaluation, at the end: the one asserted
             "agent.eval_episodes=10",
             f"logging.root_dir={tmp_path}",
             "logging.progress=false",
@@ -39,7 +40,8 @@ def test_planner_agent_beats_random_on_pendulum(root: str, tmp_path: Path) -> No
     evals = [r["eval/return_mean"] for r in rows if "eval/return_mean" in r]
     # measured (10 episodes): random actions -1082 +- 214; this agent -974 +- 213 after
     # 1,000 steps (the earlier 3-episode check at 1,000 passed on lucky start states:
-    # -656 +- 2 one way, -1133 +- 282 another) and -195 +- 150 after 2,000
+    # -656 +- 2 one way, -1133 +- 282 another) and -195 +- 150 after 2,000 (-284 with no
+    # evaluation at 1,000, as here: evaluations draw from the run's generators)
     assert evals[-1] > -600, evals
     fits = [r for r in rows if "model/holdout_mse" in r]
     assert len(fits) == 10 and fits[-1]["model/holdout_mse"] < fits[0]["model/holdout_mse"]
