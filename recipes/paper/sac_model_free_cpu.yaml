@@ -1,0 +1,24 @@
+# Model-free SAC on the CPU-scale pretraining's protocol: the other side of the paper's
+# premise that model-based SAC is the more sample-efficient (Sec. VI; docs/results.md,
+# "Verdicts at the CPU scale"). fig5_sac_cpu.yaml with SAC trained on real transitions
+# only, at the usual model-free rate of 1 update per real step: 30,000 real steps, the
+# same 5,000-step random burn-in, 10 evaluation episodes every 2,500 steps. Three seeds
+# against the kept pretraining's three (docs/results/data/pretrain_kept.csv):
+#   fastslow sweep recipes/paper/sac_model_free_cpu.yaml --seeds 0 1 2 --threads 1
+# Measured wall clock: see docs/results.md (CPU-scale protocol).
+env:
+  name: HalfCheetah-v5
+  max_episode_steps: 250
+agent:
+  kind: sac
+  total_steps: 30000
+  eval_every: 2500
+  eval_episodes: 10
+  random_steps: 5000
+sac:
+  model_based: false
+  updates_per_step: 1
+checkpoint:
+  every: 2500
+run:
+  seed: 0
