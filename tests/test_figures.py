@@ -181,3 +181,30 @@ def test_the_committed_fig6_data_replots_with_its_planner_agents(root: str, tmp_
     out = plot_figure([], 6, tmp_path, from_data=Path(root) / "docs/results/data/fig6.csv")
     agents = {r["agent"] for r in out["table"]}
     assert {"CEM, SAC-trained model", "CEM, fresh model", "SAC", "SAC-adjusted CEM"} <= agents
+
+
+def test_matched_steps_script_tables_iqm_per_agent_and_steps_to_a_return(
+    root: str, tmp_path: Path
+) -> None:
+    import subprocess
+    import sys
+
+    data = tmp_path / "d.csv"
+    with data.open("w", newline="") as fh:
+        w = csv.writer(fh)
+        w.writerow(["agent", "seed", "step", "eval_return"])
+        for seed, values in enumerate([[0, 100, 500], [0, 300, 900], [0, 200, 700]]):
+            for step, v in zip([2500, 5000, 7500], values, strict=True):
+                w.writerow(["a", seed, step, v])
+        w.writerow(["b", 0, 5000, 42])
+    args = ["--steps", "5000", "7500", "--reach", "600"]
+    out = subprocess.run(
+        [sys.executable, f"{root}/benchmarks/matched_steps.py", str(data), *args],
+        capture_output=True,
+        text=True,
+        check=True,
+    ).stdout
+    a = aggregate([100, 300, 200])
+    assert f"| a | 3 | {a.iqm:.1f} [{a.low:.1f}, {a.high:.1f}] (100, 300, 200) |" in out
+    assert "| b | 1 | 42.0 [42.0, 42.0] (42) | — |" in out
+    assert "a: first evaluation >= 600 per seed: never, 7,500, 7,500" in out
