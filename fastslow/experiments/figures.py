@@ -39,6 +39,7 @@ __all__ = ["PlotError", "RunInfo", "collect_runs", "plot_figure"]
 LABELS = {
     "sac": "SAC",
     "sac_halfcheetah_50k": "SAC",
+    "sac_model_free": "SAC",  # recipes/paper/sac_model_free_cpu.yaml; ", model-free" is added
     "planner": "CEM planner",
     "planner_pretrained": "CEM, SAC-trained model",
     "planner_fresh": "CEM, fresh model",
