@@ -5,7 +5,9 @@
 # same 5,000-step random burn-in, 10 evaluation episodes every 2,500 steps. Three seeds
 # against the kept pretraining's three (docs/results/data/pretrain_kept.csv):
 #   fastslow sweep recipes/paper/sac_model_free_cpu.yaml --seeds 0 1 2 --threads 1
-# Measured wall clock: see docs/results.md (CPU-scale protocol).
+# Measured wall clock on the 2-core dev machine, one thread, two runs at a time: 984-1,063 s
+# per seed (seeds 0-2, 2026-12-18, AMD EPYC; wall_clock_s in
+# docs/results/data/sample_efficiency_cpu.csv).
 env:
   name: HalfCheetah-v5
   max_episode_steps: 250
