@@ -5,7 +5,7 @@
 #       --threads 1 --grid env.shifts.0.gravity=6.81,12.81
 # 5,000 steps after the change (the first episode SAC's, while the oracle flags it);
 # 5 evaluation episodes every 500 steps.
-# Measured wall clock on the 2-core dev machine, one thread: 3,405-4,014 s per run after
+# Measured wall clock on the 2-core dev machine, one thread: 3,405-4,013 s per run after
 # the pretraining (seeds 0-2 at both gravities, 2026-12-18, AMD EPYC, with two to four
 # other processes sharing the two cores; wall_clock_s in docs/results/data/fig6.csv).
 # The pretraining of each seed is kept in the repository, made small with all of its
