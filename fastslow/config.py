@@ -501,6 +501,15 @@ class SwitchingConfig:
         "`evidence` never alarms: it logs each episode's mean signed residuals, novelty "
         "and surprise (fastslow.switching.EvidenceRecorder), to design detectors on.",
     )
+    warm_start: bool = _f(
+        True,
+        help="A run that starts from another run's checkpoint (run.init_from) calibrates "
+        "its learned detectors (the agent's and the watching ones) on the held-out "
+        "transitions of the restored D_real's last episodes, scored by the restored "
+        "model, instead of on its own first episodes (which, in the Figs. 6-7 protocol, "
+        "already follow the change). Needs model.holdout_split: fixed "
+        "(fastslow.switching.warm; docs/fast_slow.md).",
+    )
     mbcd: MBCDConfig = _f(factory=MBCDConfig, help="MBCD detector (switching.detector: mbcd).")
     bias: BiasDetectorConfig = _f(
         factory=BiasDetectorConfig, help="Residual-bias detector (switching.detector: bias)."

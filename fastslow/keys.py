@@ -46,6 +46,7 @@ CHANGE_SCORE: Final = "change_score"  #: Change detectors: the detection statist
 #: Watching detectors (DetectorWatch): ``(WATCH, <name>, CHANGE)`` and ``(..., CHANGE_SCORE)``.
 WATCH: Final = "watch"
 COLLECTED_AT: Final = "collected_at"  #: Global real step at which a transition was taken.
+EPISODE: Final = "episode"  #: A replayed D_real row's episode index (fastslow.switching.warm).
 
 
 def dynamics(param: str) -> tuple[str, str]:

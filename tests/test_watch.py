@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import json
 from pathlib import Path
 
 import pytest
@@ -73,3 +74,74 @@ def test_watch_needs_a_model_based_agent(root: str) -> None:
         load_config(recipe, ["agent.kind=sac", "sac.model_based=false", "switching.watch=[mbcd]"])
     with pytest.raises(ConfigError, match=r"switching\.watch.*repeat"):
         load_config(recipe, ["switching.watch=[mbcd, mbcd]"])
+
+
+@pytest.fixture(scope="module")
+def stationary_sac(root: str, tmp_path_factory: pytest.TempPathFactory) -> Path:
+    """Model-based SAC on the point mass, 900 stationary steps (fixed holdout), seed 2."""
+    tmp = tmp_path_factory.mktemp("warm")
+    drop = ("switching.detector", "model.holdout_split", "model.refit_steps", "env.shifts")
+    drop += ("agent.total_steps",)
+    cfg = load_config(
+        f"{root}/recipes/quickstart_scratch.yaml",
+        [
+            *[o for o in LEARNED if not o.startswith(drop)],
+            "agent.kind=sac",
+            "env.shifts=[]",
+            "agent.total_steps=900",
+            "run.seed=2",
+            "run.threads=1",
+            f"logging.root_dir={tmp}",
+            "logging.run_name=pre",
+        ],
+    )
+    return run_experiment(cfg, recipe="q.yaml").run_dir.path
+
+
+def _from_pretraining(pre: Path, tmp_path: Path, name: str, gravity: float, *extra: str):
+    cfg = load_config(
+        pre / "config.yaml",
+        [
+            f"env.shifts=[{{at_step: 900, gravity: {gravity}}}]",
+            "agent.total_steps=1300",
+            f"run.init_from={pre}",
+            "switching.watch=[learned, bias]",
+            f"logging.root_dir={tmp_path}",
+            f"logging.run_name={name}",
+            *extra,
+        ],
+    )
+    path = run_experiment(cfg, recipe="q.yaml").run_dir.path
+    rows = [r for r in read_metrics(path) if r["step"] > 900]
+    alarms = {
+        n: [r[f"watch/{n}/alarm_at"] for r in rows if f"watch/{n}/alarm_at" in r]
+        for n in ("learned", "bias")
+    }
+    return rows, alarms, json.loads((path / "run.json").read_text()).get("warm_start")
+
+
+def test_a_restored_run_calibrates_its_detectors_on_the_held_out_past(
+    stationary_sac: Path, tmp_path: Path
+) -> None:
+    """A run that starts at a change (the Figs. 6-7 protocol) can flag it at once.
+
+    Measured (seed 2, gravity 9.81 -> 3 at the start, step 900): warm-started, the
+    learned detector flags it at 1,100 and the bias detector at 1,150; without the warm
+    start both are still calibrating on the changed dynamics at 1,300. With no change,
+    no alarm (seeds 0-2 measured).
+    """
+    rows, alarms, warm = _from_pretraining(stationary_sac, tmp_path, "warm", 3.0)
+    # each replayed the held-out rows (about 20 %) of its calibration episodes
+    assert 80 <= warm["learned"] <= 120 and 120 <= warm["bias"] <= 180, warm
+    assert any(a and 900 < a[0] <= 1300 for a in alarms.values()), alarms
+    cold_rows, cold, none = _from_pretraining(
+        stationary_sac, tmp_path, "cold", 3.0, "switching.warm_start=false"
+    )
+    assert none is None and not any(cold.values()), cold
+
+    def strip(rs: list[dict]) -> list[dict]:
+        return [{k: v for k, v in r.items() if not k.startswith(("time", "watch/"))} for r in rs]
+
+    assert strip(rows) == strip(cold_rows)  # the warm start changed what the agent did: no
+    _, quiet, _ = _from_pretraining(stationary_sac, tmp_path, "quiet", 9.81)
+    assert not any(quiet.values()), quiet

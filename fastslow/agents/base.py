@@ -140,6 +140,15 @@ class AgentBase:
         """
         return None
 
+    def held_out_real(self) -> TensorDictBase | None:
+        """Real transitions the fitted model never trained on, to warm-start detectors.
+
+        Model-free agents and agents without a fitted model have none; the model-based
+        ones return their ``D_real``'s fixed holdout
+        (:func:`~fastslow.agents.real_data.held_out_real`).
+        """
+        return None
+
     def end_batch(self, evaluation: dict[str, Any] | None) -> dict[str, Any]:
         """Close the batch after any evaluation; nothing to add by default."""
         return {}

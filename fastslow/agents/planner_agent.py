@@ -17,7 +17,7 @@ from torchrl.data import TensorDictReplayBuffer
 
 from fastslow import keys
 from fastslow.agents.base import AgentBase, Evaluation, last_change
-from fastslow.agents.real_data import extend_real
+from fastslow.agents.real_data import extend_real, held_out_real
 from fastslow.models import EnsembleTrainer, GaussianEnsemble, episode_error
 from fastslow.planners import PlannerPolicy
 from fastslow.timing import Stopwatch
@@ -89,6 +89,10 @@ class PlannerAgent(AgentBase):
     def fitted_model(self) -> Any:
         """The planner's model once fitted."""
         return self.model if self.loop.fitted else None
+
+    def held_out_real(self) -> TensorDictBase | None:
+        """``D_real``'s fixed holdout once the model is fitted."""
+        return held_out_real(self.d_real, self.trainer) if self.loop.fitted else None
 
     def observe(self, batch: TensorDictBase) -> dict[str, Any]:
         """Add the planner's (or the burn-in's) episode to ``D_real``; refit the model."""

@@ -23,6 +23,7 @@ from tensordict import TensorDictBase
 
 from fastslow.agents.base import AgentBase, Steps, last_change
 from fastslow.agents.mbpo_learner import MBPOLearner
+from fastslow.agents.real_data import held_out_real
 from fastslow.timing import Stopwatch
 
 __all__ = ["SACAgent"]
@@ -76,6 +77,12 @@ class SACAgent(AgentBase):
         """The MBPO model once fitted (None for model-free SAC)."""
         ok = self.learner.model_based and self.learner.fitted
         return self.learner.model if ok else None
+
+    def held_out_real(self) -> TensorDictBase | None:
+        """``D_real``'s fixed holdout once the model is fitted (None model-free)."""
+        if self.fitted_model() is None:
+            return None
+        return held_out_real(self.learner.d_real, self.learner._mbpo().trainer)
 
     def observe(self, batch: TensorDictBase) -> dict[str, Any]:
         """Steps 1-4 on one collected episode."""

@@ -34,6 +34,8 @@ from fastslow.devices import on_device
 from fastslow.envs import DynamicsShift, make_env
 from fastslow.experiments.context import RunContext
 from fastslow.seeding import EVAL_SEED_OFFSET
+from fastslow.switching.detectors import DetectorTransform
+from fastslow.switching.warm import warm_start
 from fastslow.switching.watch import DetectorWatch
 from fastslow.timing import Stopwatch
 
@@ -320,6 +322,7 @@ def run_agent(ctx: RunContext, envs: RealEnvs, agent: AgentBase) -> dict[str, An
         log.last_eval = envs.evaluate(ctx, agent.evaluation().policy, 0)
         log.next_eval = cfg.agent.eval_every
     policy = log.timed_policy(on_device(agent.policy, ctx.device))
+    started_from = ctx.checkpoints.init is not None  # None once resuming (or started)
     collector = ctx.checkpoints.start(
         parts, lambda: envs.collector(cfg, policy, agent.random_steps)
     )
@@ -327,6 +330,8 @@ def run_agent(ctx: RunContext, envs: RealEnvs, agent: AgentBase) -> dict[str, An
     watch = envs.watch
     if watch is not None:
         watch.arm(agent.fitted_model())
+    if started_from and cfg.switching.warm_start:
+        warm_start_detectors(ctx, envs, agent)
     try:
         for batch in collector:
             metrics = log.start(batch)
@@ -354,6 +359,38 @@ def run_agent(ctx: RunContext, envs: RealEnvs, agent: AgentBase) -> dict[str, An
     finally:
         collector.shutdown()
     return log.last_eval
+
+
+def warm_start_detectors(ctx: RunContext, envs: RealEnvs, agent: AgentBase) -> dict[str, int]:
+    """Calibrate a restored run's detectors on its ``D_real``'s held-out past.
+
+    Every armed detector on the training env (the agent's own and the watching ones)
+    replays the held-out transitions of the restored ``D_real``'s last episodes
+    (:mod:`fastslow.switching.warm`); the counts go to ``run.json`` (``warm_start``)
+    and the progress bar.
+
+    Returns:
+        Transitions replayed, by detector (``detector`` for the agent's own, else the
+        watch name); empty where there is nothing to replay.
+    """
+    rows = agent.held_out_real()
+    if rows is None:
+        return {}
+    counts: dict[str, int] = {}
+    for t in envs.env.transform:
+        if isinstance(t, DetectorTransform):
+            n = warm_start(t, rows, ctx.cfg.env.max_episode_steps)
+            if n:
+                key = t.out_keys[0]
+                watching = isinstance(key, tuple) and key[0] == keys.WATCH
+                counts[key[1] if watching else "detector"] = n
+    if counts:
+        ctx.run_dir.update_status(warm_start=counts)
+        ctx.progress.write(
+            "detectors calibrated on the restored D_real's held-out past: "
+            + ", ".join(f"{k} {v} transitions" for k, v in counts.items())
+        )
+    return counts
 
 
 def _run_probe(ctx: RunContext, envs: RealEnvs, agent: ModelErrorProbe) -> dict[str, Any]:

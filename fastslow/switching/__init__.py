@@ -7,6 +7,7 @@ from fastslow.switching.evidence import EvidenceRecorder
 from fastslow.switching.learned import EpisodeErrorDetector, ModelErrorDetector, surprise
 from fastslow.switching.mbcd import MBCDDetector, mbcd_evidence
 from fastslow.switching.policy import FastSlowPolicy
+from fastslow.switching.warm import held_out_transitions, warm_start
 from fastslow.switching.watch import DetectorWatch
 
 __all__ = [
@@ -21,7 +22,9 @@ __all__ = [
     "OracleDetector",
     "SlowPhase",
     "SwitchBack",
+    "held_out_transitions",
     "mbcd_evidence",
     "should_switch_back",
     "surprise",
+    "warm_start",
 ]

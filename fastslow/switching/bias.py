@@ -137,6 +137,10 @@ class BiasDetector(DetectorTransform):
         """Whether env 0's stationary level is known."""
         return len(self.envs[0].history) >= self.calibration_episodes + self.lag
 
+    def warm_episodes(self, episode_steps: int) -> int:
+        """Recent episodes a warm start replays: the reference and the lag."""
+        return self.calibration_episodes + self.lag
+
     def get_extra_state(self) -> dict[str, Any]:  # noqa: D102 (nn.Module state hook)
         return {"envs": [dataclasses.asdict(c) for c in self.envs]}
 

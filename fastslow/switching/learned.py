@@ -181,6 +181,10 @@ class ModelErrorDetector(DetectorTransform):
     def _calibrated(self, c: CusumState) -> bool:
         return len(c.cal) >= self.calibration_steps
 
+    def warm_episodes(self, episode_steps: int) -> int:
+        """Recent episodes a warm start replays: enough for ``calibration_steps``."""
+        return math.ceil(self.calibration_steps / max(1, episode_steps))
+
     def _excess(self, c: CusumState, z: float) -> float:
         return min((z - c.mean) / c.std, self.clip) - self.drift
 
@@ -279,6 +283,10 @@ class EpisodeErrorDetector(ModelErrorDetector):
             margin=margin,
             clip=clip,
         )
+
+    def warm_episodes(self, episode_steps: int) -> int:
+        """Recent episodes a warm start replays: the ``calibration_episodes``."""
+        return self.calibration_steps
 
     def _reset(
         self, tensordict: TensorDictBase, tensordict_reset: TensorDictBase
