@@ -13,7 +13,17 @@ watching detector, one row:
   (empty where it never flagged the change within the run);
 * ``false_alarms``: alarms before the change (the whole run if there is none);
 * ``stationary_steps``: the real steps the detector watched before the change (from the
-  run's own first step: a run from ``run.init_from`` counts from its start step).
+  run's own first step: a run from ``run.init_from`` counts from its start step);
+* ``warm_transitions``: the held-out transitions of the restored ``D_real`` the detector
+  calibrated on before the run's first step (``switching.warm_start``; empty where it
+  did not: a run from scratch, or a run from ``run.init_from`` made before the warm
+  start existed, whose detectors calibrated on the run's own first episodes — after a
+  change at the start step, on the changed world, so they could not flag it).
+
+Only finished runs are read (a run still going, or stopped, is skipped with a note).
+``--out`` merges into an existing CSV: rows of the runs read here replace that file's
+rows of the same ``run``; its other rows are kept, so data of runs no longer on disk
+stays.
 
 ``--evidence CSV`` also writes the per-episode evidence of runs that watched with
 ``evidence`` (one row per scored episode: ``run, seed, shift, step``, the gated mean
@@ -48,6 +58,7 @@ COLUMNS = [
     "total_steps",
     "run",
     "commit",
+    "warm_transitions",
 ]
 _SHIFT_NAMES = {"gravity": "gravity", "body_mass_scale": "body_mass", "friction_scale": "friction"}
 
@@ -59,7 +70,14 @@ def _runs(paths: list[Path]) -> list[Path]:
             out.append(p)
         elif p.is_dir():
             out += sorted(q for q in p.iterdir() if (q / "metrics.jsonl").is_file())
-    return out
+    done = []
+    for run in out:
+        status = json.loads((run / "run.json").read_text(encoding="utf-8")).get("status")
+        if status == "finished":
+            done.append(run)
+        else:
+            print(f"skipped {run}: {status}, not finished")
+    return done
 
 
 def run_rows(run: Path) -> list[dict]:
@@ -102,6 +120,7 @@ def run_rows(run: Path) -> list[dict]:
                 "total_steps": last,
                 "run": f"{run.parent.name}/{run.name}",
                 "commit": (status.get("source") or {}).get("commit", ""),
+                "warm_transitions": (status.get("warm_start") or {}).get(name, ""),
             }
         )
     return out
@@ -141,10 +160,15 @@ def main() -> None:
             w.writerows(ev)
     if args.out:
         args.out.parent.mkdir(parents=True, exist_ok=True)
+        ours = {r["run"] for r in rows}
+        kept = []
+        if args.out.is_file():
+            with args.out.open(newline="", encoding="utf-8") as f:
+                kept = [r for r in csv.DictReader(f) if r["run"] not in ours]
         with args.out.open("w", newline="", encoding="utf-8") as f:
-            w = csv.DictWriter(f, COLUMNS)
+            w = csv.DictWriter(f, COLUMNS, restval="")
             w.writeheader()
-            w.writerows(rows)
+            w.writerows(kept + rows)
     groups: dict[tuple[str, str], list[dict]] = {}
     for r in rows:
         groups.setdefault((r["detector"], r["shift"]), []).append(r)

@@ -208,3 +208,59 @@ def test_matched_steps_script_tables_iqm_per_agent_and_steps_to_a_return(
     assert f"| a | 3 | {a.iqm:.1f} [{a.low:.1f}, {a.high:.1f}] (100, 300, 200) |" in out
     assert "| b | 1 | 42.0 [42.0, 42.0] (42) | — |" in out
     assert "a: first evaluation >= 600 per seed: never, 7,500, 7,500" in out
+
+
+def test_detector_table_reads_finished_runs_and_merges_into_its_csv(
+    root: str, tmp_path: Path
+) -> None:
+    """Delays after the change, warm-start counts, unfinished runs skipped, rows merged."""
+    import subprocess
+    import sys
+
+    def make_run(name: str, status: str) -> None:
+        run = tmp_path / "sweep" / name
+        run.mkdir(parents=True)
+        (run / "config.yaml").write_text(
+            "env: {name: HalfCheetah-v5, max_episode_steps: 250, "
+            "shifts: [{at_step: 30000, gravity: 4.81}]}\n"
+            "agent: {kind: sac, total_steps: 31000}\n"
+            "switching: {watch: [mbcd, learned, evidence]}\nrun: {seed: 1}\n"
+        )
+        lines = []
+        for step in range(30250, 31001, 250):
+            row = {"step": step, "agent/mode": "fast"}
+            row |= {"watch/mbcd/alarms": 0, "watch/learned/alarms": int(step == 30750)}
+            if step == 30750:
+                row["watch/learned/alarm_at"] = 30510
+            lines.append(json.dumps(row))
+        (run / "metrics.jsonl").write_text("\n".join(lines) + "\n")
+        (run / "run.json").write_text(json.dumps({
+            "status": status, "init_from": {"step": 30000},
+            "warm_start": {"learned": 1500}, "source": {"commit": "abc"},
+        }))  # fmt: skip
+
+    make_run("g-s1", "finished")
+    make_run("g-s2", "running")
+    out = tmp_path / "detector.csv"
+    out.write_text(
+        "detector,shift,seed,delay_steps,false_alarms,stationary_steps,run\n"
+        "mbcd,none,0,,0,30000,other/s0\nlearned,gravity=4.81,1,9,9,9,sweep/g-s1\n"
+    )
+    printed = subprocess.run(
+        [sys.executable, f"{root}/benchmarks/detector_table.py", str(tmp_path / "sweep"),
+         "--out", str(out)],
+        capture_output=True, text=True, check=True,
+    ).stdout  # fmt: skip
+    assert "skipped" in printed and "g-s2" in printed
+    with out.open(newline="") as fh:
+        rows = {(r["run"], r["detector"]): r for r in csv.DictReader(fh)}
+    assert set(rows) == {("other/s0", "mbcd"), ("sweep/g-s1", "mbcd"), ("sweep/g-s1", "learned")}
+    learned, mbcd = rows["sweep/g-s1", "learned"], rows["sweep/g-s1", "mbcd"]
+    assert (learned["delay_steps"], learned["false_alarms"], learned["warm_transitions"]) == (
+        "510",
+        "0",
+        "1500",
+    )
+    assert (mbcd["delay_steps"], mbcd["warm_transitions"]) == ("", "")
+    assert mbcd["stationary_steps"] == "0"
+    assert rows["other/s0", "mbcd"]["stationary_steps"] == "30000"  # kept as it was
