@@ -5,8 +5,9 @@
 # 5,000 planner steps after the change (the paper: 10,000); the planner of every
 # CPU-scale recipe; 5 evaluation episodes every 500 steps.
 # Measured wall clock on the 2-core dev machine, one thread, two runs at a time: 797-1,112 s
-# per run after the pretraining (5 runs, 2026-12-17, AMD EPYC; wall_clock_s in
-# docs/results/data/fig6.csv).
+# per run after the pretraining (5 runs, 2026-12-17, AMD EPYC), 2,698 s (g = 12.81 seed 2,
+# 2026-12-18, beside a second run and the test suite); wall_clock_s in
+# docs/results/data/fig6.csv.
 # The pretraining of each seed is kept in the repository, made small with all of its
 # D_real (docs/results/pretrained/fig5_sac_cpu-s<seed>.pt; run from the repository root).
 # Seeds without a file there: pretrain and package them first:
