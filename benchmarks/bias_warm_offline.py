@@ -43,7 +43,7 @@ def warm_detector(seed: int, kwargs: dict) -> tuple[BiasDetector, int]:
     parts = {k: v for k, v in agent.parts().items() if k not in ("envs", "log")}
     init_parts(parts, pre)
     det = BiasDetector(agent.fitted_model(), **kwargs)
-    n = warm_start(det, agent.held_out_real(), cfg.env.max_episode_steps)
+    n = warm_start(det, agent.held_out_real(), cfg.env.max_episode_steps).transitions
     return det, n
 
 

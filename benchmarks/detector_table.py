@@ -72,7 +72,10 @@ def _runs(paths: list[Path]) -> list[Path]:
             out += sorted(q for q in p.iterdir() if (q / "metrics.jsonl").is_file())
     done = []
     for run in out:
-        status = json.loads((run / "run.json").read_text(encoding="utf-8")).get("status")
+        path = run / "run.json"
+        status = None
+        if path.is_file():
+            status = json.loads(path.read_text(encoding="utf-8")).get("status")
         if status == "finished":
             done.append(run)
         else:

@@ -523,7 +523,8 @@ class SwitchingConfig:
         30,
         help="Learned detector: fast-mode episodes after the first model fit (and after "
         "each detected change) that calibrate the stationary surprise level; no "
-        "change is flagged during them.",
+        "change is flagged during them. A run from run.init_from calibrates on the "
+        "restored D_real's held-out past instead (switching.warm_start).",
         ge=2,
     )
     planner_steps: int = _f(

@@ -8,27 +8,31 @@ from pathlib import Path
 import pytest
 from test_fast_slow import LEARNED
 
-from fastslow.config import ConfigError, load_config
+from fastslow.config import Config, ConfigError, load_config
 from fastslow.experiments import read_metrics, run_experiment
+
+
+def _point_mass_sac(root: str, *overrides: str) -> Config:
+    """Model-based SAC on the point mass (the fixed holdout split), one thread."""
+    drop = ("switching.detector", "model.holdout_split", "model.refit_steps", "env.shifts")
+    drop += ("agent.total_steps",)
+    keep = [o for o in LEARNED if not o.startswith(drop)]
+    return load_config(
+        f"{root}/recipes/quickstart_scratch.yaml",
+        [*keep, "agent.kind=sac", "run.threads=1", *overrides],
+    )
 
 
 def _sac_run(root: str, tmp_path: Path, name: str, *extra: str) -> list[dict]:
     """Model-based SAC on the point mass, gravity 9.81 -> 3 at step 900."""
-    drop = ("switching.detector", "model.holdout_split", "model.refit_steps", "env.shifts")
-    drop += ("agent.total_steps",)
-    cfg = load_config(
-        f"{root}/recipes/quickstart_scratch.yaml",
-        [
-            *[o for o in LEARNED if not o.startswith(drop)],
-            "agent.kind=sac",
-            "env.shifts=[{at_step: 900, gravity: 3.0}]",
-            "agent.total_steps=1200",
-            "switching.mbcd.min_steps=300",
-            "run.threads=1",
-            f"logging.root_dir={tmp_path}",
-            f"logging.run_name={name}",
-            *extra,
-        ],
+    cfg = _point_mass_sac(
+        root,
+        "env.shifts=[{at_step: 900, gravity: 3.0}]",
+        "agent.total_steps=1200",
+        "switching.mbcd.min_steps=300",
+        f"logging.root_dir={tmp_path}",
+        f"logging.run_name={name}",
+        *extra,
     )
     return read_metrics(run_experiment(cfg, recipe="q.yaml").run_dir.path)
 
@@ -80,20 +84,13 @@ def test_watch_needs_a_model_based_agent(root: str) -> None:
 def stationary_sac(root: str, tmp_path_factory: pytest.TempPathFactory) -> Path:
     """Model-based SAC on the point mass, 900 stationary steps (fixed holdout), seed 2."""
     tmp = tmp_path_factory.mktemp("warm")
-    drop = ("switching.detector", "model.holdout_split", "model.refit_steps", "env.shifts")
-    drop += ("agent.total_steps",)
-    cfg = load_config(
-        f"{root}/recipes/quickstart_scratch.yaml",
-        [
-            *[o for o in LEARNED if not o.startswith(drop)],
-            "agent.kind=sac",
-            "env.shifts=[]",
-            "agent.total_steps=900",
-            "run.seed=2",
-            "run.threads=1",
-            f"logging.root_dir={tmp}",
-            "logging.run_name=pre",
-        ],
+    cfg = _point_mass_sac(
+        root,
+        "env.shifts=[]",
+        "agent.total_steps=900",
+        "run.seed=2",
+        f"logging.root_dir={tmp}",
+        "logging.run_name=pre",
     )
     return run_experiment(cfg, recipe="q.yaml").run_dir.path
 
@@ -126,14 +123,15 @@ def test_a_restored_run_calibrates_its_detectors_on_the_held_out_past(
     """A run that starts at a change (the Figs. 6-7 protocol) can flag it at once.
 
     Measured (seed 2, gravity 9.81 -> 3 at the start, step 900): warm-started, the
-    learned detector flags it at 1,100 and the bias detector at 1,150; without the warm
+    learned detector flags it at 1,100 and the bias detector at 1,150 (both asserted
+    within the 400 steps); without the warm
     start both are still calibrating on the changed dynamics at 1,300. With no change,
     no alarm (seeds 0-2 measured).
     """
     rows, alarms, warm = _from_pretraining(stationary_sac, tmp_path, "warm", 3.0)
     # each replayed the held-out rows (about 20 %) of its calibration episodes
     assert 80 <= warm["learned"] <= 120 and 120 <= warm["bias"] <= 180, warm
-    assert any(a and 900 < a[0] <= 1300 for a in alarms.values()), alarms
+    assert all(a and 900 < a[0] <= 1300 for a in alarms.values()), alarms
     cold_rows, cold, none = _from_pretraining(
         stationary_sac, tmp_path, "cold", 3.0, "switching.warm_start=false"
     )
@@ -145,3 +143,32 @@ def test_a_restored_run_calibrates_its_detectors_on_the_held_out_past(
     assert strip(rows) == strip(cold_rows)  # the warm start changed what the agent did: no
     _, quiet, _ = _from_pretraining(stationary_sac, tmp_path, "quiet", 9.81)
     assert not any(quiet.values()), quiet
+
+
+def test_a_restored_fast_slow_agent_acts_on_its_warm_started_detector(
+    stationary_sac: Path, tmp_path: Path
+) -> None:
+    """The agent's own learned detector is warm-started too, and the agent switches on it.
+
+    Measured (seed 2, as above): the change at the restored run's first step (900) is
+    flagged at 1,100, as by the watching learned detector of the same run.
+    """
+    cfg = load_config(
+        stationary_sac / "config.yaml",
+        [
+            "agent.kind=fast_slow",
+            "switching.detector=learned",
+            "env.shifts=[{at_step: 900, gravity: 3.0}]",
+            "agent.total_steps=1300",
+            f"run.init_from={stationary_sac}",
+            f"logging.root_dir={tmp_path}",
+            "logging.run_name=agent",
+        ],
+    )
+    path = run_experiment(cfg, recipe="q.yaml").run_dir.path
+    status = json.loads((path / "run.json").read_text())
+    assert 80 <= status["warm_start"]["detector"] <= 120, status["warm_start"]
+    rows = [r for r in read_metrics(path) if r["step"] > 900 and "agent/mode" in r]
+    detected = [r["switch/change_detected_at"] for r in rows if "switch/change_detected_at" in r]
+    assert detected and 900 < detected[0] <= 1300, detected
+    assert [r["agent/mode"] for r in rows if r["step"] > detected[0]][:1] == ["slow"]

@@ -367,7 +367,8 @@ def warm_start_detectors(ctx: RunContext, envs: RealEnvs, agent: AgentBase) -> d
     Every armed detector on the training env (the agent's own and the watching ones)
     replays the held-out transitions of the restored ``D_real``'s last episodes
     (:mod:`fastslow.switching.warm`); the counts go to ``run.json`` (``warm_start``)
-    and the progress bar.
+    and the progress bar, with ``warm_start_notes`` for a detector left uncalibrated
+    or that alarmed while replaying.
 
     Returns:
         Transitions replayed, by detector (``detector`` for the agent's own, else the
@@ -377,18 +378,26 @@ def warm_start_detectors(ctx: RunContext, envs: RealEnvs, agent: AgentBase) -> d
     if rows is None:
         return {}
     counts: dict[str, int] = {}
+    notes: dict[str, dict[str, Any]] = {}
     for t in envs.env.transform:
         if isinstance(t, DetectorTransform):
-            n = warm_start(t, rows, ctx.cfg.env.max_episode_steps)
-            if n:
+            warm = warm_start(t, rows, ctx.cfg.env.max_episode_steps)
+            if warm.transitions:
                 key = t.out_keys[0]
-                watching = isinstance(key, tuple) and key[0] == keys.WATCH
-                counts[key[1] if watching else "detector"] = n
+                name = key[1] if isinstance(key, tuple) and key[0] == keys.WATCH else "detector"
+                counts[name] = warm.transitions
+                if not warm.calibrated or warm.alarms:
+                    notes[name] = {"calibrated": warm.calibrated, "alarms": warm.alarms}
     if counts:
-        ctx.run_dir.update_status(warm_start=counts)
+        extra = {"warm_start_notes": notes} if notes else {}
+        ctx.run_dir.update_status(warm_start=counts, **extra)
         ctx.progress.write(
             "detectors calibrated on the restored D_real's held-out past: "
             + ", ".join(f"{k} {v} transitions" for k, v in counts.items())
+            + "".join(
+                f"; {k}: {'' if v['calibrated'] else 'NOT calibrated, '}{v['alarms']} alarm(s)"
+                for k, v in notes.items()
+            )
         )
     return counts
 

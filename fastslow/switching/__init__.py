@@ -7,7 +7,7 @@ from fastslow.switching.evidence import EvidenceRecorder
 from fastslow.switching.learned import EpisodeErrorDetector, ModelErrorDetector, surprise
 from fastslow.switching.mbcd import MBCDDetector, mbcd_evidence
 from fastslow.switching.policy import FastSlowPolicy
-from fastslow.switching.warm import held_out_transitions, warm_start
+from fastslow.switching.warm import WarmStart, held_out_transitions, warm_start
 from fastslow.switching.watch import DetectorWatch
 
 __all__ = [
@@ -22,6 +22,7 @@ __all__ = [
     "OracleDetector",
     "SlowPhase",
     "SwitchBack",
+    "WarmStart",
     "held_out_transitions",
     "mbcd_evidence",
     "should_switch_back",

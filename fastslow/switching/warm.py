@@ -10,15 +10,19 @@ model, exactly as the detector would have scored them live (its own ``_reset`` a
 ``_step``, episode by episode). The detector learns nothing of when a change comes: it
 calibrates on the agent's latest past, as a deployed agent would after a restart.
 
-Why only held-out rows: every other row of ``D_real`` trained the restored model, whose
-error on them is smaller than on any new transition, so a calibration on them would
-read every new episode as surprise. The trainer's fixed holdout split
-(``model.holdout_split: fixed``) keeps ``holdout_ratio`` (20 %) of the rows out of every
-fit; they are what a live detector would see — the model's error on data it has not
-trained on. Episodes are therefore thinner (about 50 of 250 transitions), so a
-per-episode statistic calibrates with a wider spread: the warm start errs towards a
-later alarm, not a false one. With a redrawn split no row is out of sample, and
-:func:`held_out_transitions` returns ``None`` (nothing is replayed).
+Why only held-out rows: every other row of ``D_real`` trained the restored model, and a
+live detector scores each episode with a model that has not trained on it. The
+trainer's fixed holdout split (``model.holdout_split: fixed``) keeps ``holdout_ratio``
+(20 %) of the rows out of every fit; they are the rows on which the restored model's
+error is out of sample by construction (on HalfCheetah its in-sample advantage on
+the trained rows turned out small, since neighbouring transitions are alike; the
+held-out rows are the choice that needs no such luck). Episodes are thinner (about 50
+of 250 transitions), so a per-episode statistic calibrates with a wider spread than
+live; what that does to delays and false alarms is measured, not assumed
+(docs/fast_slow.md). If the replay leaves the detector uncalibrated, it replays twice
+as many episodes, and so on (:class:`WarmStart` says how it came out). With a redrawn
+split no row is out of sample, and :func:`held_out_transitions` returns ``None``
+(nothing is replayed).
 
 No random number is drawn: a run with a warm start acts, learns and logs exactly as one
 without it, except where a detector acts (the fast–slow agent's own).
@@ -26,13 +30,15 @@ without it, except where a detector acts (the fast–slow agent's own).
 
 from __future__ import annotations
 
+import dataclasses
+
 import torch
 from tensordict import TensorDict, TensorDictBase
 
 from fastslow import keys
 from fastslow.switching.detectors import DetectorTransform
 
-__all__ = ["held_out_transitions", "warm_episodes", "warm_start"]
+__all__ = ["WarmStart", "held_out_transitions", "warm_episodes", "warm_start"]
 
 
 def held_out_transitions(data: TensorDictBase, mask: torch.Tensor) -> TensorDictBase:
@@ -57,7 +63,7 @@ def held_out_transitions(data: TensorDictBase, mask: torch.Tensor) -> TensorDict
     """
     order = torch.argsort(data.get(keys.COLLECTED_AT).reshape(-1))
     data = data[order]
-    mask = mask[order]
+    mask = mask.to(order.device)[order]  # D_real may live on a GPU (run.device)
     done = data.get((keys.NEXT, keys.DONE)).reshape(len(data), -1).any(-1).long()
     # an episode starts after each done: its index is the count of dones before it
     episode = torch.cumsum(done, 0) - done
@@ -76,47 +82,26 @@ def warm_episodes(detector: DetectorTransform, episode_steps: int) -> int:
     return int(fn(episode_steps)) if fn is not None else 0
 
 
-@torch.no_grad()
-def warm_start(detector: DetectorTransform, rows: TensorDictBase, episode_steps: int) -> int:
-    """Replay the held-out rows of the last episodes through an armed ``detector``.
+@dataclasses.dataclass
+class WarmStart:
+    """What a warm start replayed, and how the detector came out of it.
 
-    Args:
-        detector: A detector with its model set (a restored run's, armed).
-        rows: :func:`held_out_transitions` of the restored ``D_real``.
-        episode_steps: The env's episode length (sizes a per-step detector's replay).
-
-    Returns:
-        The transitions replayed (0 where the detector needs none, has no model, or
-        ``rows`` is empty). Alarms raised while replaying count as the detector's own
-        (it recalibrates after each, as live).
-
-    Raises:
-        ValueError: If the detector already watches a batch of several envs.
-
-    Examples:
-        >>> from fastslow.models import GaussianEnsemble
-        >>> from fastslow.switching import EpisodeErrorDetector
-        >>> det = EpisodeErrorDetector(GaussianEnsemble(2, 1, members=2, elites=2,
-        ...                                             hidden_size=8), calibration_episodes=3)
-        >>> n, t = 40, torch.arange(40)
-        >>> data = TensorDict({"observation": torch.randn(n, 2), "action": torch.randn(n, 1),
-        ...     "collected_at": t, "next": {"observation": torch.randn(n, 2),
-        ...     "reward": torch.randn(n, 1), "done": (t % 10 == 9).reshape(n, 1)}}, [n])
-        >>> warm_start(det, held_out_transitions(data, t % 2 == 0), episode_steps=10)
-        15
-        >>> det.calibrated
-        True
+    Attributes:
+        transitions: Held-out transitions replayed (0: nothing to replay).
+        episodes: The most recent episodes they came from.
+        calibrated: Whether the detector was calibrated at the end (it replays older
+            episodes, doubling, until it is or ``D_real`` is used up).
+        alarms: Alarms the detector raised while replaying (it recalibrated after each
+            on the later replayed episodes, as live).
     """
-    want = warm_episodes(detector, episode_steps)
-    if want == 0 or detector.model is None or len(rows) == 0:
-        return 0
-    if len(detector.envs) != 1:
-        raise ValueError(
-            f"{type(detector).__name__}: a warm start replays one env's past; this "
-            f"detector holds {len(detector.envs)} envs"
-        )
-    episodes = rows.get(keys.EPISODE)
-    recent = rows[episodes >= int(episodes[-1]) - want + 1]
+
+    transitions: int = 0
+    episodes: int = 0
+    calibrated: bool = False
+    alarms: int = 0
+
+
+def _replay(detector: DetectorTransform, recent: TensorDictBase) -> None:
     ep = recent.get(keys.EPISODE).tolist()
     for i in range(len(recent)):
         row = recent[i]
@@ -135,4 +120,58 @@ def warm_start(detector: DetectorTransform, rows: TensorDictBase, episode_steps:
             [],
         )
         detector._step(td, nxt)
-    return len(recent)
+
+
+@torch.no_grad()
+def warm_start(detector: DetectorTransform, rows: TensorDictBase, episode_steps: int) -> WarmStart:
+    """Replay the held-out rows of the last episodes through an armed, fresh ``detector``.
+
+    It replays the detector's :func:`warm_episodes` most recent episodes; if that left
+    it uncalibrated (a thin holdout, episodes a bias detector skips, an alarm that
+    restarted its calibration), it starts afresh on twice as many, until it is
+    calibrated or every held-out row has been replayed.
+
+    Args:
+        detector: A detector with its model set and no state yet (a restored run's).
+        rows: :func:`held_out_transitions` of the restored ``D_real``.
+        episode_steps: The env's episode length (sizes a per-step detector's replay).
+
+    Returns:
+        What was replayed (all zero where the detector needs no warm start, has no
+        model, or ``rows`` is empty).
+
+    Raises:
+        ValueError: If the detector already watches a batch of several envs.
+
+    Examples:
+        >>> from fastslow.models import GaussianEnsemble
+        >>> from fastslow.switching import EpisodeErrorDetector
+        >>> det = EpisodeErrorDetector(GaussianEnsemble(2, 1, members=2, elites=2,
+        ...                                             hidden_size=8), calibration_episodes=3)
+        >>> n, t = 40, torch.arange(40)
+        >>> data = TensorDict({"observation": torch.randn(n, 2), "action": torch.randn(n, 1),
+        ...     "collected_at": t, "next": {"observation": torch.randn(n, 2),
+        ...     "reward": torch.randn(n, 1), "done": (t % 10 == 9).reshape(n, 1)}}, [n])
+        >>> warm_start(det, held_out_transitions(data, t % 2 == 0), episode_steps=10)
+        WarmStart(transitions=15, episodes=3, calibrated=True, alarms=0)
+    """
+    want = warm_episodes(detector, episode_steps)
+    if want == 0 or detector.model is None or len(rows) == 0:
+        return WarmStart()
+    if len(detector.envs) != 1:
+        raise ValueError(
+            f"{type(detector).__name__}: a warm start replays one env's past; this "
+            f"detector holds {len(detector.envs)} envs"
+        )
+    episodes = rows.get(keys.EPISODE)
+    last, first = int(episodes[-1]), int(episodes[0])
+    while True:
+        detector.envs.replace([detector.envs.new()])  # start afresh
+        recent = rows[episodes >= last - want + 1]
+        _replay(detector, recent)
+        calibrated = bool(getattr(detector, "calibrated", True))
+        if calibrated or last - want + 1 <= first:
+            break
+        want *= 2
+    alarms = len(getattr(detector.envs[0], "alarms", []))
+    return WarmStart(len(recent), min(want, last - first + 1), calibrated, alarms)
