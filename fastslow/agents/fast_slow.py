@@ -25,7 +25,6 @@ from tensordict import TensorDictBase
 from fastslow import keys
 from fastslow.agents.base import AgentBase, Evaluation
 from fastslow.agents.mbpo_learner import MBPOLearner
-from fastslow.agents.real_data import held_out_real
 from fastslow.planners import PlannerPolicy
 from fastslow.switching import FastSlowPolicy, OracleDetector, SlowPhase, SwitchBack
 from fastslow.switching.detectors import DetectorTransform
@@ -115,9 +114,7 @@ class FastSlowAgent(AgentBase):
 
     def held_out_real(self) -> TensorDictBase | None:
         """``D_real``'s fixed holdout once the shared model is fitted."""
-        if self.fitted_model() is None:
-            return None
-        return held_out_real(self.learner.d_real, self.learner._mbpo().trainer)
+        return self.learner.held_out_real()
 
     def _arm_detector(self) -> None:  # a learned detector needs a fitted model
         model = self.fitted_model()

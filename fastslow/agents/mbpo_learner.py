@@ -20,7 +20,7 @@ from tensordict import TensorDictBase
 from torchrl.data import TensorDictReplayBuffer
 
 from fastslow import keys
-from fastslow.agents.real_data import extend_real
+from fastslow.agents.real_data import extend_real, held_out_real
 from fastslow.models import EnsembleTrainer, GaussianEnsemble, SampleWeighting, episode_error
 from fastslow.models.ensemble import Propagation
 from fastslow.sac import SACModules, SACUpdate, branch_rollouts
@@ -167,6 +167,12 @@ class MBPOLearner:
             self.mbpo.model.load_state_dict(state["model"])
             self.mbpo.trainer.load_state_dict(state["trainer"])
             load_buffer_state(self.mbpo.d_art, state["d_art"])
+
+    def held_out_real(self) -> TensorDictBase | None:
+        """``D_real``'s fixed holdout once the model is fitted (None model-free)."""
+        if self.mbpo is None or not self.fitted:
+            return None
+        return held_out_real(self.d_real, self.mbpo.trainer)
 
     def add_real(self, batch: TensorDictBase, first_step: int) -> None:
         """Real transitions into ``D_real``."""

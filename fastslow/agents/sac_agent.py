@@ -23,7 +23,6 @@ from tensordict import TensorDictBase
 
 from fastslow.agents.base import AgentBase, Steps, last_change
 from fastslow.agents.mbpo_learner import MBPOLearner
-from fastslow.agents.real_data import held_out_real
 from fastslow.timing import Stopwatch
 
 __all__ = ["SACAgent"]
@@ -80,9 +79,7 @@ class SACAgent(AgentBase):
 
     def held_out_real(self) -> TensorDictBase | None:
         """``D_real``'s fixed holdout once the model is fitted (None model-free)."""
-        if self.fitted_model() is None:
-            return None
-        return held_out_real(self.learner.d_real, self.learner._mbpo().trainer)
+        return self.learner.held_out_real()
 
     def observe(self, batch: TensorDictBase) -> dict[str, Any]:
         """Steps 1-4 on one collected episode."""

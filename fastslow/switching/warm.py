@@ -14,9 +14,8 @@ Why only held-out rows: every other row of ``D_real`` trained the restored model
 live detector scores each episode with a model that has not trained on it. The
 trainer's fixed holdout split (``model.holdout_split: fixed``) keeps ``holdout_ratio``
 (20 %) of the rows out of every fit; they are the rows on which the restored model's
-error is out of sample by construction (on HalfCheetah its in-sample advantage on
-the trained rows turned out small, since neighbouring transitions are alike; the
-held-out rows are the choice that needs no such luck). Episodes are thinner (about 50
+error is out of sample by construction, whatever its in-sample advantage on the
+trained rows happens to be. Episodes are thinner (about 50
 of 250 transitions), so a per-episode statistic calibrates with a wider spread than
 live; what that does to delays and false alarms is measured, not assumed
 (docs/fast_slow.md). If the replay leaves the detector uncalibrated, it replays twice
