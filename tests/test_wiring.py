@@ -35,6 +35,7 @@ READ_ELSEWHERE = {
     "planner.prior": "make_planner: zero or SAC prior",
     "switching.detector": "make_detector picks the detector",
     "switching.watch": "make_watch: the watching detectors",
+    "switching.warm_start": "run_agent: warm_start_detectors, on a run from run.init_from",
 }
 
 
