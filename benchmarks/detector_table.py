@@ -18,7 +18,13 @@ watching detector, one row:
   calibrated on before the run's first step (``switching.warm_start``; empty where it
   did not: a run from scratch, or a run from ``run.init_from`` made before the warm
   start existed, whose detectors calibrated on the run's own first episodes — after a
-  change at the start step, on the changed world, so they could not flag it).
+  change at the start step, on the changed world, so they could not flag it);
+* ``calibration``: how the detector came to its first decision — ``scratch`` (a run
+  from scratch: its own first episodes), ``warm_start`` (replayed held-out past),
+  ``continued`` (the pretraining's watcher of the same kind, continued where it stood:
+  ``switching.continue_detectors``) or ``own_episodes`` (a run from ``run.init_from``
+  whose detector calibrated on the run's own first episodes; ``fixed_threshold`` for
+  MBCD there, which has no calibration: it continues the earlier run's step count).
 
 Only finished runs are read (a run still going, or stopped, is skipped with a note).
 ``--out`` merges into an existing CSV: rows of the runs read here replace that file's
@@ -59,6 +65,7 @@ COLUMNS = [
     "run",
     "commit",
     "warm_transitions",
+    "calibration",
 ]
 _SHIFT_NAMES = {"gravity": "gravity", "body_mass_scale": "body_mass", "friction_scale": "friction"}
 
@@ -124,9 +131,21 @@ def run_rows(run: Path) -> list[dict]:
                 "run": f"{run.parent.name}/{run.name}",
                 "commit": (status.get("source") or {}).get("commit", ""),
                 "warm_transitions": (status.get("warm_start") or {}).get(name, ""),
+                "calibration": _calibration(status, name),
             }
         )
     return out
+
+
+def _calibration(status: dict, name: str) -> str:
+    """How detector ``name`` of a run calibrated (the ``calibration`` column)."""
+    if "init_from" not in status:
+        return "scratch"
+    if name in (status.get("detectors_continued") or {}):
+        return "continued"
+    if name in (status.get("warm_start") or {}):
+        return "warm_start"
+    return "fixed_threshold" if name == "mbcd" else "own_episodes"
 
 
 def evidence_rows(run: Path) -> list[dict]:

@@ -504,11 +504,20 @@ class SwitchingConfig:
     warm_start: bool = _f(
         True,
         help="A run that starts from another run's checkpoint (run.init_from) calibrates "
-        "its learned detectors (the agent's and the watching ones) on the held-out "
+        "its learned detectors (the agent's and the watching ones; those it does not "
+        "continue, switching.continue_detectors) on the held-out "
         "transitions of the restored D_real's last episodes, scored by the restored "
         "model, instead of on its own first episodes (which, in the Figs. 6-7 protocol, "
         "already follow the change). Needs model.holdout_split: fixed "
         "(fastslow.switching.warm; docs/fast_slow.md).",
+    )
+    continue_detectors: bool = _f(
+        True,
+        help="A run from run.init_from whose checkpoint holds a watching detector "
+        "(the pretraining ran with switching.watch) continues it where it stood: the "
+        "watcher of the same name, and the agent's own detector of the same kind, "
+        "instead of a warm start; only where the detector's settings are the "
+        "pretraining's (docs/fast_slow.md).",
     )
     mbcd: MBCDConfig = _f(factory=MBCDConfig, help="MBCD detector (switching.detector: mbcd).")
     bias: BiasDetectorConfig = _f(

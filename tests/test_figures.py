@@ -262,5 +262,6 @@ def test_detector_table_reads_finished_runs_and_merges_into_its_csv(
         "1500",
     )
     assert (mbcd["delay_steps"], mbcd["warm_transitions"]) == ("", "")
+    assert (learned["calibration"], mbcd["calibration"]) == ("warm_start", "fixed_threshold")
     assert mbcd["stationary_steps"] == "0"
     assert rows["other/s0", "mbcd"]["stationary_steps"] == "30000"  # kept as it was

@@ -82,20 +82,26 @@ def test_watch_needs_a_model_based_agent(root: str) -> None:
 
 @pytest.fixture(scope="module")
 def stationary_sac(root: str, tmp_path_factory: pytest.TempPathFactory) -> Path:
-    """Model-based SAC on the point mass, 900 stationary steps (fixed holdout), seed 2."""
+    """Model-based SAC on the point mass, 900 stationary steps (fixed holdout), seed 2.
+
+    The learned and bias detectors watch it (no metric changes, tested above), so a run
+    from it can continue them (``switching.continue_detectors``) or replay instead.
+    """
     tmp = tmp_path_factory.mktemp("warm")
     cfg = _point_mass_sac(
         root,
         "env.shifts=[]",
         "agent.total_steps=900",
         "run.seed=2",
+        "switching.watch=[learned, bias]",
         f"logging.root_dir={tmp}",
         "logging.run_name=pre",
     )
     return run_experiment(cfg, recipe="q.yaml").run_dir.path
 
 
-def _from_pretraining(pre: Path, tmp_path: Path, name: str, gravity: float, *extra: str):
+def _restored(pre: Path, tmp_path: Path, name: str, gravity: float, *extra: str):
+    """A run from ``pre`` with gravity ``gravity`` from its first step: rows, alarms, run.json."""
     cfg = load_config(
         pre / "config.yaml",
         [
@@ -114,7 +120,15 @@ def _from_pretraining(pre: Path, tmp_path: Path, name: str, gravity: float, *ext
         n: [r[f"watch/{n}/alarm_at"] for r in rows if f"watch/{n}/alarm_at" in r]
         for n in ("learned", "bias")
     }
-    return rows, alarms, json.loads((path / "run.json").read_text()).get("warm_start")
+    return rows, alarms, json.loads((path / "run.json").read_text())
+
+
+def _from_pretraining(pre: Path, tmp_path: Path, name: str, gravity: float, *extra: str):
+    """As :func:`_restored`, warm-started (not continued); run.json's ``warm_start``."""
+    rows, alarms, status = _restored(
+        pre, tmp_path, name, gravity, "switching.continue_detectors=false", *extra
+    )
+    return rows, alarms, status.get("warm_start")
 
 
 def test_a_restored_run_calibrates_its_detectors_on_the_held_out_past(
@@ -158,6 +172,8 @@ def test_a_restored_fast_slow_agent_acts_on_its_warm_started_detector(
         [
             "agent.kind=fast_slow",
             "switching.detector=learned",
+            "switching.watch=[]",
+            "switching.continue_detectors=false",
             "env.shifts=[{at_step: 900, gravity: 3.0}]",
             "agent.total_steps=1300",
             f"run.init_from={stationary_sac}",
@@ -172,3 +188,33 @@ def test_a_restored_fast_slow_agent_acts_on_its_warm_started_detector(
     detected = [r["switch/change_detected_at"] for r in rows if "switch/change_detected_at" in r]
     assert detected and 900 < detected[0] <= 1300, detected
     assert [r["agent/mode"] for r in rows if r["step"] > detected[0]][:1] == ["slow"]
+
+
+def test_a_restored_run_continues_the_detectors_that_watched_its_pretraining(
+    stationary_sac: Path, tmp_path: Path
+) -> None:
+    """Watchers of the pretraining go on where they stood; the agent's own detector too.
+
+    Measured (seed 2, gravity 9.81 -> 3 at the restored run's first step, 900): the
+    continued learned detector flags it at 1,050 (warm-started: 1,100), the bias
+    detector at 1,150 (the same); with no change neither alarms by 1,300.
+    """
+    _, alarms, status = _restored(stationary_sac, tmp_path, "continued", 3.0)
+    assert status["detectors_continued"] == {"learned": "learned", "bias": "bias"}, status
+    assert "warm_start" not in status  # nothing replayed: both continued
+    assert all(a and 900 < a[0] <= 1300 for a in alarms.values()), alarms
+    _, quiet, _ = _restored(stationary_sac, tmp_path, "quiet", 9.81)
+    assert not any(quiet.values()), quiet
+    # the agent's own learned detector continues the pretraining's learned watcher; a
+    # bias detector under other settings than the pretraining's is replayed instead
+    _, _, own = _restored(
+        stationary_sac,
+        tmp_path,
+        "own",
+        3.0,
+        "agent.kind=fast_slow",
+        "switching.detector=learned",
+        "switching.bias.margin=2.0",
+    )
+    assert own["detectors_continued"] == {"detector": "learned", "learned": "learned"}, own
+    assert set(own["warm_start"]) == {"bias"}, own

@@ -130,6 +130,13 @@ class RealEnvs:
         gym_eval = self.eval_shift.simulator
         return {
             "env": self.env.transform.state_dict(),
+            # the watching detectors again, by name and kind: a run started from this
+            # checkpoint (run.init_from) continues them (continue_detectors); a resume
+            # restores them through "env"
+            "watch": {
+                name: {"kind": type(det).__name__, "state": det.state_dict()}
+                for name, det in (self.watch.detectors.items() if self.watch else ())
+            },
             "eval_env": self.eval_env.transform.state_dict(),
             "eval_rng": copy.deepcopy(gym_eval.np_random.bit_generator.state),
             "batch_eval_rngs": [
@@ -322,7 +329,7 @@ def run_agent(ctx: RunContext, envs: RealEnvs, agent: AgentBase) -> dict[str, An
         log.last_eval = envs.evaluate(ctx, agent.evaluation().policy, 0)
         log.next_eval = cfg.agent.eval_every
     policy = log.timed_policy(on_device(agent.policy, ctx.device))
-    started_from = ctx.checkpoints.init is not None  # None once resuming (or started)
+    init = ctx.checkpoints.init  # the run.init_from source; None once resuming (or started)
     collector = ctx.checkpoints.start(
         parts, lambda: envs.collector(cfg, policy, agent.random_steps)
     )
@@ -330,8 +337,13 @@ def run_agent(ctx: RunContext, envs: RealEnvs, agent: AgentBase) -> dict[str, An
     watch = envs.watch
     if watch is not None:
         watch.arm(agent.fitted_model())
-    if started_from and cfg.switching.warm_start:
-        warm_start_detectors(ctx, envs, agent)
+    if init is not None:
+        continued: dict[str, str] = {}
+        if cfg.switching.continue_detectors:
+            source = init.payload["parts"].get("envs", {})
+            continued = continue_detectors(ctx, envs, source, init.cfg)
+        if cfg.switching.warm_start:
+            warm_start_detectors(ctx, envs, agent, skip=set(continued))
     try:
         for batch in collector:
             metrics = log.start(batch)
@@ -361,11 +373,73 @@ def run_agent(ctx: RunContext, envs: RealEnvs, agent: AgentBase) -> dict[str, An
     return log.last_eval
 
 
-def warm_start_detectors(ctx: RunContext, envs: RealEnvs, agent: AgentBase) -> dict[str, int]:
+def _detectors(envs: RealEnvs) -> list[tuple[str, DetectorTransform]]:
+    """The training env's detectors: ``("detector", the agent's own)``, ``(watch name, …)``."""
+    out = []
+    for t in envs.env.transform:
+        if isinstance(t, DetectorTransform):
+            key = t.out_keys[0]
+            name = key[1] if isinstance(key, tuple) and key[0] == keys.WATCH else "detector"
+            out.append((name, t))
+    return out
+
+
+def _settings(det: DetectorTransform) -> dict[str, Any]:
+    """A detector's scalar settings (what its recipe keys set)."""
+    return {
+        k: v
+        for k, v in vars(det).items()
+        if not k.startswith("_") and k != "training" and isinstance(v, bool | int | float | str)
+    }
+
+
+def continue_detectors(
+    ctx: RunContext, envs: RealEnvs, source: dict[str, Any], source_cfg: Config
+) -> dict[str, str]:
+    """Continue the detectors that watched the run a restored run starts from.
+
+    A pretraining run with ``switching.watch`` checkpoints each watching detector by
+    name and kind (:meth:`RealEnvs.state_dict`); a run started from it continues them —
+    its watcher of the same name and kind, and its own detector from the pretraining's
+    watcher of the same kind — exactly where they stood: calibrated, as a deployed
+    agent's detector would be, on episodes scored live (each before the refit on it),
+    not on a replay (:func:`warm_start_detectors`, which the others still get). Only
+    where the detector's settings are the pretraining's (a state calibrated under other
+    settings would not mean the same). The map goes to ``run.json``
+    (``detectors_continued``) and the progress bar.
+
+    Returns:
+        ``{detector: the pretraining's watcher it continues}`` (``detector`` for the
+        agent's own, else the watch name).
+    """
+    from fastslow.experiments.build import make_detector  # build imports this module
+
+    saved: dict[str, dict[str, Any]] = source.get("watch") or {}
+    continued: dict[str, str] = {}
+    for name, det in _detectors(envs):
+        kind = type(det).__name__
+        same = [n for n, s in saved.items() if s["kind"] == kind]
+        origin = name if name in same else (same[0] if name == "detector" and same else None)
+        if origin is not None and _settings(det) == _settings(make_detector(source_cfg, origin)):
+            det.load_state_dict(saved[origin]["state"])
+            continued[name] = origin
+    if continued:
+        ctx.run_dir.update_status(detectors_continued=continued)
+        ctx.progress.write(
+            "detectors continued from the restored run's watchers: "
+            + ", ".join(k if k == v else f"{k} (from {v})" for k, v in continued.items())
+        )
+    return continued
+
+
+def warm_start_detectors(
+    ctx: RunContext, envs: RealEnvs, agent: AgentBase, skip: frozenset[str] | set[str] = frozenset()
+) -> dict[str, int]:
     """Calibrate a restored run's detectors on its ``D_real``'s held-out past.
 
     Every armed detector on the training env (the agent's own and the watching ones)
-    replays the held-out transitions of the restored ``D_real``'s last episodes
+    but those in ``skip`` (continued, :func:`continue_detectors`) replays the held-out
+    transitions of the restored ``D_real``'s last episodes
     (:mod:`fastslow.switching.warm`); the counts go to ``run.json`` (``warm_start``)
     and the progress bar, with ``warm_start_notes`` for a detector left uncalibrated
     or that alarmed while replaying.
@@ -379,12 +453,10 @@ def warm_start_detectors(ctx: RunContext, envs: RealEnvs, agent: AgentBase) -> d
         return {}
     counts: dict[str, int] = {}
     notes: dict[str, dict[str, Any]] = {}
-    for t in envs.env.transform:
-        if isinstance(t, DetectorTransform):
+    for name, t in _detectors(envs):
+        if name not in skip:
             warm = warm_start(t, rows, ctx.cfg.env.max_episode_steps)
             if warm.transitions:
-                key = t.out_keys[0]
-                name = key[1] if isinstance(key, tuple) and key[0] == keys.WATCH else "detector"
                 counts[name] = warm.transitions
                 if not warm.calibrated or warm.alarms:
                     notes[name] = {"calibrated": warm.calibrated, "alarms": warm.alarms}

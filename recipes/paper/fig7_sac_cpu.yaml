@@ -9,7 +9,8 @@
 # The pretraining of each seed is kept in the repository, made small with all of its
 # D_real (docs/results/pretrained/fig5_sac_cpu-s<seed>.pt; run from the repository root).
 # Seeds without a file there: pretrain and package them first:
-#   fastslow sweep recipes/paper/fig5_sac_cpu.yaml --seeds 3 --threads 1
+#   fastslow sweep recipes/paper/fig5_sac_cpu.yaml --seeds 3 --threads 1 \
+#       "switching.watch=[mbcd,learned,bias,evidence]"  # watchers the runs from it continue
 #   fastslow package runs/fig5_sac_cpu/s3 fig5_sac_cpu-s3 --keep-real 30000 \
 #       --out docs/results/pretrained
 env:
