@@ -14,7 +14,8 @@ episodes when nothing changes. Per run (its seed's packaged pretraining, as
   rows independent, ``sqrt(held-out rows per episode / live rows per episode)``, about
   0.45 at 250-step episodes with a 20 % holdout, is what a matching reference gives);
 - each of the first ``N`` live episodes' largest standardised component ``|z|``, its
-  dimension, and how many dimensions exceed 3.
+  dimension, how many dimensions exceed 3, and the run's own bias watcher's score and
+  alarm at that episode (``watch/bias/*``).
 
 The summary line per run is the largest ``|z|`` over those episodes (for a stationary
 run: the excursion a threshold must stay above; for a changed one: the first episode's
@@ -24,6 +25,7 @@ evidence a threshold must stay below).
 from __future__ import annotations
 
 import argparse
+import json
 import sys
 from pathlib import Path
 
@@ -33,6 +35,28 @@ sys.path.insert(0, str(Path(__file__).parent))
 from bias_warm_offline import _from_run, warm_detector
 
 from fastslow.config import load_config
+
+
+def _live_bias(run: Path) -> dict[int, tuple[float, int | None]]:
+    """The run's own bias watcher per episode: ``step -> (score, alarm_at or None)``."""
+    out = {}
+    for line in (run / "metrics.jsonl").read_text().splitlines():
+        r = json.loads(line) if line else {}
+        if "watch/bias/score" in r:
+            out[int(r["step"])] = (r["watch/bias/score"], r.get("watch/bias/alarm_at"))
+    return out
+
+
+def _alarms(run: Path) -> dict[str, list[int]]:
+    """Every watcher's alarm steps in the run (``watch/<name>/alarm_at``)."""
+    cfg = load_config(run / "config.yaml")
+    out: dict[str, list[int]] = {n: [] for n in cfg.switching.watch if n != "evidence"}
+    for line in (run / "metrics.jsonl").read_text().splitlines():
+        r = json.loads(line) if line else {}
+        for n in out:
+            if f"watch/{n}/alarm_at" in r:
+                out[n].append(int(r[f"watch/{n}/alarm_at"]))
+    return out
 
 
 def main() -> None:
@@ -56,12 +80,17 @@ def main() -> None:
         )
         z = (live - mean) / std
         print(f"## {run.parent.name}/{run.name}: {len(eps)} live episodes")
+        print(f"alarms of the run's watchers (watch/*/alarm_at): {_alarms(run)}")
         print(f"live spread / warm spread per dimension: {live.std(0) / std}")
+        live_bias = _live_bias(run)
         for r, zz in list(zip(eps, z, strict=True))[: args.episodes]:
             i = int(zz.abs().argmax())
+            score, alarm = live_bias.get(int(r["step"]), (None, None))
             print(
                 f"  step {r['step']}: max |z| {zz.abs().max():5.1f} (dimension {i:2d}, "
                 f"z {zz[i]:+5.1f}), dimensions over 3: {int((zz.abs() > 3).sum())}"
+                + ("" if score is None else f"; the run's bias watcher: score {score:.2f}")
+                + (f", ALARM at {alarm}" if alarm else "")
             )
         top = z[: args.episodes].abs().amax(1)
         print(
