@@ -16,7 +16,8 @@ watching detector, one row:
   run's own first step: a run from ``run.init_from`` counts from its start step);
 * ``warm_transitions``: the held-out transitions of the restored ``D_real`` the detector
   calibrated on before the run's first step (``switching.warm_start``; empty where it
-  did not: a run from scratch, or a run from ``run.init_from`` made before the warm
+  did not: a run from scratch, a detector continued from the pretraining's watcher
+  (``calibration`` below), or a run from ``run.init_from`` made before the warm
   start existed, whose detectors calibrated on the run's own first episodes — after a
   change at the start step, on the changed world, so they could not flag it);
 * ``calibration``: how the detector came to its first decision — ``scratch`` (a run

@@ -532,8 +532,10 @@ class SwitchingConfig:
         30,
         help="Learned detector: fast-mode episodes after the first model fit (and after "
         "each detected change) that calibrate the stationary surprise level; no "
-        "change is flagged during them. A run from run.init_from calibrates on the "
-        "restored D_real's held-out past instead (switching.warm_start).",
+        "change is flagged during them. A run from run.init_from continues the "
+        "pretraining's calibrated detector of the same kind where it watched "
+        "(switching.continue_detectors), else calibrates on the restored D_real's "
+        "held-out past (switching.warm_start).",
         ge=2,
     )
     planner_steps: int = _f(

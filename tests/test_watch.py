@@ -193,20 +193,25 @@ def test_a_restored_fast_slow_agent_acts_on_its_warm_started_detector(
 def test_a_restored_run_continues_the_detectors_that_watched_its_pretraining(
     stationary_sac: Path, tmp_path: Path
 ) -> None:
-    """Watchers of the pretraining go on where they stood; the agent's own detector too.
+    """Calibrated watchers of the pretraining go on where they stood; the others replay.
 
     Measured (seed 2, gravity 9.81 -> 3 at the restored run's first step, 900): the
-    continued learned detector flags it at 1,050 (warm-started: 1,100), the bias
-    detector at 1,150 (the same); with no change neither alarms by 1,300.
+    continued learned detector flags it at 1,050 (warm-started: 1,100). The bias watcher
+    was one episode short of calibrated at the pretraining's checkpoint (its first
+    scored episode follows the first model fit), so it is warm-started instead (1,150,
+    as above). With no change, no alarm by 1,300.
     """
     _, alarms, status = _restored(stationary_sac, tmp_path, "continued", 3.0)
-    assert status["detectors_continued"] == {"learned": "learned", "bias": "bias"}, status
-    assert "warm_start" not in status  # nothing replayed: both continued
-    assert all(a and 900 < a[0] <= 1300 for a in alarms.values()), alarms
+    assert status["detectors_continued"] == {"learned": "learned"}, status
+    assert status["detectors_not_continued"] == {
+        "bias": "still calibrating at the pretraining's checkpoint"
+    }, status
+    assert set(status["warm_start"]) == {"bias"}, status
+    assert 900 < alarms["learned"][0] <= 1100 and 900 < alarms["bias"][0] <= 1300, alarms
     _, quiet, _ = _restored(stationary_sac, tmp_path, "quiet", 9.81)
     assert not any(quiet.values()), quiet
-    # the agent's own learned detector continues the pretraining's learned watcher; a
-    # bias detector under other settings than the pretraining's is replayed instead
+    # the agent's own learned detector continues the pretraining's learned watcher;
+    # under other settings than the pretraining's a detector is not continued
     _, _, own = _restored(
         stationary_sac,
         tmp_path,
@@ -217,4 +222,4 @@ def test_a_restored_run_continues_the_detectors_that_watched_its_pretraining(
         "switching.bias.margin=2.0",
     )
     assert own["detectors_continued"] == {"detector": "learned", "learned": "learned"}, own
-    assert set(own["warm_start"]) == {"bias"}, own
+    assert own["detectors_not_continued"] == {"bias": "margin 1.5 there, 2.0 here"}, own

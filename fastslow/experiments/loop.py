@@ -33,9 +33,14 @@ from fastslow.config import Config
 from fastslow.devices import on_device
 from fastslow.envs import DynamicsShift, make_env
 from fastslow.experiments.context import RunContext
+from fastslow.experiments.restored_detectors import (
+    Continuation,
+    continue_detectors,
+    mbcd_continue_context,
+    report_continuation,
+    warm_start_detectors,
+)
 from fastslow.seeding import EVAL_SEED_OFFSET
-from fastslow.switching.detectors import DetectorTransform
-from fastslow.switching.warm import warm_start
 from fastslow.switching.watch import DetectorWatch
 from fastslow.timing import Stopwatch
 
@@ -57,13 +62,18 @@ class RealEnvs:
     _batch_env: SerialEnv | None = None
     #: Detectors that only watch the training env (``switching.watch``), or None.
     watch: DetectorWatch | None = None
+    #: The recipe the envs were made from (:meth:`make`).
+    cfg: Config | None = None
+    #: Which detectors :meth:`start_at` continued from the earlier run (None: not started
+    #: from one).
+    continuation: Continuation | None = None
 
     @classmethod
     def make(cls, cfg: Config) -> RealEnvs:
         """Both envs of a recipe (and, for batched planner evaluation, its eval batch)."""
         env = make_env(cfg.env, seed=cfg.run.seed)
         eval_env = make_env(cfg.env, seed=cfg.run.seed + EVAL_SEED_OFFSET, schedule=False)
-        envs = cls(env, eval_env, env.transform[-1], eval_env.transform[-1])
+        envs = cls(env, eval_env, env.transform[-1], eval_env.transform[-1], cfg=cfg)
         n = min(cfg.agent.planner_eval_batch, cfg.agent.eval_episodes)
         if n > 1 and cfg.agent.kind in ("planner", "fast_slow"):
             envs.batch_envs = [
@@ -104,22 +114,32 @@ class RealEnvs:
             init_random_frames=random_steps,
         )
 
-    def start_at(self, step: int) -> None:
+    def start_at(
+        self, step: int, source: dict[str, Any] | None = None, source_cfg: Config | None = None
+    ) -> None:
         """Continue another run's step count (``run.init_from``; before the collector).
 
         The shift schedule jumps to ``step``; an oracle detector is primed with the
-        values in force before it, so that a change scheduled at ``step`` is flagged; an
-        MBCD detector continues the context the earlier run's ``step`` steps began.
+        values in force before it, so that a change scheduled at ``step`` is flagged;
+        detectors that watched the earlier run (its checkpoint's ``envs`` part
+        ``source``, config ``source_cfg``) are continued where they fit
+        (:mod:`fastslow.experiments.restored_detectors`; the outcome in
+        :attr:`continuation`); an MBCD detector not continued continues the context
+        the earlier run's ``step`` steps began.
         """
-        from fastslow.switching import MBCDDetector, OracleDetector
+        from fastslow.switching import OracleDetector
 
         self.shift.set_global_step(step)
         before = self.shift.scheduled_values(step - 1) if step > 0 else self.shift.nominal
         for t in self.env.transform:
             if isinstance(t, OracleDetector):
                 t.prime(before)
-            elif isinstance(t, MBCDDetector):
-                t.continue_context(step)
+        done = Continuation()
+        cfg = self.cfg
+        if source and source_cfg and cfg and cfg.switching.continue_detectors:
+            done = continue_detectors(self.env, source, source_cfg, cfg)
+        mbcd_continue_context(self.env, step, set(done.continued))
+        self.continuation = done
 
     def state_dict(self) -> dict[str, Any]:
         """Both envs' transform state and reset RNGs (for checkpoints).
@@ -338,12 +358,10 @@ def run_agent(ctx: RunContext, envs: RealEnvs, agent: AgentBase) -> dict[str, An
     if watch is not None:
         watch.arm(agent.fitted_model())
     if init is not None:
-        continued: dict[str, str] = {}
-        if cfg.switching.continue_detectors:
-            source = init.payload["parts"].get("envs", {})
-            continued = continue_detectors(ctx, envs, source, init.cfg)
+        done = envs.continuation or Continuation()
+        report_continuation(ctx, done)
         if cfg.switching.warm_start:
-            warm_start_detectors(ctx, envs, agent, skip=set(continued))
+            warm_start_detectors(ctx, envs.env, agent, skip=set(done.continued))
     try:
         for batch in collector:
             metrics = log.start(batch)
@@ -371,107 +389,6 @@ def run_agent(ctx: RunContext, envs: RealEnvs, agent: AgentBase) -> dict[str, An
     finally:
         collector.shutdown()
     return log.last_eval
-
-
-def _detectors(envs: RealEnvs) -> list[tuple[str, DetectorTransform]]:
-    """The training env's detectors: ``("detector", the agent's own)``, ``(watch name, …)``."""
-    out = []
-    for t in envs.env.transform:
-        if isinstance(t, DetectorTransform):
-            key = t.out_keys[0]
-            name = key[1] if isinstance(key, tuple) and key[0] == keys.WATCH else "detector"
-            out.append((name, t))
-    return out
-
-
-def _settings(det: DetectorTransform) -> dict[str, Any]:
-    """A detector's scalar settings (what its recipe keys set)."""
-    return {
-        k: v
-        for k, v in vars(det).items()
-        if not k.startswith("_") and k != "training" and isinstance(v, bool | int | float | str)
-    }
-
-
-def continue_detectors(
-    ctx: RunContext, envs: RealEnvs, source: dict[str, Any], source_cfg: Config
-) -> dict[str, str]:
-    """Continue the detectors that watched the run a restored run starts from.
-
-    A pretraining run with ``switching.watch`` checkpoints each watching detector by
-    name and kind (:meth:`RealEnvs.state_dict`); a run started from it continues them —
-    its watcher of the same name and kind, and its own detector from the pretraining's
-    watcher of the same kind — exactly where they stood: calibrated, as a deployed
-    agent's detector would be, on episodes scored live (each before the refit on it),
-    not on a replay (:func:`warm_start_detectors`, which the others still get). Only
-    where the detector's settings are the pretraining's (a state calibrated under other
-    settings would not mean the same). The map goes to ``run.json``
-    (``detectors_continued``) and the progress bar.
-
-    Returns:
-        ``{detector: the pretraining's watcher it continues}`` (``detector`` for the
-        agent's own, else the watch name).
-    """
-    from fastslow.experiments.build import make_detector  # build imports this module
-
-    saved: dict[str, dict[str, Any]] = source.get("watch") or {}
-    continued: dict[str, str] = {}
-    for name, det in _detectors(envs):
-        kind = type(det).__name__
-        same = [n for n, s in saved.items() if s["kind"] == kind]
-        origin = name if name in same else (same[0] if name == "detector" and same else None)
-        if origin is not None and _settings(det) == _settings(make_detector(source_cfg, origin)):
-            det.load_state_dict(saved[origin]["state"])
-            continued[name] = origin
-    if continued:
-        ctx.run_dir.update_status(detectors_continued=continued)
-        ctx.progress.write(
-            "detectors continued from the restored run's watchers: "
-            + ", ".join(k if k == v else f"{k} (from {v})" for k, v in continued.items())
-        )
-    return continued
-
-
-def warm_start_detectors(
-    ctx: RunContext, envs: RealEnvs, agent: AgentBase, skip: frozenset[str] | set[str] = frozenset()
-) -> dict[str, int]:
-    """Calibrate a restored run's detectors on its ``D_real``'s held-out past.
-
-    Every armed detector on the training env (the agent's own and the watching ones)
-    but those in ``skip`` (continued, :func:`continue_detectors`) replays the held-out
-    transitions of the restored ``D_real``'s last episodes
-    (:mod:`fastslow.switching.warm`); the counts go to ``run.json`` (``warm_start``)
-    and the progress bar, with ``warm_start_notes`` for a detector left uncalibrated
-    or that alarmed while replaying.
-
-    Returns:
-        Transitions replayed, by detector (``detector`` for the agent's own, else the
-        watch name); empty where there is nothing to replay.
-    """
-    rows = agent.held_out_real()
-    if rows is None:
-        return {}
-    counts: dict[str, int] = {}
-    notes: dict[str, dict[str, Any]] = {}
-    for name, t in _detectors(envs):
-        if name not in skip:
-            warm = warm_start(t, rows, ctx.cfg.env.max_episode_steps)
-            if warm.transitions:
-                counts[name] = warm.transitions
-                if not warm.calibrated or warm.alarms:
-                    notes[name] = {"calibrated": warm.calibrated, "alarms": warm.alarms}
-    if counts:
-        extra = {"warm_start_notes": notes} if notes else {}
-        ctx.run_dir.update_status(warm_start=counts, **extra)
-        ctx.progress.write(
-            "detectors calibrated on the restored D_real's held-out past: "
-            + ", ".join(f"{k} {v} transitions" for k, v in counts.items())
-            + "".join(
-                f"; {k}: {'' if v['calibrated'] else 'NOT calibrated, '}{v['alarms']} alarm(s)"
-                for k, v in notes.items()
-            )
-        )
-    return counts
 
 
 def _run_probe(ctx: RunContext, envs: RealEnvs, agent: ModelErrorProbe) -> dict[str, Any]:

@@ -205,7 +205,7 @@ def init_parts(parts: dict[str, Any], pre: Pretrained) -> None:
     learner = src.get("learner")
     for name, obj in parts.items():
         if name == "envs":
-            obj.start_at(pre.step)
+            obj.start_at(pre.step, src.get("envs"), pre.cfg)
         elif name == "loop":
             obj.step = pre.step
             if hasattr(obj, "fitted"):

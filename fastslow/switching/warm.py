@@ -1,7 +1,9 @@
 """Warm start: calibrate a restored run's detectors on the transitions it already holds.
 
 A run that starts from another run's checkpoint (``run.init_from``) restores the model
-and ``D_real`` but no detector state of its own, so a learned detector would spend its
+and ``D_real``; unless the earlier run watched with a detector of the same kind, whose
+state it then continues (:mod:`fastslow.experiments.restored_detectors`), it has no
+detector state of its own, so a learned detector would spend its
 first ``calibration_episodes`` episodes calibrating — and when the run starts at a
 change (the paper's Figs. 6–7 protocol), it would calibrate on the changed dynamics and
 never flag the change. :func:`warm_start` instead replays the **held-out transitions**

@@ -1,7 +1,10 @@
 # Fig. 5, SAC curve, at the CPU scale (docs/results.md "CPU-scale protocol"); also the
 # shared pretraining of the CPU-scale Figs. 6-8, which start from its end through
 # run.init_from (one run per seed):
-#   fastslow sweep recipes/paper/fig5_sac_cpu.yaml --seeds 0 1 2 3 4 5 --threads 1
+#   fastslow sweep recipes/paper/fig5_sac_cpu.yaml --seeds 0 1 2 3 4 5 --threads 1 \
+#       "switching.watch=[mbcd,learned,bias,evidence]"
+# (the watchers change no metric; the runs from its end continue them:
+# switching.continue_detectors. Seeds 0-2 were pretrained before that, without them.)
 # 30,000 real steps instead of the paper's 125,000: where MBPO SAC runs on this CPU
 # (469 at 15k, 812 at 30k in the 50k curve) in hours, not days. Departs from the paper
 # in two numbers, both for time: a 5,000-step random burn-in instead of 7,500, so that SAC gets 25,000 of the 30,000 steps; 2 SAC updates

@@ -1,6 +1,7 @@
 # Fig. 7, the combined (fast-slow) agent after a gravity change, at the CPU scale. Six
 # seeds (the paper's count), each from the CPU-scale pretraining of its seed:
-#   fastslow sweep recipes/paper/fig5_sac_cpu.yaml --seeds 0 1 2 3 4 5 --threads 1
+#   fastslow sweep recipes/paper/fig5_sac_cpu.yaml --seeds 0 1 2 3 4 5 --threads 1 \
+#       "switching.watch=[mbcd,learned,bias,evidence]"
 #   fastslow sweep recipes/paper/fig7_combined_cpu.yaml --seeds 0 1 2 3 4 5 \
 #       --threads 1 --grid env.shifts.0.gravity=4.81,6.81,12.81,14.81
 # The paper's protocol scaled by 1/4 after the change: 5,000 steps instead of 20,000,
