@@ -25,6 +25,7 @@ from typing import Any
 import numpy as np
 import torch
 from tensordict import TensorDictBase
+from torchrl.collectors import Collector
 
 from fastslow import keys
 from fastslow.config import CheckpointConfig
@@ -108,7 +109,9 @@ class Checkpointer:
         """Whether this loop starts from a checkpoint."""
         return self.saved is not None
 
-    def start(self, parts: Mapping[str, Any], make_collector: Callable[[], Any]) -> Any:
+    def start(
+        self, parts: Mapping[str, Any], make_collector: Callable[[], Collector | None]
+    ) -> Any:
         """Build the loop's collector; on resume, restore every part around it.
 
         The order matters for a bit-identical resume: the ``envs`` part first (its
@@ -145,7 +148,8 @@ class Checkpointer:
         for name, obj in parts.items():
             if name not in first:
                 load_into(obj, saved["parts"][name])
-        collector.load_state_dict(saved["collector"], strict=False)
+        if collector is not None:  # a probe has none
+            collector.load_state_dict(saved["collector"], strict=False)
         set_rng_state(saved["rng"])
         if self.reseed:
             seed = int(torch.randint(2**31 - 1, ())) + 7919 * self.reseed
@@ -163,7 +167,10 @@ class Checkpointer:
         return collector
 
     def _start_from(
-        self, pre: Pretrained, parts: Mapping[str, Any], make_collector: Callable[[], Any]
+        self,
+        pre: Pretrained,
+        parts: Mapping[str, Any],
+        make_collector: Callable[[], Collector | None],
     ) -> Any:
         first = {n: parts[n] for n in parts if n in self.BEFORE_COLLECTOR}
         init_parts(first, pre)
@@ -176,7 +183,7 @@ class Checkpointer:
 
     # ------------------------------------------------------------------------ saving
     def after_batch(
-        self, step: int, batch: TensorDictBase, parts: Mapping[str, Any], collector: Any
+        self, step: int, batch: TensorDictBase, parts: Mapping[str, Any], collector: Collector
     ) -> None:
         """Save if due, at the end of the run, or on a stop request (then stop).
 
@@ -202,7 +209,7 @@ class Checkpointer:
         self,
         step: int,
         parts: Mapping[str, Any],
-        collector: Any | None = None,
+        collector: Collector | None = None,
         *,
         boundary: bool = True,
     ) -> Any:

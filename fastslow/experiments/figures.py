@@ -21,7 +21,7 @@ from __future__ import annotations
 import json
 import math
 from collections import defaultdict
-from collections.abc import Iterable, Sequence
+from collections.abc import Callable, Iterable, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -116,7 +116,9 @@ def _run_dirs(paths: Iterable[str | Path]) -> list[Path]:
     return found
 
 
-def collect_runs(paths: Sequence[str | Path], figure: int, *, echo: Any = print) -> list[RunInfo]:
+def collect_runs(
+    paths: Sequence[str | Path], figure: int, *, echo: Callable[[str], object] = print
+) -> list[RunInfo]:
     """Read the finished runs under ``paths`` that ``figure`` plots.
 
     Unfinished runs are left out with a note; runs of other agents, envs or budgets are
@@ -323,7 +325,7 @@ def plot_figure(
     figure: int,
     out: str | Path = "plots",
     *,
-    echo: Any = print,
+    echo: Callable[[str], object] = print,
     save_data: str | Path | None = None,
     from_data: str | Path | None = None,
     name: str | None = None,

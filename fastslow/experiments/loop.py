@@ -98,7 +98,9 @@ class RealEnvs:
             )
         return self._batch_env
 
-    def collector(self, cfg: Config, policy: Any, random_steps: int | None) -> Collector:
+    def collector(
+        self, cfg: Config, policy: TensorDictModuleBase, random_steps: int | None
+    ) -> Collector:
         """A TorchRL collector on the training env: one episode per batch.
 
         Args:
@@ -183,7 +185,7 @@ class RealEnvs:
     def evaluate(
         self,
         ctx: RunContext,
-        policy: Any,
+        policy: TensorDictModuleBase,
         step: int,
         extra: dict[str, Any] | None = None,
         *,
@@ -269,7 +271,7 @@ class EpisodeLog:
         self.last_eval = dict(state["last_eval"])
         self._tick = time.perf_counter()
 
-    def timed_policy(self, policy: Any) -> Any:
+    def timed_policy(self, policy: TensorDictModuleBase) -> TensorDictModuleBase:
         """``policy`` for the collector, its forward time added to ``time/act_s``.
 
         ``time/collect_s`` holds acting and env stepping together; this separates the
@@ -296,7 +298,7 @@ class EpisodeLog:
         steps: int,
         metrics: dict[str, Any],
         *,
-        eval_policy: Any,
+        eval_policy: TensorDictModuleBase,
         eval_extra: dict[str, Any] | None = None,
         eval_batched: bool = False,
     ) -> dict[str, Any] | None:

@@ -28,7 +28,7 @@ import re
 import subprocess
 import sys
 import time
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Protocol
@@ -354,7 +354,7 @@ def run_sweep(
     launcher: Launcher,
     *,
     sweep_dir: Path,
-    echo: Any = print,
+    echo: Callable[[str], object] = print,
 ) -> list[Point]:
     """Launch the points that need it; record the sweep in ``<sweep_dir>/sweep.json``.
 
