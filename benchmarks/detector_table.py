@@ -21,7 +21,8 @@ watching detector, one row:
   start existed, whose detectors calibrated on the run's own first episodes — after a
   change at the start step, on the changed world, so they could not flag it);
 * ``calibration``: how the detector came to its first decision — ``scratch`` (a run
-  from scratch: its own first episodes), ``warm_start`` (replayed held-out past),
+  from scratch: its own first episodes), ``warm_start`` (replayed held-out past;
+  ``warm_start_uncalibrated`` where the replay left it uncalibrated),
   ``continued`` (the pretraining's watcher of the same kind, continued where it stood:
   ``switching.continue_detectors``) or ``own_episodes`` (a run from ``run.init_from``
   whose detector calibrated on the run's own first episodes; ``fixed_threshold`` for
@@ -145,7 +146,8 @@ def _calibration(status: dict, name: str) -> str:
     if name in (status.get("detectors_continued") or {}):
         return "continued"
     if name in (status.get("warm_start") or {}):
-        return "warm_start"
+        note = (status.get("warm_start_notes") or {}).get(name, {})
+        return "warm_start" if note.get("calibrated", True) else "warm_start_uncalibrated"
     return "fixed_threshold" if name == "mbcd" else "own_episodes"
 
 
