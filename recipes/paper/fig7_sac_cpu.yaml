@@ -3,8 +3,8 @@
 # training throughout. Three seeds (the paper's count):
 #   fastslow sweep recipes/paper/fig7_sac_cpu.yaml --seeds 0 1 2 --threads 1 \
 #       --grid env.shifts.0.gravity=4.81,6.81,12.81,14.81
-# Measured wall clock on the 2-core dev machine, one thread, two runs at a time: 766-979 s
-# (g = 4.81 and 12.81, seeds 0-2, with switching.watch=[mbcd,learned,bias,evidence],
+# Measured wall clock on the 2-core dev machine, one thread, two runs at a time: 766-1,250 s
+# (g = 4.81, 6.81 and 12.81, seeds 0-2, with switching.watch=[mbcd,learned,bias,evidence],
 # 2026-12-18, AMD EPYC; wall_clock_s in docs/results/data/fig7.csv).
 # The pretraining of each seed is kept in the repository, made small with all of its
 # D_real (docs/results/pretrained/fig5_sac_cpu-s<seed>.pt; run from the repository root).
