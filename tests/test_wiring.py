@@ -36,7 +36,7 @@ READ_ELSEWHERE = {
     "switching.detector": "make_detector picks the detector",
     "switching.watch": "make_watch: the watching detectors",
     "switching.warm_start": "run_agent: warm_start_detectors, on a run from run.init_from",
-    "switching.continue_detectors": "run_agent: continue_detectors, on a run from run.init_from",
+    "switching.continue_detectors": "RealEnvs.start_at: continue_detectors (run.init_from)",
 }
 
 
