@@ -73,7 +73,13 @@ def _settings(det: DetectorTransform) -> dict[str, Any]:
 
 @dataclass
 class Continuation:
-    """What :func:`continue_detectors` did."""
+    """What :func:`continue_detectors` did.
+
+    Examples:
+        >>> done = Continuation({"learned": "learned"}, {"bias": "margin 1.5 there, 2.0 here"})
+        >>> sorted(done.continued), done.not_continued["bias"]
+        (['learned'], 'margin 1.5 there, 2.0 here')
+    """
 
     #: detector -> the pretraining's watcher it continues
     continued: dict[str, str] = field(default_factory=dict)
