@@ -2,6 +2,8 @@
 
     python benchmarks/bias_offline.py PRETRAIN_RUN [CONTINUATION_RUN ...] [KEY=VALUE ...] \
         [--append docs/results/data/detector.csv]
+    python benchmarks/bias_offline.py --evidence docs/results/data/evidence_cpu.csv \
+        --change 30000 RUN_NAME [RUN_NAME ...] [KEY=VALUE ...]
 
 :class:`~fastslow.switching.BiasDetector` decides from each episode's novelty-gated mean
 residual and gated share only, which the ``evidence`` watcher logs
@@ -16,6 +18,11 @@ arguments (e.g. ``drift=0.5``). Prints, per continuation, the alarms before the 
 delay of the first alarm after it; ``--append CSV`` adds one row per continuation to a
 ``benchmarks/detector_table.py`` table (``detector`` = ``bias``, ``run`` naming both runs
 and "replay").
+
+``--evidence CSV`` replays from a committed evidence table instead of run directories
+(``benchmarks/detector_table.py --evidence`` writes one; its continuation runs' rows
+carry the pretraining's episodes before theirs): each ``RUN_NAME`` (the CSV's ``run``
+column) is one sequence of episodes, a change at ``--change`` (a real step).
 """
 
 from __future__ import annotations
@@ -47,19 +54,52 @@ def _feed(det: BiasDetector, episodes: list[dict]) -> list[int]:
     return alarms
 
 
+def _replay_csv(evidence: Path, change: int, names: list[str], kwargs: dict) -> None:
+    rows = list(csv.DictReader(evidence.open(encoding="utf-8")))
+    dims = sorted(int(k[2:]) for k in rows[0] if k.startswith("rg"))
+    for name in names:
+        eps = sorted((r for r in rows if r["run"] == name), key=lambda r: int(r["step"]))
+        if not eps:
+            raise SystemExit(f"{evidence}: no rows with run = {name!r}")
+        det, alarms = BiasDetector(**kwargs), []
+        for r in eps:
+            if det.update([float(r[f"rg{d}"]) for d in dims], float(r["gated"])):
+                alarms.append(int(r["step"]))
+        before = [a for a in alarms if a <= change]
+        after = [a - change for a in alarms if a > change]
+        print(
+            f"{name}: {len(eps)} scored episodes {eps[0]['step']}-{eps[-1]['step']}; "
+            f"false alarms {len(before)} {before}; delay {after[0] if after else None} "
+            f"(alarms {alarms})"
+        )
+
+
 def main() -> None:
     args = sys.argv[1:]  # run directories (they may hold "=", e.g. gravity=6.81-s2)
+    evidence = change = None
+    for flag in ("--evidence", "--change"):
+        if flag in args:
+            i = args.index(flag)
+            value, args = args[i + 1], args[:i] + args[i + 2 :]
+            evidence, change = (
+                (Path(value), change) if flag == "--evidence" else (evidence, int(value))
+            )
     append = None
     if "--append" in args:
         i = args.index("--append")
         append, args = Path(args[i + 1]), args[:i] + args[i + 2 :]
     paths = [Path(a) for a in args if Path(a).exists()]
-    kwargs = {k: float(v) for k, v in (a.split("=", 1) for a in args if not Path(a).exists())}
+    settings = [a for a in args if a.split("=", 1)[0].isidentifier() and not Path(a).exists()]
+    kwargs = {k: float(v) for k, v in (a.split("=", 1) for a in settings)}
     if "gate" in kwargs:  # the evidence watcher's gated means were taken at 1.0
         raise SystemExit("gate cannot be replayed: watch/evidence/rg<d> were gated at 1.0")
     for k in ("calibration_episodes", "lag"):
         if k in kwargs:
             kwargs[k] = int(kwargs[k])
+    if evidence is not None:
+        names = [a for a in args if a not in settings]
+        _replay_csv(evidence, 30000 if change is None else change, names, kwargs)
+        return
     pre, runs = paths[0], paths[1:]
     det = BiasDetector(**kwargs)  # type: ignore[arg-type]
     pre_eps = _episodes(pre)

@@ -3,6 +3,11 @@
 # training throughout. Three seeds (the paper's count):
 #   fastslow sweep recipes/paper/fig7_sac_cpu.yaml --seeds 0 1 2 --threads 1 \
 #       --grid env.shifts.0.gravity=4.81,6.81,12.81,14.81
+# The learned-detector issue's other shifts, every detector watching (its detector table):
+#   fastslow sweep recipes/paper/fig7_sac_cpu.yaml --seeds 0 1 2 --threads 1 \
+#       --root runs/fig7_sac_mass 'env.shifts=[{at_step: 30000, body_mass_scale: 1.5}]' \
+#       "switching.watch=[mbcd,learned,bias,evidence]"
+#   (and --root runs/fig7_sac_friction with friction_scale: 0.5)
 # Measured wall clock on the 2-core dev machine, one thread, two runs at a time: 766-1,250 s
 # (g = 4.81, 6.81 and 12.81, seeds 0-2, with switching.watch=[mbcd,learned,bias,evidence],
 # 2026-12-18, AMD EPYC; wall_clock_s in docs/results/data/fig7.csv).
