@@ -35,7 +35,8 @@ stays.
 
 ``--evidence CSV`` also writes the per-episode evidence of runs that watched with
 ``evidence`` (one row per scored episode: ``run, seed, shift, step``, the gated mean
-residual of every dimension ``rg<d>``, ``gated``, ``novelty``, ``surprise``).
+residual of every dimension ``rg<d>``, ``gated``, ``novelty``, ``surprise``), merged
+into an existing file the same way.
 
 The ``detector`` column is the watch name (``mbcd`` is MBCD's detector, the baseline);
 the ``evidence`` recorder, which never alarms, has no row. Each episode logs its first
@@ -178,11 +179,16 @@ def main() -> None:
     rows = [row for run in _runs(args.runs) for row in run_rows(run)]
     if args.evidence:
         ev = [row for run in _runs(args.runs) for row in evidence_rows(run)]
-        names = list(dict.fromkeys(k for r in ev for k in r))
+        read = {r["run"] for r in ev}
+        kept_ev = []
+        if args.evidence.is_file():  # rows of runs no longer on disk stay
+            with args.evidence.open(newline="", encoding="utf-8") as f:
+                kept_ev = [r for r in csv.DictReader(f) if r["run"] not in read]
+        names = list(dict.fromkeys(k for r in kept_ev + ev for k in r))
         with args.evidence.open("w", newline="", encoding="utf-8") as f:
-            w = csv.DictWriter(f, names)
+            w = csv.DictWriter(f, names, restval="")
             w.writeheader()
-            w.writerows(ev)
+            w.writerows(kept_ev + ev)
     if args.out:
         args.out.parent.mkdir(parents=True, exist_ok=True)
         ours = {r["run"] for r in rows}

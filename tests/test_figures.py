@@ -232,6 +232,7 @@ def test_detector_table_reads_finished_runs_and_merges_into_its_csv(
             row |= {"watch/mbcd/alarms": 0, "watch/learned/alarms": int(step == 30750)}
             if step == 30750:
                 row["watch/learned/alarm_at"] = 30510
+            row |= {"watch/evidence/gated": 0.9, "watch/evidence/rg0": 0.1}
             lines.append(json.dumps(row))
         (run / "metrics.jsonl").write_text("\n".join(lines) + "\n")
         (run / "run.json").write_text(json.dumps({
@@ -246,11 +247,17 @@ def test_detector_table_reads_finished_runs_and_merges_into_its_csv(
         "detector,shift,seed,delay_steps,false_alarms,stationary_steps,run\n"
         "mbcd,none,0,,0,30000,other/s0\nlearned,gravity=4.81,1,9,9,9,sweep/g-s1\n"
     )
+    evidence = tmp_path / "evidence.csv"
+    evidence.write_text("run,seed,shift,step,gated,rg0\nother/s0,0,none,250,1.0,0.5\n")
     printed = subprocess.run(
         [sys.executable, f"{root}/benchmarks/detector_table.py", str(tmp_path / "sweep"),
-         "--out", str(out)],
+         "--out", str(out), "--evidence", str(evidence)],
         capture_output=True, text=True, check=True,
     ).stdout  # fmt: skip
+    with evidence.open(newline="") as fh:
+        ev = list(csv.DictReader(fh))
+    assert [r["run"] for r in ev] == ["other/s0"] + ["sweep/g-s1"] * 4  # merged, not replaced
+    assert ev[0]["rg0"] == "0.5" and ev[1]["step"] == "30250"
     assert "skipped" in printed and "g-s2" in printed
     with out.open(newline="") as fh:
         rows = {(r["run"], r["detector"]): r for r in csv.DictReader(fh)}
