@@ -125,7 +125,9 @@ def _parser() -> argparse.ArgumentParser:
         "  fastslow plot runs/fig7_combined_reduced runs/fig7_sac_reduced --figure 7\n"
         "  fastslow plot runs/fig5_sac_cpu runs/fig5_planner_cpu --figure 5 \\\n"
         "      --out docs/results --save-data docs/results/data/fig5.csv\n"
-        "  fastslow plot --from-data docs/results/data/fig5.csv --figure 5 --out plots\n",
+        "  fastslow plot --from-data docs/results/data/fig5.csv --figure 5 --out plots\n"
+        "  fastslow plot --from-data docs/results/data/sac50k.csv --figure 5 --name sac50k \\\n"
+        "      --reference docs/results/data/sac50k_sb3.csv --out docs/results/sac50k_cpu\n",
         formatter_class=argparse.RawDescriptionHelpFormatter,
     )
     plot.add_argument("runs", nargs="*", metavar="RUN_DIR", help="run or sweep directories")
@@ -134,6 +136,12 @@ def _parser() -> argparse.ArgumentParser:
     plot.add_argument("--save-data", metavar="CSV", help="also write the runs' evaluations as CSV")
     plot.add_argument("--from-data", metavar="CSV", help="plot from such a CSV instead of RUN_DIRS")
     plot.add_argument("--name", help="name of the files and data set (default figN; e.g. sac50k)")
+    plot.add_argument(
+        "--reference",
+        metavar="CSV",
+        help="Fig. 5: a peer's evaluations (columns label, seed, step, eval_return) drawn "
+        "dashed beside ours, one table row per label",
+    )
 
     bench = sub.add_parser(
         "bench",
@@ -336,6 +344,7 @@ def main(argv: Sequence[str] | None = None) -> int:
                 save_data=args.save_data,
                 from_data=args.from_data,
                 name=args.name,
+                reference=args.reference,
             )
         except (PlotError, ConfigError) as exc:
             return _fail(str(exc))

@@ -272,3 +272,34 @@ def test_detector_table_reads_finished_runs_and_merges_into_its_csv(
     assert (learned["calibration"], mbcd["calibration"]) == ("warm_start", "fixed_threshold")
     assert mbcd["stationary_steps"] == "0"
     assert rows["other/s0", "mbcd"]["stationary_steps"] == "30000"  # kept as it was
+
+
+def test_a_reference_curve_sits_beside_ours_in_the_figure_and_its_table(
+    root: str, tmp_path: Path
+) -> None:
+    """``--reference``: a peer's per-seed evaluations scored like Fig. 5's; bad files named."""
+    recipe = f"{root}/recipes/paper/fig5_sac_reduced.yaml"
+    _fake_run(tmp_path / "SAC", "s0", recipe, [], {1000: 1.0, 9000: 4.0, 9500: 4.0, 10000: 4.0})
+    ref = tmp_path / "peer.csv"
+    lines = ["label,seed,step,eval_return"]
+    for seed, final in ((0, 100.0), (1, 200.0)):  # early: steps <= 3,000; final: last three
+        for step, value in ((1000, 1.0 + seed), (3000, 3.0), (8000, final), (9000, final)):
+            lines.append(f"peer,{seed},{step},{value}")
+        lines.append(f"peer,{seed},10000,{final + 30}")
+    ref.write_text("\n".join(lines) + "\n")
+    out = plot_figure([tmp_path / "SAC"], 5, tmp_path / "plots", reference=ref)
+    rows = {r["agent"]: r for r in out["table"]}
+    assert rows["peer"]["seeds"] == 2
+    assert rows["peer"]["early"]["iqm"] == pytest.approx(2.25)  # (1+3)/2 and (2+3)/2
+    assert rows["peer"]["final"]["iqm"] == pytest.approx(160.0)  # 110 and 210
+    assert "| peer | 9.81 | 2 |" in out["markdown"] and rows["SAC"]["seeds"] == 1
+    assert (tmp_path / "plots" / "fig5.png").stat().st_size > 0
+    (tmp_path / "nolabel.csv").write_text("seed,step,eval_return\n0,1,2\n")
+    with pytest.raises(PlotError, match=r"nolabel.csv: reference CSV lacks column\(s\) \['label"):
+        plot_figure([tmp_path / "SAC"], 5, tmp_path / "p2", reference=tmp_path / "nolabel.csv")
+    (tmp_path / "twice.csv").write_text("label,seed,step,eval_return\np,0,5,1\np,0,5,2\n")
+    with pytest.raises(PlotError, match=r"twice.csv:3: 'p' seed 0 has step 5 twice"):
+        plot_figure([tmp_path / "SAC"], 5, tmp_path / "p2", reference=tmp_path / "twice.csv")
+    with pytest.raises(PlotError, match=r"Fig\. 5 only"):
+        plot_figure([tmp_path / "SAC"], 7, tmp_path / "p2", reference=ref)
+    assert not (tmp_path / "p2").exists()  # nothing written on an error

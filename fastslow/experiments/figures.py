@@ -30,6 +30,7 @@ import numpy as np
 
 from fastslow.config import Config, load_config
 from fastslow.experiments.plots import mode_spans
+from fastslow.experiments.reference import ReferenceError, read_reference
 from fastslow.experiments.rundir import read_metrics
 from fastslow.experiments.stats import aggregate
 
@@ -329,6 +330,7 @@ def plot_figure(
     save_data: str | Path | None = None,
     from_data: str | Path | None = None,
     name: str | None = None,
+    reference: str | Path | None = None,
 ) -> dict[str, Any]:
     """Make one of the paper's figures and its table from run directories (or a CSV).
 
@@ -342,6 +344,9 @@ def plot_figure(
             (:func:`fastslow.experiments.data.write_data`).
         from_data: Plot from such a CSV instead of run directories.
         name: The files' and data set's name (default ``fig<figure>``; e.g. ``sac50k``).
+        reference: A peer's evaluations to draw beside ours, Fig. 5 only
+            (:mod:`fastslow.experiments.reference`): a dashed curve and a table row per
+            label.
 
     Returns:
         ``{"files": [...], "table": rows, "markdown": str}``.
@@ -357,6 +362,12 @@ def plot_figure(
     from fastslow.experiments.data import read_data, write_data
 
     name = name or f"fig{figure}"
+    if reference is not None and figure != 5:
+        raise PlotError(f"--reference draws learning curves: Fig. 5 only, not Fig. {figure}")
+    try:
+        peers = read_reference(reference) if reference is not None else []
+    except ReferenceError as exc:
+        raise PlotError(str(exc)) from None
     if from_data is not None:
         runs = read_data(from_data)
         kinds = {r.cfg.agent.kind for r in runs} - FIGURE_KINDS[figure]
@@ -371,6 +382,11 @@ def plot_figure(
     if figure == 5:
         fig, ax = plt.subplots(figsize=(7, 4))
         _curves(ax, runs, by="agent", since=False)
+        for i, peer in enumerate(peers):
+            x, m, sd = peer.band()
+            c = ("black", "dimgray", "darkgray")[i % 3]
+            ax.plot(x, m, "--", color=c, label=f"{peer.label} (n={len(peer.steps)})")
+            ax.fill_between(x, m - 2 * sd, m + 2 * sd, color=c, alpha=0.1, linewidth=0)
         ax.set_xlabel("real steps")
         ax.set_ylabel(f"eval return ({steps}-step episode)")
         ax.set_title(f"Fig. 5: {env}, standard gravity (mean ± 2σ over seeds)")
@@ -437,6 +453,7 @@ def plot_figure(
         files.append(path)
     plt.close(fig)
     table = _model_error_table(runs) if figure == 8 else _table(runs, figure)
+    table += [peer.row(runs[0].gravity) for peer in peers]
     md = _markdown(table)
     (out / f"{name}.md").write_text(md, encoding="utf-8")
     (out / f"{name}.json").write_text(json.dumps(table, indent=1) + "\n", encoding="utf-8")
