@@ -29,6 +29,7 @@ from __future__ import annotations
 
 import copy
 import csv
+import inspect
 import json
 import sys
 from pathlib import Path
@@ -76,28 +77,38 @@ def _replay_csv(evidence: Path, change: int, names: list[str], kwargs: dict) -> 
 
 def main() -> None:
     args = sys.argv[1:]  # run directories (they may hold "=", e.g. gravity=6.81-s2)
-    evidence = change = None
-    for flag in ("--evidence", "--change"):
+    flags: dict[str, str] = {}
+    for flag in ("--evidence", "--change", "--append"):
         if flag in args:
             i = args.index(flag)
-            value, args = args[i + 1], args[:i] + args[i + 2 :]
-            evidence, change = (
-                (Path(value), change) if flag == "--evidence" else (evidence, int(value))
-            )
-    append = None
-    if "--append" in args:
-        i = args.index("--append")
-        append, args = Path(args[i + 1]), args[:i] + args[i + 2 :]
-    paths = [Path(a) for a in args if Path(a).exists()]
-    settings = [a for a in args if a.split("=", 1)[0].isidentifier() and not Path(a).exists()]
-    kwargs = {k: float(v) for k, v in (a.split("=", 1) for a in settings)}
+            if i + 1 >= len(args):
+                raise SystemExit(f"{flag} needs a value")
+            flags[flag], args = args[i + 1], args[:i] + args[i + 2 :]
+    evidence = Path(flags["--evidence"]) if "--evidence" in flags else None
+    append = Path(flags["--append"]) if "--append" in flags else None
+    try:
+        change = int(flags["--change"]) if "--change" in flags else None
+    except ValueError:
+        raise SystemExit(f"--change: a real step (an integer), got {flags['--change']!r}") from None
+    params = set(inspect.signature(BiasDetector).parameters) - {"model"}
+    settings = [a for a in args if a.split("=", 1)[0] in params]
+    try:
+        kwargs = {k: float(v) for k, v in (a.split("=", 1) for a in settings)}
+    except ValueError as exc:
+        raise SystemExit(f"detector settings are KEY=NUMBER ({exc})") from None
+    rest = [a for a in args if a not in settings]
+    paths = [Path(a) for a in rest]
+    if evidence is None and (missing := [str(p) for p in paths if not p.is_dir()]):
+        raise SystemExit(
+            f"not a run directory nor a detector setting ({sorted(params)}): {missing}"
+        )
     if "gate" in kwargs:  # the evidence watcher's gated means were taken at 1.0
         raise SystemExit("gate cannot be replayed: watch/evidence/rg<d> were gated at 1.0")
     for k in ("calibration_episodes", "lag"):
         if k in kwargs:
             kwargs[k] = int(kwargs[k])
     if evidence is not None:
-        names = [a for a in args if a not in settings]
+        names = rest
         _replay_csv(evidence, 30000 if change is None else change, names, kwargs)
         return
     pre, runs = paths[0], paths[1:]

@@ -50,6 +50,7 @@ from __future__ import annotations
 import argparse
 import csv
 import json
+import os
 from pathlib import Path
 
 from fastslow.config import load_config
@@ -170,6 +171,16 @@ def evidence_rows(run: Path) -> list[dict]:
     return out
 
 
+def _write(path: Path, columns: list[str], rows: list[dict]) -> None:
+    """Write the CSV beside ``path`` and move it in: an interrupted write loses no row."""
+    tmp = path.with_name(path.name + ".tmp")
+    with tmp.open("w", newline="", encoding="utf-8") as f:
+        w = csv.DictWriter(f, columns, restval="")
+        w.writeheader()
+        w.writerows(rows)
+    os.replace(tmp, path)
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     parser.add_argument("runs", nargs="+", type=Path, help="run or sweep directories")
@@ -185,10 +196,7 @@ def main() -> None:
             with args.evidence.open(newline="", encoding="utf-8") as f:
                 kept_ev = [r for r in csv.DictReader(f) if r["run"] not in read]
         names = list(dict.fromkeys(k for r in kept_ev + ev for k in r))
-        with args.evidence.open("w", newline="", encoding="utf-8") as f:
-            w = csv.DictWriter(f, names, restval="")
-            w.writeheader()
-            w.writerows(kept_ev + ev)
+        _write(args.evidence, names, kept_ev + ev)
     if args.out:
         args.out.parent.mkdir(parents=True, exist_ok=True)
         ours = {r["run"] for r in rows}
@@ -196,10 +204,7 @@ def main() -> None:
         if args.out.is_file():
             with args.out.open(newline="", encoding="utf-8") as f:
                 kept = [r for r in csv.DictReader(f) if r["run"] not in ours]
-        with args.out.open("w", newline="", encoding="utf-8") as f:
-            w = csv.DictWriter(f, COLUMNS, restval="")
-            w.writeheader()
-            w.writerows(kept + rows)
+        _write(args.out, COLUMNS, kept + rows)
     groups: dict[tuple[str, str], list[dict]] = {}
     for r in rows:
         groups.setdefault((r["detector"], r["shift"]), []).append(r)

@@ -7,7 +7,9 @@ what SB3 SAC with its defaults scores at 50,000 on HalfCheetah-v5 with 250-step
 episodes): ``SAC("MlpPolicy", env)`` with its defaults but ``learning_starts`` = 5,000
 (uniform-random actions until then, as our burn-in), one update per real step, evaluated
 like ours — 10 deterministic episodes every 2,500 real steps, on a separate env with reset
-seeds ``10_000 + i`` (:func:`fastslow.bench.peers.evaluate_actions`). One row per
+seeds ``10_000 + i`` (:func:`fastslow.bench.peers.evaluate_actions`) — but not after
+the first episode, where our runs also evaluate (step 250), so an early-window score
+over its evaluations has one untrained point fewer than ours. One row per
 evaluation in the columns of ``docs/results/data/sac50k.csv`` (``agent`` = ``sb3``,
 ``run`` = ``sb3/s<seed>``, the training's wall clock without evaluations), appended to
 ``--out`` as each seed finishes (seeds already there are skipped). One thread
@@ -81,7 +83,8 @@ def main() -> None:
     torch.set_num_threads(1)
     done = set()
     if args.out.is_file():
-        done = {int(r["seed"]) for r in csv.DictReader(args.out.open(encoding="utf-8"))}
+        with args.out.open(encoding="utf-8") as f:
+            done = {int(r["seed"]) for r in csv.DictReader(f)}
     for seed in args.seeds:
         if seed in done:
             print(f"seed {seed}: in {args.out}, skipped")

@@ -300,6 +300,24 @@ def test_a_reference_curve_sits_beside_ours_in_the_figure_and_its_table(
     (tmp_path / "twice.csv").write_text("label,seed,step,eval_return\np,0,5,1\np,0,5,2\n")
     with pytest.raises(PlotError, match=r"twice.csv:3: 'p' seed 0 has step 5 twice"):
         plot_figure([tmp_path / "SAC"], 5, tmp_path / "p2", reference=tmp_path / "twice.csv")
+    bad = {
+        "short.csv": ("p,0,5", r"short.csv:2: column 'eval_return' = None"),
+        "inf.csv": ("p,0,inf,1", r"inf.csv:2: column 'step' = 'inf': expected a number"),
+        "half.csv": ("p,0,2500.5,1", r"half.csv:2: column 'step' = '2500.5': expected a whole"),
+        "apart.csv": ("p,0,5,1\np,1,6,1", r"apart.csv: the seeds of 'p' share no evaluation"),
+    }
+    for name, (body, message) in bad.items():
+        (tmp_path / name).write_text("label,seed,step,eval_return\n" + body + "\n")
+        with pytest.raises(PlotError, match=message):
+            plot_figure([tmp_path / "SAC"], 5, tmp_path / "p2", reference=tmp_path / name)
+    # one early threshold per label (its budget), as the runs' 30 % of total_steps
+    (tmp_path / "short_seed.csv").write_text(
+        "label,seed,step,eval_return\np,0,1000,1\np,0,10000,5\np,1,1000,3\n"
+    )
+    row = {r["agent"]: r for r in plot_figure(
+        [tmp_path / "SAC"], 5, tmp_path / "p3", reference=tmp_path / "short_seed.csv"
+    )["table"]}["p"]  # fmt: skip
+    assert row["early"]["iqm"] == pytest.approx(2.0)  # both seeds' step 1,000 is early
     with pytest.raises(PlotError, match=r"Fig\. 5 only"):
         plot_figure([tmp_path / "SAC"], 7, tmp_path / "p2", reference=ref)
     assert not (tmp_path / "p2").exists()  # nothing written on an error

@@ -5,13 +5,17 @@ A reference is a CSV of evaluations made outside this library (e.g.
 least the columns ``label`` (the curve's name), ``seed``, ``step`` and ``eval_return``.
 Each label becomes one dashed curve — the mean over seeds at the steps every seed
 evaluated, ± 2σ shaded, like ours — and one row of the figure's table, scored as Fig. 5
-scores runs (``early``: the mean of the evaluations in the first 30 % of its steps;
-``final``: the mean of its last three), so the peer sits in the same table as ours.
+scores runs (``early``: the mean of the evaluations in the first 30 % of its steps —
+of the label's last evaluated step, its budget —; ``final``: the mean of its last
+three), so the peer sits in the same table as ours. The scores read the evaluations
+there are: a peer evaluated on another grid than ours (e.g. without our evaluation after
+the first episode) is scored on its own grid.
 """
 
 from __future__ import annotations
 
 import csv
+import math
 from collections import defaultdict
 from dataclasses import dataclass
 from pathlib import Path
@@ -58,24 +62,48 @@ class ReferenceCurve:
 
     def row(self, gravity: float) -> dict[str, Any]:
         """The figure table's row: Fig. 5's ``early`` and ``final`` over seeds."""
+        budget = max(max(v) for v in self.steps.values())  # the label's last step: its budget
         early, final = [], []
         for k in sorted(self.steps):
             x, y = np.array(self.steps[k]), np.array(self.returns[k])
-            early.append(float(y[x <= 0.3 * x.max()].mean()))
+            if (x <= 0.3 * budget).any():
+                early.append(float(y[x <= 0.3 * budget].mean()))
             final.append(float(y[-3:].mean()))
         row: dict[str, Any] = {"agent": self.label, "gravity": gravity, "seeds": len(self.steps)}
         for key, vals in (("early", early), ("final", final)):
-            a = aggregate(vals)
-            row[key] = {"iqm": a.iqm, "low": a.low, "high": a.high, "cell": a.cell()}
+            if vals:  # like the runs' table: a score no seed has is left out ("—")
+                a = aggregate(vals)
+                row[key] = {"iqm": a.iqm, "low": a.low, "high": a.high, "cell": a.cell()}
         return row
+
+
+def _number(path: Path, line: int, row: dict[str, str | None], column: str) -> float:
+    text = row.get(column)
+    try:
+        value = float(text)  # type: ignore[arg-type]
+    except (TypeError, ValueError):
+        value = math.nan
+    if not math.isfinite(value):
+        raise ReferenceError(f"{path}:{line}: column {column!r} = {text!r}: expected a number")
+    return value
+
+
+def _whole(path: Path, line: int, row: dict[str, str | None], column: str) -> int:
+    value = _number(path, line, row, column)
+    if value != int(value):
+        raise ReferenceError(
+            f"{path}:{line}: column {column!r} = {row[column]!r}: expected a whole number"
+        )
+    return int(value)
 
 
 def read_reference(path: str | Path) -> list[ReferenceCurve]:
     """Read a reference CSV into one curve per label (in the file's order).
 
     Raises:
-        ReferenceError: If the file is missing, lacks a column, holds a non-number, or a
-            label/seed evaluates the same step twice.
+        ReferenceError: If the file is missing, lacks a column, holds a non-number (or a
+            non-whole seed or step), a label/seed evaluates the same step twice, or a
+            label's seeds share no step.
     """
     path = Path(path)
     if not path.is_file():
@@ -90,12 +118,8 @@ def read_reference(path: str | Path) -> list[ReferenceCurve]:
             )
         points: dict[str, dict[int, dict[int, float]]] = defaultdict(lambda: defaultdict(dict))
         for line, r in enumerate(reader, start=2):
-            try:
-                seed, step, value = int(r["seed"]), int(float(r["step"])), float(r["eval_return"])
-            except ValueError as exc:
-                raise ReferenceError(
-                    f"{path}:{line}: seed, step and eval_return must be numbers ({exc})"
-                ) from None
+            seed, step = (_whole(path, line, r, c) for c in ("seed", "step"))
+            value = _number(path, line, r, "eval_return")
             if step in points[r["label"]][seed]:
                 raise ReferenceError(
                     f"{path}:{line}: {r['label']!r} seed {seed} has step {step} twice"
@@ -106,6 +130,8 @@ def read_reference(path: str | Path) -> list[ReferenceCurve]:
     curves = []
     for label, seeds in points.items():
         steps = {k: sorted(v) for k, v in seeds.items()}
+        if not set.intersection(*(set(v) for v in steps.values())):
+            raise ReferenceError(f"{path}: the seeds of {label!r} share no evaluation step")
         curves.append(
             ReferenceCurve(label, steps, {k: [seeds[k][s] for s in steps[k]] for k in steps})
         )
