@@ -5,8 +5,8 @@
 #       --threads 1 --grid env.shifts.0.gravity=6.81,12.81
 # Measured wall clock on the 2-core dev machine, one thread, two runs at a time: 621 s
 # (g = 6.81 seed 0, 2026-12-17, AMD EPYC) and 1,457-2,265 s (g = 12.81 seeds 0-1, 6.81
-# seeds 1-2, 2026-12-18, the same kind of host, slower that day); wall_clock_s in
-# docs/results/data/fig6.csv.
+# seeds 1-2, 2026-12-18, the same kind of host, slower that day; 4,721 s for g = 12.81
+# seed 2 beside three other processes); wall_clock_s in docs/results/data/fig6.csv.
 env:
   name: HalfCheetah-v5
   max_episode_steps: 250
