@@ -464,7 +464,12 @@ class BiasDetectorConfig:
     min_share: float = _f(
         0.5, help="Episodes with a smaller share of gated transitions are skipped.", ge=0, le=1
     )
-    drift: float = _f(1.0, help="CUSUM drift, in calibration standard deviations.", ge=0)
+    drift: float = _f(
+        2.0,
+        help="CUSUM drift, in calibration standard deviations (chosen on the logged "
+        "HalfCheetah evidence: benchmarks/bias_grid.py, docs/fast_slow.md).",
+        ge=0,
+    )
     min_threshold: float = _f(10.0, help="Lower bound of the CUSUM threshold.", gt=0)
     margin: float = _f(
         1.5,
@@ -472,7 +477,12 @@ class BiasDetectorConfig:
         "(or min_threshold if larger).",
         gt=0,
     )
-    clip: float = _f(5.0, help="The most one episode adds to a CUSUM.", gt=0)
+    clip: float = _f(
+        9.0,
+        help="The most one episode adds to a CUSUM is clip - drift: with the defaults "
+        "one episode never crosses min_threshold, two saturated ones do.",
+        gt=0,
+    )
 
 
 @dataclass

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import subprocess
+import sys
 from pathlib import Path
 
 import pytest
@@ -31,10 +33,11 @@ def test_a_learning_agents_novelty_raises_no_alarm_and_a_change_does(
 ) -> None:
     """Model-based SAC learning on the point mass, the bias detector watching. Seed 3:
     where the surprise detector raised its false alarm inside the agent and MBCD missed
-    the change. Measured (seeds 0-5, benchmarks/results/bias-pointmass.txt): the change
-    at 900 flagged at 1,100 / 1,100 / 1,200 / 1,100 / 1,200 / missed; with no change no
-    alarm in any seed over 1,200 steps — but over 2,500 steps false alarms in 5 of 6
-    (docs/fast_slow.md); MBCD flagged at 905 / 963 / 1,015 / missed / 906 / 949."""
+    the change. Measured with today's defaults (seeds 0-5,
+    benchmarks/results/bias-pointmass-v2.txt): the change at 900 flagged at 1,100 / 1,050 /
+    1,050 / 1,050 / 1,100 / missed; with no change no alarm in any seed over 1,200 steps —
+    but over 2,500 steps false alarms in 3 of 6 (docs/fast_slow.md); MBCD flagged at 905 /
+    963 / 1,015 / missed / 906 / 949."""
     rows = _sac_run(
         root, tmp_path, "bias", "switching.watch=[bias]", "run.seed=3", f"env.shifts={shifts}"
     )
@@ -68,3 +71,21 @@ def test_the_reference_leaves_out_the_newest_lag_episodes() -> None:
     assert det.statistic == 0.0 and det.calibrated
     det.update([1.0], share=1.0)
     assert det.statistic == pytest.approx(10.0)  # (1.0 - 0.0) / 0.1: episodes 1-3 only
+
+
+def test_the_grid_replays_the_committed_evidence_as_the_offline_replay_did(root: str) -> None:
+    """``benchmarks/bias_grid.py`` on ``docs/results/data/evidence_cpu.csv`` (seed 2, from
+    scratch into three changes): the defaults of before (drift 1, clip 5) give the one
+    false alarm and the 1,000 / 750 / 750 delays of ``benchmarks/results/bias-replay-cpu.txt``;
+    today's (drift 2, clip 9) no false alarm and 500 at g = 6.81 and 14.81."""
+    out = subprocess.run(
+        [sys.executable, f"{root}/benchmarks/bias_grid.py", "--no-warm", "--null", "240",
+         "--grid", "1,5,10", "2,9,10"],
+        capture_output=True, text=True, check=True, cwd=root,
+    ).stdout.splitlines()  # fmt: skip
+    old, new = (line for line in out if line.startswith("drift"))
+    assert "scratch FA [1]" in old
+    assert "continued ['1000(+1 FA)', '750(+1 FA)', '750(+1 FA)']" in old
+    assert "scratch FA [0]" in new and "continued ['miss', '500', '500']" in new
+    default = BiasDetector()
+    assert (default.drift, default.clip, default.min_threshold) == (2.0, 9.0, 10.0)

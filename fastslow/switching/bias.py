@@ -94,7 +94,7 @@ class BiasDetector(DetectorTransform):
         clip: The most one episode adds to a CUSUM.
 
     Examples:
-        >>> det = BiasDetector(calibration_episodes=4, lag=2, min_threshold=6.0)
+        >>> det = BiasDetector(calibration_episodes=4, lag=2)
         >>> quiet = [[0.1, 0.0], [-0.1, 0.1], [0.0, -0.1], [0.05, 0.0], [0.0, 0.05]] * 2
         >>> any(det.update(m, share=1.0) for m in quiet)
         False
@@ -110,10 +110,10 @@ class BiasDetector(DetectorTransform):
         lag: int = 5,
         gate: float = 1.0,
         min_share: float = 0.5,
-        drift: float = 1.0,
+        drift: float = 2.0,
         min_threshold: float = 10.0,
         margin: float = 1.5,
-        clip: float = 5.0,
+        clip: float = 9.0,
     ) -> None:
         super().__init__(
             in_keys=[keys.OBSERVATION, keys.ACTION], out_keys=[keys.CHANGE, keys.CHANGE_SCORE]
