@@ -94,7 +94,7 @@ def _feed(det: BiasDetector, rows: list[dict]) -> list[int]:
 
 def _delay(alarms: list[int]) -> str:
     after = [a - CHANGE for a in alarms if a > CHANGE]
-    return str(after[0]) if after else "miss"
+    return str(after[0]) if after else "miss"  # the runs end 5,000 steps after the change
 
 
 class _Warm:
@@ -116,50 +116,84 @@ class _Warm:
         return det
 
 
-def _null_rate(kwargs: dict, episodes: int, dims: int = 18) -> float:
+def _null_alarms(kwargs: dict, episodes: int, dims: int = 18) -> int:
     rng = random.Random(0)
     det, alarms = BiasDetector(**kwargs), 0
     for _ in range(episodes):
         alarms += det.update([rng.gauss(0.0, 1.0) for _ in range(dims)], 1.0)
-    return alarms * 120 / episodes
+    return alarms
 
 
-def main() -> None:
-    args = sys.argv[1:]
-    no_warm = "--no-warm" in args
-    args = [a for a in args if a != "--no-warm"]
-    opts: dict[str, list[str]] = defaultdict(list)
+OPTIONS = ("--sac50k", "--scratch", "--continued", "--warm", "--null", "--grid", "--no-warm")
+
+
+def _options(args: list[str]) -> dict[str, list[str]]:
+    """``--key value ...`` groups; an unknown or misplaced word is an error."""
+    opts: dict[str, list[str]] = {}
     key = None
     for a in args:
         if a.startswith("--"):
+            if a not in OPTIONS:
+                raise SystemExit(f"unknown option {a!r}: one of {', '.join(OPTIONS)}")
             key = a
-            continue
-        if key is None:
+            opts.setdefault(key, [])
+        elif key is None or key == "--no-warm":
             raise SystemExit(f"unexpected argument {a!r}: see the module docstring")
-        opts[key].append(a)
-    unknown = set(opts) - {"--sac50k", "--scratch", "--continued", "--warm", "--null", "--grid"}
-    if unknown:
-        raise SystemExit(f"unknown option(s) {sorted(unknown)}: see the module docstring")
-    if no_warm and (opts["--warm"] or opts["--sac50k"]):
-        raise SystemExit("--no-warm leaves out warm starts: drop --warm and --sac50k with it")
-    grid = GRID
-    if opts["--grid"]:
+        else:
+            opts[key].append(a)
+    for k in ("--sac50k", "--null"):
+        if k in opts and len(opts[k]) != 1:
+            raise SystemExit(f"{k} takes one value, got {opts[k]}")
+    for k in ("--grid", "--scratch", "--continued", "--warm"):
+        if k in opts and not opts[k]:
+            raise SystemExit(f"{k} needs at least one value")
+    return opts
+
+
+def _grid(values: list[str] | None) -> list[tuple[float, float, float]]:
+    if values is None:
+        return GRID
+    out = []
+    for g in values:
+        parts = g.split(",")
         try:
-            grid = [tuple(float(x) for x in g.split(",")) for g in opts["--grid"]]  # type: ignore[misc]
+            drift, clip, threshold = (float(x) for x in parts)
         except ValueError:
-            grid = []
-        if not grid or any(len(g) != 3 for g in grid):
-            raise SystemExit(f"--grid takes DRIFT,CLIP,THRESHOLD triples, got {opts['--grid']}")
-    null_episodes = int(opts["--null"][0]) if opts["--null"] else 12000
+            raise SystemExit(f"--grid takes DRIFT,CLIP,THRESHOLD triples, got {g!r}") from None
+        out.append((drift, clip, threshold))
+    return out
+
+
+def _seed(run: Path) -> int:
+    return load_config(run / "config.yaml").run.seed
+
+
+def main() -> None:
+    opts = _options(sys.argv[1:])
+    no_warm = "--no-warm" in opts
+    if no_warm and ("--warm" in opts or "--sac50k" in opts):
+        raise SystemExit("--no-warm leaves out warm starts: drop --warm and --sac50k with it")
+    grid = _grid(opts.get("--grid"))
+    try:
+        null_episodes = int(opts.get("--null", ["12000"])[0])
+    except ValueError:
+        raise SystemExit(f"--null takes a number of episodes, got {opts['--null'][0]!r}") from None
+    if null_episodes < 1:
+        raise SystemExit(f"--null takes a positive number of episodes, got {null_episodes}")
+    for d in [*opts.get("--scratch", []), *opts.get("--warm", []), *opts.get("--sac50k", [])]:
+        if not (Path(d) / "metrics.jsonl").is_file():
+            raise SystemExit(f"{d}: not a run directory (no metrics.jsonl)")
     csv_runs = _csv_runs()
     scratch = {"csv s2": csv_runs["fig5_sac_cpu/s2"]}
-    scratch |= {Path(d).name: _run_rows(Path(d)) for d in opts["--scratch"]}
-    continued = {
+    scratch |= {Path(d).name: _run_rows(Path(d)) for d in opts.get("--scratch", [])}
+    continued = {  # the CSV's runs that carry their pretraining's episodes before theirs
         name.replace("_sac_cpu/gravity=", " g="): rows
         for name, rows in csv_runs.items()
-        if rows[0]["seed"] == "2" and rows[0]["shift"] != "none" and len(rows) > 30
+        if rows[0]["shift"] != "none" and int(rows[0]["step"]) <= CHANGE
     }
-    for pair in opts["--continued"]:
+    for pair in opts.get("--continued", []):
+        if pair.count(":") != 1:
+            raise SystemExit(f"--continued takes PRETRAIN_DIR:RUN_DIR, got {pair!r}")
         pre, run = (Path(p) for p in pair.split(":"))
         continued[f"{run.parent.name}/{run.name}"] = _run_rows(pre) + _run_rows(run, CHANGE)
     warm_runs = {  # every run that starts at the change from a kept pretraining
@@ -167,13 +201,21 @@ def main() -> None:
         for name, rows in csv_runs.items()
         if rows[0]["shift"] != "none" and not no_warm
     }
-    for d in opts["--warm"]:
-        warm_runs[f"{Path(d).parent.name}/{Path(d).name}"] = _from_run(Path(d))
-    stationary = _run_rows(Path(opts["--sac50k"][0]), CHANGE) if opts["--sac50k"] else []
+    for d in opts.get("--warm", []):
+        name = f"{Path(d).parent.name}/{Path(d).name}"
+        if name in warm_runs:  # the run directory has every row; the CSV's may be fewer
+            print(f"# {name}: from its run directory instead of the evidence CSV")
+        warm_runs[name] = _from_run(Path(d))
+    empty = [n for n, rows in {**scratch, **continued, **warm_runs}.items() if not rows]
+    if empty:
+        raise SystemExit(f"no evidence rows (switching.watch: [evidence]) in {empty}")
+    sac50k = Path(opts["--sac50k"][0]) if "--sac50k" in opts else None
+    stationary = _run_rows(sac50k, CHANGE) if sac50k else []
     warm = _Warm()
     print(f"# scratch: {', '.join(scratch)}; continued: {', '.join(continued)}")
-    print(f"# warm, in this order: {', '.join(warm_runs)}")
+    print(f"# warm, in this order: {', '.join(warm_runs) or '-'}")
     print(f"# warm stationary: {len(stationary)} episodes after the warm start")
+    print(f"# null: {null_episodes} i.i.d. episodes; a rate per 30,000 steps (120 episodes)")
     for drift, clip, threshold in grid:
         kw = {"drift": drift, "clip": clip, "min_threshold": threshold}
         fa = [len(_feed(BiasDetector(**kw), rows)) for rows in scratch.values()]
@@ -184,15 +226,16 @@ def main() -> None:
             cont.append(_delay(alarms) + (f"(+{len(early)} FA)" if early else ""))
         delays = []
         for rows in warm_runs.values():
-            seed = int(rows[0]["seed"])
-            delays.append(_delay(_feed(warm.detector(seed, kw), rows)))
+            delays.append(_delay(_feed(warm.detector(int(rows[0]["seed"]), kw), rows)))
         within = sum(d != "miss" and int(d) <= 500 for d in delays)
         missed = sum(d == "miss" for d in delays)
-        st = len(_feed(warm.detector(0, kw), stationary)) if stationary else "-"
+        st = len(_feed(warm.detector(_seed(sac50k), kw), stationary)) if sac50k else "-"
+        null = _null_alarms(kw, null_episodes)
         print(
             f"drift {drift:g} clip {clip:g} threshold {threshold:g} | scratch FA {fa} | "
             f"continued {cont} | warm <=500: {within}/{len(delays)}, missed {missed}, "
-            f"{delays} | warm stationary FA {st} | null FA/30k {_null_rate(kw, null_episodes):.2f}"
+            f"{delays} | warm stationary FA {st} | null FA/30k {null * 120 / null_episodes:.2f}"
+            f" ({null} alarms)"
         )
         sys.stdout.flush()
 

@@ -18,13 +18,15 @@ def test_flags_a_real_shift_on_a_fixed_policy_and_is_quiet_before(
     seed: int, gravity: float
 ) -> None:
     """A model fitted to 1,000 random point-mass transitions, then 5,000 random steps with
-    gravity changed at 4,000. Measured (defaults; seeds 0-3, g = 3, 15, 3, 15): flagged
-    at 4,150 / 4,150 / 4,150 / 4,250, nothing before (MBCD there: 309, 856, 167 steps
-    after, and missed once)."""
+    gravity changed at 4,000. Measured with today's defaults (seeds 0-3, g = 3, 15, 3, 15;
+    benchmarks/results/bias-pointmass-v2.txt): flagged at 4,100 / 4,100 / 4,100 / 4,300,
+    nothing before (with drift 1, clip 5: 4,150 / 4,150 / 4,150 / 4,250; MBCD there: 309,
+    856, 167 steps after, and missed once). Seed 3 measured on the old bound (4,300), so
+    the bound is two more 50-step episodes: float paths differ between CPUs."""
     td = point_mass_shift_rollout(lambda m: BiasDetector(m), seed, gravity)
     flags = (td["next", "change"].reshape(-1).nonzero().flatten() + 1).tolist()
     assert flags, "the shift was never flagged"
-    assert 4000 < flags[0] <= 4300, flags
+    assert 4000 < flags[0] <= 4400, flags
 
 
 @pytest.mark.parametrize("shifts", ["[{at_step: 900, gravity: 3.0}]", "[]"], ids=["g3", "none"])
@@ -75,14 +77,18 @@ def test_the_reference_leaves_out_the_newest_lag_episodes() -> None:
 
 def test_the_grid_replays_the_committed_evidence_as_the_offline_replay_did(root: str) -> None:
     """``benchmarks/bias_grid.py`` on ``docs/results/data/evidence_cpu.csv`` (seed 2, from
-    scratch into three changes): the defaults of before (drift 1, clip 5) give the one
-    false alarm and the 1,000 / 750 / 750 delays of ``benchmarks/results/bias-replay-cpu.txt``;
-    today's (drift 2, clip 9) no false alarm and 500 at g = 6.81 and 14.81."""
-    out = subprocess.run(
+    scratch into g = 12.81, 6.81 and 14.81): the defaults of before (drift 1, clip 5) give
+    the false alarm at 13,250 and the delays 1,000 (12.81) and 750 (6.81) of
+    ``benchmarks/results/bias-replay-cpu.txt``, and 750 at 14.81; today's (drift 2,
+    clip 9) no false alarm, a miss at 12.81 and 500 at 6.81 and 14.81
+    (``benchmarks/results/bias-grid-cpu.txt``)."""
+    run = subprocess.run(
         [sys.executable, f"{root}/benchmarks/bias_grid.py", "--no-warm", "--null", "240",
          "--grid", "1,5,10", "2,9,10"],
-        capture_output=True, text=True, check=True, cwd=root,
-    ).stdout.splitlines()  # fmt: skip
+        capture_output=True, text=True, cwd=root,
+    )  # fmt: skip
+    assert run.returncode == 0, run.stderr[-2000:]
+    out = run.stdout.splitlines()
     old, new = (line for line in out if line.startswith("drift"))
     assert "scratch FA [1]" in old
     assert "continued ['1000(+1 FA)', '750(+1 FA)', '750(+1 FA)']" in old
