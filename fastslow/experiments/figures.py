@@ -41,6 +41,7 @@ LABELS = {
     "sac": "SAC",
     "sac_halfcheetah_50k": "SAC",
     "sac_model_free": "SAC",  # recipes/paper/sac_model_free_cpu.yaml; ", model-free" is added
+    "sac50k": "SAC",  # recipes/paper/sac50k_cpu.yaml: MBPO SAC continued to 50,000 steps
     "planner": "CEM planner",
     "planner_pretrained": "CEM, SAC-trained model",
     "planner_fresh": "CEM, fresh model",
