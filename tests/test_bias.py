@@ -76,11 +76,12 @@ def test_the_reference_leaves_out_the_newest_lag_episodes() -> None:
 
 
 def test_the_grid_replays_the_committed_evidence_as_the_offline_replay_did(root: str) -> None:
-    """``benchmarks/bias_grid.py`` on ``docs/results/data/evidence_cpu.csv`` (seed 2, from
-    scratch into g = 12.81, 6.81 and 14.81): the defaults of before (drift 1, clip 5) give
-    the false alarm at 13,250 and the delays 1,000 (12.81) and 750 (6.81) of
-    ``benchmarks/results/bias-replay-cpu.txt``, and 750 at 14.81; today's (drift 2,
-    clip 9) no false alarm, a miss at 12.81 and 500 at 6.81 and 14.81
+    """``benchmarks/bias_grid.py`` on ``docs/results/data/evidence_cpu.csv``: seeds 2 and 3
+    from scratch, then seed 2 into g = 12.81 and 6.81 (Fig. 6), 12.81, 14.81, 4.81 and 6.81
+    (Fig. 7) and seed 3 into 4.81, the detector watching throughout. The defaults of before
+    (drift 1, clip 5) give the false alarms at 13,250 (seed 2) and 26,250 (seed 3) and the
+    delays 1,000 (12.81) and 750 (6.81) of ``benchmarks/results/bias-replay-cpu.txt``;
+    today's (drift 2, clip 9) no false alarm, a miss at 12.81 and 500 elsewhere
     (``benchmarks/results/bias-grid-cpu.txt``)."""
     run = subprocess.run(
         [sys.executable, f"{root}/benchmarks/bias_grid.py", "--no-warm", "--null", "240",
@@ -90,8 +91,9 @@ def test_the_grid_replays_the_committed_evidence_as_the_offline_replay_did(root:
     assert run.returncode == 0, run.stderr[-2000:]
     out = run.stdout.splitlines()
     old, new = (line for line in out if line.startswith("drift"))
-    assert "scratch FA [1]" in old
-    assert "continued ['1000(+1 FA)', '750(+1 FA)', '750(+1 FA)']" in old
-    assert "scratch FA [0]" in new and "continued ['miss', '500', '500']" in new
+    assert "scratch FA [1, 1]" in old
+    assert "continued ['1000(+1 FA)', '750(+1 FA)', '1000(+1 FA)'" in old
+    assert "scratch FA [0, 0]" in new
+    assert "continued ['miss', '500', 'miss', '500', '500', '500', '500']" in new
     default = BiasDetector()
     assert (default.drift, default.clip, default.min_threshold) == (2.0, 9.0, 10.0)
