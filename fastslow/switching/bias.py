@@ -91,7 +91,9 @@ class BiasDetector(DetectorTransform):
         drift: CUSUM drift, in calibration standard deviations.
         min_threshold: Lower bound of the threshold.
         margin: The threshold is ``margin`` times the calibration's largest excursion.
-        clip: The most one episode adds to a CUSUM.
+        clip: Each episode's standardised component is clipped at this before the drift
+            is subtracted, so one episode adds at most ``clip - drift`` to a CUSUM (with
+            the defaults 7: one episode never crosses ``min_threshold``, two can).
 
     Examples:
         >>> det = BiasDetector(calibration_episodes=4, lag=2)
