@@ -8,27 +8,30 @@ and gated share, which the ``evidence`` watcher logs, so one setting of its CUSU
 (``drift``, ``clip``, ``min_threshold``) can be replayed on every run already made. The
 runs come from the committed evidence table (``docs/results/data/evidence_cpu.csv``,
 written by ``benchmarks/detector_table.py --evidence``, which carries a pretraining's
-episodes into the rows of each run continued from it; add new runs with it first). Each
-run is sorted by what its rows hold (a change at step 30,000):
+episodes into the rows of each run continued from it, with each run's ``change_step``
+and ``start_step``; add new runs with it first; rows from before those columns are of
+the protocol of then: a change at 30,000, a run from the kept pretraining starting
+there). Each run is sorted by what its rows hold:
 
-- **scratch**: no change, rows from the start: a pretraining from scratch, SAC learning;
-  its false alarms;
-- **continued**: a change, rows from before it: the detector watched the pretraining
-  and keeps watching (``switching.continue_detectors``); the delay, and false alarms
-  before the change;
-- **warm**: every run with a change, from its first row after it: the detector
-  warm-started on the held-out rows of the seed's kept pretraining
+- **scratch**: no change, a run from scratch (SAC learning); its false alarms;
+- **continued**: a change, rows from before it: the detector watched from the first
+  episode of the run, or of the pretraining it continues (``switching.continue_detectors``);
+  the delay, and false alarms before the change;
+- **warm**: every run from a kept pretraining with a change, from its first row after its
+  start: the detector warm-started on the held-out rows of the seed's kept pretraining
   (:mod:`fastslow.switching.warm`, exactly as ``benchmarks/bias_warm_offline.py`` replays
   it); the delay;
-- **warm stationary**: no change, rows from after 30,000: the warm-started detector on a
-  stationary continuation (``recipes/paper/sac50k_cpu.yaml``); its false alarms;
+- **continued stationary**: no change, a run from a pretraining whose evidence it
+  carries: its false alarms, the detector watching throughout;
+- **warm stationary**: no change, a run from a kept pretraining without that pretraining's
+  evidence (``recipes/paper/sac50k_cpu.yaml``): the warm-started detector's false alarms;
 - **null**: ``--null`` episodes (12,000) of independent standard-normal 18-dimensional
   episode means, every episode known: the rate the setting would have if the reference
   described live episodes exactly, per 30,000 steps (120 episodes of 250), and the count.
 
 For each setting of :data:`GRID` (or ``--grid``) it prints one line. A delay is in real
-steps after the change (250 = the first episode after it); "miss" where no alarm came
-within the run (they end 5,000 steps after the change). ``--no-warm`` leaves out the two
+steps after the run's change (250 = the first episode after it); "miss" where no alarm
+came within the run. ``--no-warm`` leaves out the two
 warm-started groups (they load each seed's kept pretraining: minutes). The report is the
 whole grid: no setting is picked here.
 """
@@ -76,19 +79,40 @@ def read_runs(path: Path) -> dict[str, list[dict]]:
     return {k: sorted(v, key=lambda r: int(r["step"])) for k, v in runs.items()}
 
 
-def groups(runs: dict[str, list[dict]]) -> dict[str, dict[str, list[dict]]]:
-    """The runs sorted into the module docstring's groups (a run with a change is in two)."""
-    out: dict[str, dict[str, list[dict]]] = {
-        "scratch": {}, "continued": {}, "warm": {}, "warm stationary": {}
-    }  # fmt: skip
+def _where(rows: list[dict]) -> tuple[int | None, int]:
+    """A run's change step (``None``: no change) and start step, from its rows.
+
+    Rows written before the table had these columns are from the protocol of then: a
+    change at 30,000, the first real step of a run from the kept pretraining.
+    """
+    r = rows[0]
+    change = int(r["change_step"]) if r.get("change_step") else None
+    if change is None and r["shift"] != "none":
+        change = CHANGE
+    if r.get("start_step") not in (None, ""):
+        return change, int(r["start_step"])
+    return change, CHANGE if change is not None or int(r["step"]) > CHANGE else 0
+
+
+def groups(runs: dict[str, list[dict]]) -> dict[str, dict[str, tuple[int | None, list[dict]]]]:
+    """The runs sorted into the module docstring's groups, each as (change step, rows)."""
+    out: dict[str, dict[str, tuple[int | None, list[dict]]]] = {
+        g: {} for g in ("scratch", "continued", "warm", "continued stationary", "warm stationary")
+    }
     for name, rows in runs.items():
-        change, early = rows[0]["shift"] != "none", int(rows[0]["step"]) <= CHANGE
-        if change:
-            out["warm"][name] = [r for r in rows if int(r["step"]) > CHANGE]
-            if early:
-                out["continued"][name] = rows
+        change, start = _where(rows)
+        first = int(rows[0]["step"])
+        if change is not None:
+            if start > 0:  # from a kept pretraining: a warm start is defined
+                out["warm"][name] = (change, [r for r in rows if int(r["step"]) > start])
+            if first <= change:
+                out["continued"][name] = (change, rows)
+        elif start == 0:
+            out["scratch"][name] = (None, rows)
+        elif first <= start:
+            out["continued stationary"][name] = (None, rows)
         else:
-            out["scratch" if early else "warm stationary"][name] = rows
+            out["warm stationary"][name] = (None, rows)
     return out
 
 
@@ -101,8 +125,8 @@ def _feed(det: BiasDetector, rows: list[dict]) -> list[int]:
     return alarms
 
 
-def _delay(alarms: list[int]) -> str:
-    after = [a - CHANGE for a in alarms if a > CHANGE]
+def _delay(alarms: list[int], change: int) -> str:
+    after = [a - change for a in alarms if a > change]
     return str(after[0]) if after else "miss"
 
 
@@ -188,28 +212,31 @@ def main() -> None:
     warm = _Warm()
     for drift, clip, threshold in grid:
         kw = {"drift": drift, "clip": clip, "min_threshold": threshold}
-        fa = [len(_feed(BiasDetector(**kw), rows)) for rows in g["scratch"].values()]
+        fa = [len(_feed(BiasDetector(**kw), rows)) for _, rows in g["scratch"].values()]
         cont = []
-        for rows in g["continued"].values():
+        for change, rows in g["continued"].values():
             alarms = _feed(BiasDetector(**kw), rows)
-            early = [a for a in alarms if a <= CHANGE]
-            cont.append(_delay(alarms) + (f"(+{len(early)} FA)" if early else ""))
+            early = [a for a in alarms if a <= change]
+            cont.append(_delay(alarms, change) + (f"(+{len(early)} FA)" if early else ""))
         delays = [
-            _delay(_feed(warm.detector(int(rows[0]["seed"]), kw), rows))
-            for rows in g["warm"].values()
+            _delay(_feed(warm.detector(int(rows[0]["seed"]), kw), rows), change)
+            for change, rows in g["warm"].values()
         ]
         within = sum(d != "miss" and int(d) <= 500 for d in delays)
         missed = sum(d == "miss" for d in delays)
-        st = [
+        cst = [
+            len(_feed(BiasDetector(**kw), rows)) for _, rows in g["continued stationary"].values()
+        ]
+        wst = [
             len(_feed(warm.detector(int(rows[0]["seed"]), kw), rows))
-            for rows in g["warm stationary"].values()
+            for _, rows in g["warm stationary"].values()
         ]
         null = _null_alarms(kw, null_episodes)
         print(
             f"drift {drift:g} clip {clip:g} threshold {threshold:g} | scratch FA {fa} | "
             f"continued {cont} | warm <=500: {within}/{len(delays)}, missed {missed}, "
-            f"{delays} | warm stationary FA {st} | null FA/30k {null * 120 / null_episodes:.2f}"
-            f" ({null} alarms)"
+            f"{delays} | continued stationary FA {cst} | warm stationary FA {wst} | "
+            f"null FA/30k {null * 120 / null_episodes:.2f} ({null} alarms)"
         )
         sys.stdout.flush()
 

@@ -34,9 +34,10 @@ rows of the same ``run``; its other rows are kept, so data of runs no longer on 
 stays.
 
 ``--evidence CSV`` also writes the per-episode evidence of runs that watched with
-``evidence`` (one row per scored episode: ``run, seed, shift, step``, the gated mean
-residual of every dimension ``rg<d>``, ``gated``, ``novelty``, ``surprise``), merged
-into an existing file the same way.
+``evidence`` (one row per scored episode: ``run, seed, shift, change_step, start_step,
+step``, the gated mean residual of every dimension ``rg<d>``, ``gated``, ``novelty``,
+``surprise``; a run from ``run.init_from`` carries its pretraining's episodes, before
+``start_step``), merged into an existing file the same way.
 
 The ``detector`` column is the watch name (``mbcd`` is MBCD's detector, the baseline);
 the ``evidence`` recorder, which never alarms, has no row. Each episode logs its first
@@ -158,12 +159,13 @@ def evidence_rows(run: Path) -> list[dict]:
     cfg = load_config(run / "config.yaml")
     if "evidence" not in cfg.switching.watch:
         return []
-    shift = run_rows(run)[0]["shift"] if len(cfg.switching.watch) > 1 else ""
+    first = run_rows(run)[0] if len(cfg.switching.watch) > 1 else {}
+    where = {k: first.get(k, "") for k in ("shift", "change_step", "start_step")}
     out = []
     for r in read_metrics(run):
         if "watch/evidence/gated" not in r:
             continue
-        row = {"run": f"{run.parent.name}/{run.name}", "seed": cfg.run.seed, "shift": shift}
+        row = {"run": f"{run.parent.name}/{run.name}", "seed": cfg.run.seed, **where}
         row["step"] = r["step"]
         row.update({k.removeprefix("watch/evidence/"): v for k, v in r.items()
                     if k.startswith("watch/evidence/")})  # fmt: skip
