@@ -97,3 +97,34 @@ def test_the_grid_replays_the_committed_evidence_as_the_offline_replay_did(root:
     assert "continued ['miss', '500', 'miss', '500', '500', '500', '500']" in new
     default = BiasDetector()
     assert (default.drift, default.clip, default.min_threshold) == (2.0, 9.0, 10.0)
+
+
+def test_the_grid_sorts_runs_by_their_change_and_start(root: str) -> None:
+    """``bias_grid.groups``: each run lands where its change and start steps put it,
+    rows without those columns as the protocol of then (change 30,000, start there)."""
+    sys.path.insert(0, f"{root}/benchmarks")
+    try:
+        from bias_grid import groups
+    finally:
+        sys.path.pop(0)
+
+    def rows(shift: str, steps: range, change: str | None, start: str | None) -> list[dict]:
+        extra = {} if change is None else {"change_step": change, "start_step": start}
+        return [{"shift": shift, "step": str(s), **extra} for s in steps]
+
+    g = groups({
+        "scratch": rows("none", range(5250, 30001, 250), "", "0"),
+        "scratch_shift": rows("gravity=4.81", range(5250, 20001, 250), "15000", "0"),
+        "warm_only": rows("gravity=6.81", range(30250, 35001, 250), None, None),
+        "carried": rows("gravity=6.81", range(5250, 35001, 250), None, None),
+        "cont_stationary": rows("none", range(5250, 50001, 250), "", "30000"),
+        "warm_stationary": rows("none", range(30250, 50001, 250), "", "30000"),
+        "old_scratch": rows("none", range(5250, 30001, 250), None, None),
+    })  # fmt: skip
+    assert set(g["scratch"]) == {"scratch", "old_scratch"}
+    assert set(g["continued"]) == {"scratch_shift", "carried"}
+    assert g["continued"]["scratch_shift"][0] == 15000 and g["continued"]["carried"][0] == 30000
+    assert set(g["warm"]) == {"warm_only", "carried"}  # never a run from scratch
+    assert int(g["warm"]["carried"][1][0]["step"]) == 30250  # from its start on
+    assert set(g["continued stationary"]) == {"cont_stationary"}
+    assert set(g["warm stationary"]) == {"warm_stationary"}
