@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import ast
 import subprocess
 import sys
 from pathlib import Path
@@ -76,13 +77,15 @@ def test_the_reference_leaves_out_the_newest_lag_episodes() -> None:
 
 
 def test_the_grid_replays_the_committed_evidence_as_the_offline_replay_did(root: str) -> None:
-    """``benchmarks/bias_grid.py`` on ``docs/results/data/evidence_cpu.csv``: seeds 2 and 3
-    from scratch, then seed 2 into g = 12.81 and 6.81 (Fig. 6), 12.81, 14.81, 4.81 and 6.81
-    (Fig. 7) and seed 3 into 4.81, the detector watching throughout. The defaults of before
+    """``benchmarks/bias_grid.py`` on ``docs/results/data/evidence_cpu.csv``: seeds 2-5
+    from scratch (4 and 5 are held out: kept after the defaults were chosen), then seed 2
+    into g = 12.81 and 6.81 (Fig. 6), 12.81, 14.81, 4.81 and 6.81 (Fig. 7) and seed 3 into
+    4.81, the detector watching throughout. The defaults of before
     (drift 1, clip 5) give the false alarms at 13,250 (seed 2) and 26,250 (seed 3) and the
     delays 1,000 (12.81) and 750 (6.81) of ``benchmarks/results/bias-replay-cpu.txt``;
-    today's (drift 2, clip 9) no false alarm, a miss at 12.81 and 500 elsewhere
-    (``benchmarks/results/bias-grid-cpu.txt``)."""
+    today's (drift 2, clip 9) no false alarm on seeds 2-4, one on seed 5, a miss at 12.81
+    and 500 elsewhere (``benchmarks/results/bias-grid-cpu.txt``). Each result is checked
+    by run name, so rows added to the evidence later do not shift them."""
     run = subprocess.run(
         [sys.executable, f"{root}/benchmarks/bias_grid.py", "--no-warm", "--null", "240",
          "--grid", "1,5,10", "2,9,10"],
@@ -90,11 +93,34 @@ def test_the_grid_replays_the_committed_evidence_as_the_offline_replay_did(root:
     )  # fmt: skip
     assert run.returncode == 0, run.stderr[-2000:]
     out = run.stdout.splitlines()
-    old, new = (line for line in out if line.startswith("drift"))
-    assert "scratch FA [1, 1]" in old
-    assert "continued ['1000(+1 FA)', '750(+1 FA)', '1000(+1 FA)'" in old
-    assert "scratch FA [0, 0]" in new
-    assert "continued ['miss', '500', 'miss', '500', '500', '500', '500']" in new
+    names = {  # group -> the runs in the order the report lists them
+        line.split(",", 1)[0][2:]: line.split(": ", 1)[1].split(", ")
+        for line in out
+        if line.startswith("# ") and ", in this order: " in line
+    }
+    results = [line.split(" | ") for line in out if line.startswith("drift")]
+    old, new = (
+        {
+            group: dict(zip(names[group], ast.literal_eval(part[part.index("[") :]), strict=True))
+            for part in parts
+            for group in ("scratch", "continued")
+            if "[" in part and part[: part.index("[")].strip().removesuffix(" FA") == group
+        }
+        for parts in results
+    )
+    scratch = ["fig5_sac_cpu/s2", "fig5_sac_cpu/s3"]
+    assert [old["scratch"][r] for r in scratch] == [1, 1]
+    assert [new["scratch"][r] for r in scratch] == [0, 0]
+    # held-out seeds 4 and 5, kept after the defaults changed: 1 false alarm each before;
+    # seed 4 none now, seed 5 still 1 (the #18 goal is missed there)
+    assert [old["scratch"][f"fig5_sac_cpu/s{s}"] for s in (4, 5)] == [1, 1]
+    assert [new["scratch"][f"fig5_sac_cpu/s{s}"] for s in (4, 5)] == [0, 1]
+    fig6 = ["fig6_sac_cpu/gravity=12.81-s2", "fig6_sac_cpu/gravity=6.81-s2"]
+    assert [old["continued"][r] for r in fig6] == ["1000(+1 FA)", "750(+1 FA)"]
+    assert [new["continued"][r] for r in fig6] == ["miss", "500"]
+    fig7 = [f"fig7_sac_cpu/gravity={g}-s2" for g in ("12.81", "14.81", "4.81", "6.81")]
+    assert [new["continued"][r] for r in fig7] == ["miss", "500", "500", "500"]
+    assert new["continued"]["fig7_sac_cpu/gravity=4.81-s3"] == "500"
     default = BiasDetector()
     assert (default.drift, default.clip, default.min_threshold) == (2.0, 9.0, 10.0)
 
