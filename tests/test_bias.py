@@ -121,6 +121,8 @@ def test_the_grid_replays_the_committed_evidence_as_the_offline_replay_did(root:
     fig7 = [f"fig7_sac_cpu/gravity={g}-s2" for g in ("12.81", "14.81", "4.81", "6.81")]
     assert [new["continued"][r] for r in fig7] == ["miss", "500", "500", "500"]
     assert new["continued"]["fig7_sac_cpu/gravity=4.81-s3"] == "500"
+    # held out too: seed 2's body-mass and friction runs, replayed as continued detectors
+    assert [new["continued"][f"fig7_sac_{k}/s2"] for k in ("mass", "friction")] == ["1000", "miss"]
     default = BiasDetector()
     assert (default.drift, default.clip, default.min_threshold) == (2.0, 9.0, 10.0)
 
