@@ -156,3 +156,41 @@ def test_the_grid_sorts_runs_by_their_change_and_start(root: str) -> None:
     assert int(g["warm"]["carried"][1][0]["step"]) == 30250  # from its start on
     assert set(g["continued stationary"]) == {"cont_stationary"}
     assert set(g["warm stationary"]) == {"warm_stationary"}
+
+
+def test_evidence_dims_names_the_dimension_a_change_moves(root: str) -> None:
+    """``benchmarks/evidence_dims.py``: standardised as the detector's reference does, the
+    dimension shifted after the change is ranked first, episodes below the gated share are
+    not scored, and the committed report is what the script prints today."""
+    import random
+
+    sys.path.insert(0, f"{root}/benchmarks")
+    try:
+        from evidence_dims import report
+    finally:
+        sys.path.pop(0)
+    rng = random.Random(0)
+    rows = []
+    for step in range(250, 10001, 250):
+        rg = [rng.gauss(0.0, 1.0) for _ in range(18)]
+        if step > 7500:
+            rg[14] += 6.0  # v_fthigh, the front thigh's angular velocity
+        rows.append({"step": str(step), "change_step": "7500", "gated": "1.0",
+                     **{f"rg{d}": str(v) for d, v in enumerate(rg)}})  # fmt: skip
+    rows[30].update(gated="0.2", rg14="-100.0")  # the first episode after: not scored
+    lines = report("toy", rows, episodes=4)
+    assert lines[0].startswith("toy (change at 7500;")
+    assert lines[1].split(":")[0].strip() == "v_fthigh"
+    assert all(float(u) > 2.0 for u in lines[1].split("u = ")[1].split("  (")[0].split(", "))
+    assert report("no change", [{**r, "change_step": ""} for r in rows], 4) == []
+
+    out = subprocess.run(
+        [sys.executable, f"{root}/benchmarks/evidence_dims.py"],
+        cwd=root, capture_output=True, text=True, check=True,
+    ).stdout  # fmt: skip
+    committed = Path(f"{root}/benchmarks/results/evidence-dims-cpu.txt").read_text()
+
+    def body(text: str) -> list[str]:
+        return [line for line in text.splitlines() if not line.startswith("#")]
+
+    assert body(committed) == body(out) and len(body(out)) > 10
