@@ -2,89 +2,119 @@
 
     python benchmarks/evidence_dims.py [--evidence CSV] [--episodes N] [RUN ...]
 
-:class:`~fastslow.switching.BiasDetector` standardises each episode's gated mean residual
-per dimension, ``u_d = (m_d - a_d) / b_d``, by the mean ``a`` and spread ``b`` of the
-``calibration_episodes`` (10) scored episodes before the newest ``lag`` (5), and its CUSUM
-gains ``min(u_d, clip) - drift`` per episode (``drift`` 2 by default). This prints, for
-each run of the committed evidence table (``docs/results/data/evidence_cpu.csv``) with
-episodes logged before its change (the *continued* runs of ``benchmarks/bias_grid.py``):
+:class:`~fastslow.switching.BiasDetector` (default settings) standardises each scored
+episode's gated mean residual per dimension, ``u_d = (m_d - a_d) / b_d``, by the mean
+``a`` and the sample spread ``b`` of its reference — the ``calibration_episodes`` (10)
+scored episodes before the newest ``lag`` (5) earlier ones, a window that slides with every
+episode — and its two-sided CUSUM per dimension gains ``min(|u_d|, clip) - drift`` in
+the direction of ``u_d``; it raises a change when a CUSUM exceeds its threshold. This
+replays that detector, unchanged, from the first logged episode of each run of the
+committed evidence table (``docs/results/data/evidence_cpu.csv``) that has episodes
+before its change (the *continued* runs of ``benchmarks/bias_grid.py``; rows without a
+``change_step`` column value and with a shift are the protocol of then, a change at
+30,000), and prints:
 
-- the reference exactly as the detector holds it at the change (the 10 scored episodes
-  that end 5 before it);
-- ``u_d`` of the first ``--episodes`` (4) scored episodes after the change, for the five
-  dimensions with the largest mean ``|u_d|`` over them, named as HalfCheetah-v5 names
-  them (``x = (s' - s, r)``: 17 observation deltas, then the reward);
-- for scale, the largest ``|u_d|`` of any dimension over the 5 stationary episodes just
-  before the change (outside the reference, as the detector sees them).
+- for the five dimensions with the largest mean ``|u_d|`` over the first ``--episodes``
+  (6) scored episodes after the change, named as HalfCheetah-v5 names them
+  (``x = (s' - s, r)``: 17 observation deltas, then the reward): ``u_d`` and, after each
+  episode, that dimension's CUSUM (the larger of its two sides), as the detector holds
+  them;
+- the detector's threshold, the episode (if any) after the change at which it alarms,
+  and for scale the largest ``|u_d|`` of any dimension over the 5 scored episodes just
+  before the change.
 
-A dimension whose ``u_d`` stays below ``drift`` adds nothing to its CUSUM: that is how a
-change can move the residuals every episode and still never be flagged. No setting is
-replayed here (``benchmarks/bias_grid.py`` does that); only the evidence is read.
+A dimension whose ``|u_d|`` stays near ``drift`` adds little to its CUSUM: that is how a
+change can move the residuals every episode and still not be flagged. Only the evidence
+is read; ``benchmarks/bias_grid.py`` replays other settings.
 """
 
 from __future__ import annotations
 
 import csv
+import math
 import statistics
 import sys
 from collections import defaultdict
 from pathlib import Path
 
+from fastslow.switching import BiasDetector
+
 EVIDENCE = Path("docs/results/data/evidence_cpu.csv")
+CHANGE = 30000  # the change step of rows from before the table had a change_step column
 #: ``x = (s' - s, r)`` of HalfCheetah-v5: ``qpos[1:]``, ``qvel``, then the reward.
 DIMS = [
     *("rootz", "rooty", "bthigh", "bshin", "bfoot", "fthigh", "fshin", "ffoot"),
     *("vx", "vz", "vrooty", "v_bthigh", "v_bshin", "v_bfoot", "v_fthigh", "v_fshin"),
     *("v_ffoot", "reward"),
 ]
-CALIBRATION, LAG, MIN_SHARE = 10, 5, 0.5  # BiasDetector's defaults
 
 
-def _episodes(rows: list[dict]) -> list[tuple[int, list[float]]]:
-    """The scored episodes (gated share at least ``MIN_SHARE``): (step, gated means)."""
+def _change(rows: list[dict]) -> int | None:
+    r = rows[0]
+    if r.get("change_step"):
+        return int(r["change_step"])
+    return CHANGE if r.get("shift", "none") != "none" else None
+
+
+def replay(rows: list[dict]) -> tuple[BiasDetector, list[dict]]:
+    """The default detector fed every row in order; per scored episode its step, ``u``,
+    per-dimension CUSUM (after the episode), threshold and whether it alarmed."""
     dims = sorted(int(k[2:]) for k in rows[0] if k.startswith("rg") and k[2:].isdigit())
-    return [
-        (int(r["step"]), [float(r[f"rg{d}"]) for d in dims])
-        for r in rows
-        if float(r["gated"]) >= MIN_SHARE
-    ]
+    det = BiasDetector()
+    state = det.envs[0]
+    keep = det.calibration_episodes + det.lag
+    out = []
+    for r in rows:
+        m = [float(r[f"rg{d}"]) for d in dims]
+        share = float(r["gated"])
+        if share < det.min_share or not all(math.isfinite(v) for v in m):
+            continue  # not scored, as in BiasDetector.update
+        u = cusum = None
+        if len(state.history) >= keep:
+            u = det._standardised(state.history[: det.calibration_episodes], m)
+            # the CUSUMs after this episode, before an alarm's recalibration clears them
+            up, down = list(state.up or [0.0] * len(m)), list(state.down or [0.0] * len(m))
+            det._step_cusum(up, down, u)
+            cusum = [max(a, b) for a, b in zip(up, down, strict=True)]
+        alarm = det.update(m, share)
+        out.append({"step": int(r["step"]), "u": u, "cusum": cusum, "alarm": alarm,
+                    "threshold": state.threshold})  # fmt: skip
+    return det, out
 
 
 def report(name: str, rows: list[dict], episodes: int) -> list[str]:
-    """The lines for one run, or none where it has too few episodes before its change."""
-    if not rows[0].get("change_step"):
+    """The lines for one run, or none where it has no change or too few episodes."""
+    change = _change(rows)
+    if change is None:
         return []
-    change = int(rows[0]["change_step"])
-    eps = _episodes(rows)
-    before = [m for s, m in eps if s <= change]
-    after = [m for s, m in eps if s > change][:episodes]
-    if len(before) < CALIBRATION + LAG or not after:
+    _, eps = replay(rows)
+    before = [e for e in eps if e["step"] <= change and e["u"] is not None][-5:]
+    after = [e for e in eps if e["step"] > change][:episodes]
+    alarm = next((i + 1 for i, e in enumerate(after) if e["alarm"]), None)
+    after = after[:alarm]  # after an alarm the detector recalibrates: no u for a while
+    if not before or not after or any(e["u"] is None for e in after):
         return []
-    ref = before[-(CALIBRATION + LAG) : -LAG]
-    dim_count = len(ref[0])
-    a = [statistics.fmean(m[d] for m in ref) for d in range(dim_count)]
-    b = [statistics.pstdev([m[d] for m in ref]) or 1e-12 for d in range(dim_count)]
-
-    def u(m: list[float]) -> list[float]:
-        return [(m[d] - a[d]) / b[d] for d in range(dim_count)]
-
-    post = [u(m) for m in after]
-    stationary = max(abs(x) for m in before[-LAG:] for x in u(m))
-    mean_abs = [statistics.fmean(abs(p[d]) for p in post) for d in range(dim_count)]
+    dim_count = len(after[0]["u"])
+    mean_abs = [statistics.fmean(abs(e["u"][d]) for e in after) for d in range(dim_count)]
     top = sorted(range(dim_count), key=lambda d: -mean_abs[d])[:5]
+    stationary = max(abs(x) for e in before for x in e["u"])
+    threshold = after[0]["threshold"]
     lines = [
-        f"{name} (change at {change}; largest |u| in the 5 episodes before it: {stationary:.1f})"
+        f"{name} (change at {change}; threshold {threshold:.1f}; alarm "
+        + (f"at episode {alarm}" if alarm else f"not in the first {len(after)} episodes")
+        + f"; largest |u| in the 5 scored episodes before the change: {stationary:.1f})"
     ]
     for d in top:
         label = DIMS[d] if dim_count == len(DIMS) else f"dim {d}"
-        values = ", ".join(f"{p[d]:+.1f}" for p in post)
-        lines.append(f"  {label:>9}: u = {values}  (mean |u| {mean_abs[d]:.1f})")
+        us = ", ".join(f"{e['u'][d]:+.1f}" for e in after)
+        ss = ", ".join(f"{e['cusum'][d]:.1f}" for e in after)
+        lines.append(f"  {label:>9}: u = {us}; CUSUM {ss}")
     return lines
 
 
 def main(argv: list[str]) -> None:
     args = list(argv)
-    evidence, episodes = EVIDENCE, 4
+    evidence, episodes = EVIDENCE, 6
     if "--evidence" in args:
         i = args.index("--evidence")
         evidence = Path(args[i + 1])
@@ -106,7 +136,7 @@ def main(argv: list[str]) -> None:
     if unknown:
         raise SystemExit(f"{evidence}: no run named {', '.join(unknown)}")
     print(f"# python benchmarks/evidence_dims.py {' '.join(argv)}".rstrip())
-    print(f"# evidence: {evidence}; u_d of the first {episodes} scored episodes after each change")
+    print(f"# evidence: {evidence}; the first {episodes} scored episodes after each change")
     for name in args or sorted(runs):
         rows = sorted(runs[name], key=lambda r: int(r["step"]))
         for line in report(name, rows, episodes):

@@ -159,10 +159,12 @@ def test_the_grid_sorts_runs_by_their_change_and_start(root: str) -> None:
 
 
 def test_evidence_dims_names_the_dimension_a_change_moves(root: str) -> None:
-    """``benchmarks/evidence_dims.py``: standardised as the detector's reference does, the
-    dimension shifted after the change is ranked first, episodes below the gated share are
-    not scored, and the committed report is what the script prints today."""
+    """``benchmarks/evidence_dims.py``: the shifted dimension ranked first, its ``u`` the
+    detector's (sample spread of the 10 scored episodes before the newest 5), episodes
+    below the gated share not scored, the alarm where ``BiasDetector`` raises it, and the
+    committed report what the script prints today."""
     import random
+    import statistics
 
     sys.path.insert(0, f"{root}/benchmarks")
     try:
@@ -178,11 +180,19 @@ def test_evidence_dims_names_the_dimension_a_change_moves(root: str) -> None:
         rows.append({"step": str(step), "change_step": "7500", "gated": "1.0",
                      **{f"rg{d}": str(v) for d, v in enumerate(rg)}})  # fmt: skip
     rows[30].update(gated="0.2", rg14="-100.0")  # the first episode after: not scored
-    lines = report("toy", rows, episodes=4)
-    assert lines[0].startswith("toy (change at 7500;")
+    lines = report("toy", rows, episodes=6)
+    det, alarm = BiasDetector(), None
+    scored = [r for r in rows if float(r["gated"]) >= 0.5]
+    for k, r in enumerate(scored):
+        if det.update([float(r[f"rg{d}"]) for d in range(18)], 1.0) and alarm is None:
+            alarm = k - 29  # the 30th scored episode is the last before the change
+    assert lines[0].startswith(f"toy (change at 7500; threshold 10.0; alarm at episode {alarm};")
     assert lines[1].split(":")[0].strip() == "v_fthigh"
-    assert all(float(u) > 2.0 for u in lines[1].split("u = ")[1].split("  (")[0].split(", "))
-    assert report("no change", [{**r, "change_step": ""} for r in rows], 4) == []
+    u = [float(v) for v in lines[1].split("u = ")[1].split("; CUSUM")[0].split(", ")]
+    ref = [float(r["rg14"]) for r in scored[30 - 15 : 30 - 5]]
+    expected = (float(scored[30]["rg14"]) - statistics.fmean(ref)) / statistics.stdev(ref)
+    assert u[0] == pytest.approx(expected, abs=0.051) and len(u) == alarm
+    assert report("no change", [{**r, "change_step": "", "shift": "none"} for r in rows], 4) == []
 
     out = subprocess.run(
         [sys.executable, f"{root}/benchmarks/evidence_dims.py"],
@@ -193,4 +203,4 @@ def test_evidence_dims_names_the_dimension_a_change_moves(root: str) -> None:
     def body(text: str) -> list[str]:
         return [line for line in text.splitlines() if not line.startswith("#")]
 
-    assert body(committed) == body(out) and len(body(out)) > 10
+    assert body(committed) == body(out) and len(body(out)) > 40
