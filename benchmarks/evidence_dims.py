@@ -30,30 +30,22 @@ is read; ``benchmarks/bias_grid.py`` replays other settings.
 
 from __future__ import annotations
 
-import csv
 import math
 import statistics
 import sys
-from collections import defaultdict
 from pathlib import Path
+
+from bias_grid import _where, read_runs
 
 from fastslow.switching import BiasDetector
 
 EVIDENCE = Path("docs/results/data/evidence_cpu.csv")
-CHANGE = 30000  # the change step of rows from before the table had a change_step column
 #: ``x = (s' - s, r)`` of HalfCheetah-v5: ``qpos[1:]``, ``qvel``, then the reward.
 DIMS = [
     *("rootz", "rooty", "bthigh", "bshin", "bfoot", "fthigh", "fshin", "ffoot"),
     *("vx", "vz", "vrooty", "v_bthigh", "v_bshin", "v_bfoot", "v_fthigh", "v_fshin"),
     *("v_ffoot", "reward"),
 ]
-
-
-def _change(rows: list[dict]) -> int | None:
-    r = rows[0]
-    if r.get("change_step"):
-        return int(r["change_step"])
-    return CHANGE if r.get("shift", "none") != "none" else None
 
 
 def replay(rows: list[dict]) -> tuple[BiasDetector, list[dict]]:
@@ -84,7 +76,7 @@ def replay(rows: list[dict]) -> tuple[BiasDetector, list[dict]]:
 
 def report(name: str, rows: list[dict], episodes: int) -> list[str]:
     """The lines for one run, or none where it has no change or too few episodes."""
-    change = _change(rows)
+    change, _ = _where(rows)
     if change is None:
         return []
     _, eps = replay(rows)
@@ -126,20 +118,14 @@ def main(argv: list[str]) -> None:
         except (IndexError, ValueError):
             raise SystemExit("--episodes takes a whole number of episodes") from None
         del args[i : i + 2]
-    if not evidence.is_file():
-        raise SystemExit(f"{evidence}: none (benchmarks/detector_table.py --evidence writes it)")
-    runs: dict[str, list[dict]] = defaultdict(list)
-    with evidence.open(newline="", encoding="utf-8") as f:
-        for r in csv.DictReader(f):
-            runs[r["run"]].append(r)
+    runs = read_runs(evidence)
     unknown = [a for a in args if a not in runs]
     if unknown:
         raise SystemExit(f"{evidence}: no run named {', '.join(unknown)}")
     print(f"# python benchmarks/evidence_dims.py {' '.join(argv)}".rstrip())
     print(f"# evidence: {evidence}; the first {episodes} scored episodes after each change")
     for name in args or sorted(runs):
-        rows = sorted(runs[name], key=lambda r: int(r["step"]))
-        for line in report(name, rows, episodes):
+        for line in report(name, runs[name], episodes):
             print(line)
 
 
