@@ -8,10 +8,12 @@
 # the SAC-adjusted planner acting for 2,500 (paper 10,000), SAC training again from 750
 # steps after the change (paper 2,500; 625 scaled, rounded up to the episode), then SAC
 # acting. 5 evaluation episodes every 500 steps (the paper: 10 every 2,500).
-# Measured wall clock on the 2-core dev machine, one thread, two runs at a time: 1,613-2,874 s
-# (g = 4.81, 6.81 and 12.81, seeds 0-2, and 4.81 seeds 3-5, 2026-12-18/21, AMD EPYC; 4,781 s for 6.81 seed 1, beside
-# three other processes; 2,549-3,351 s at 14.81, beside a CI run and two other runs;
-# wall_clock_s in docs/results/data/fig7.csv).
+# Measured wall clock on the 2-core dev machine, one thread, two runs at a time and nothing
+# else: 1,006-1,058 s (seeds 3-5 at 6.81, 12.81 and 14.81, 2026-12-21, AMD EPYC). With more
+# on the cores: 1,613-2,874 s (seeds 0-2 at 4.81, 6.81 and 12.81, 4.81 seeds 3-5, 6.81
+# seeds 3-4; an offline replay, a CI run or tests beside), 4,781 s for 6.81 seed 1 (three
+# other processes), 2,549-3,351 s at 14.81 seeds 0-2 (a CI run and two other runs);
+# wall_clock_s in docs/results/data/fig7.csv.
 # The pretraining of each seed is kept in the repository, made small with all of its
 # D_real (docs/results/pretrained/fig5_sac_cpu-s<seed>.pt; run from the repository root).
 # Seeds without a file there: pretrain and package them first:
