@@ -9,7 +9,7 @@
 # steps after the change (paper 2,500; 625 scaled, rounded up to the episode), then SAC
 # acting. 5 evaluation episodes every 500 steps (the paper: 10 every 2,500).
 # Measured wall clock on the 2-core dev machine, one thread, two runs at a time and nothing
-# else: 1,006-1,058 s (seeds 3-5 at 6.81, 12.81 and 14.81, 2026-12-21, AMD EPYC). With more
+# else: 1,006-1,058 s (6.81 seed 5, 12.81 seeds 3-5, 14.81 seeds 3-4; 2026-12-21, AMD EPYC). With more
 # on the cores: 1,613-2,874 s (seeds 0-2 at 4.81, 6.81 and 12.81, 4.81 seeds 3-5, 6.81
 # seeds 3-4; an offline replay, a CI run or tests beside), 4,781 s for 6.81 seed 1 (three
 # other processes), 2,549-3,351 s at 14.81 seeds 0-2 (a CI run and two other runs);
