@@ -48,7 +48,7 @@ DIMS = [
 ]
 
 
-def replay(rows: list[dict]) -> tuple[BiasDetector, list[dict]]:
+def replay(rows: list[dict]) -> list[dict]:
     """The default detector fed every row in order; per scored episode its step, ``u``,
     per-dimension CUSUM (after the episode), threshold and whether it alarmed."""
     dims = sorted(int(k[2:]) for k in rows[0] if k.startswith("rg") and k[2:].isdigit())
@@ -71,7 +71,7 @@ def replay(rows: list[dict]) -> tuple[BiasDetector, list[dict]]:
         alarm = det.update(m, share)
         out.append({"step": int(r["step"]), "u": u, "cusum": cusum, "alarm": alarm,
                     "threshold": state.threshold})  # fmt: skip
-    return det, out
+    return out
 
 
 def report(name: str, rows: list[dict], episodes: int) -> list[str]:
@@ -79,7 +79,7 @@ def report(name: str, rows: list[dict], episodes: int) -> list[str]:
     change, _ = _where(rows)
     if change is None:
         return []
-    _, eps = replay(rows)
+    eps = replay(rows)
     before = [e for e in eps if e["step"] <= change and e["u"] is not None][-5:]
     after = [e for e in eps if e["step"] > change][:episodes]
     alarm = next((i + 1 for i, e in enumerate(after) if e["alarm"]), None)

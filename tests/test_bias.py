@@ -185,7 +185,7 @@ def test_evidence_dims_names_the_dimension_a_change_moves(root: str) -> None:
     scored = [r for r in rows if float(r["gated"]) >= 0.5]
     for k, r in enumerate(scored):
         if det.update([float(r[f"rg{d}"]) for d in range(18)], 1.0) and alarm is None:
-            alarm = k - 29  # the 30th scored episode is the last before the change
+            alarm = k - 29  # scored[29] is the last episode before the change
     assert lines[0].startswith(f"toy (change at 7500; threshold 10.0; alarm at episode {alarm};")
     assert lines[1].split(":")[0].strip() == "v_fthigh"
     u = [float(v) for v in lines[1].split("u = ")[1].split("; CUSUM")[0].split(", ")]
