@@ -1,0 +1,34 @@
+# The change detectors while SAC learns from scratch (the learned-detector issue's item 2,
+# "from scratch"), stage 1 of 2: MBPO SAC as in fig5_sac_cpu.yaml (the pretraining),
+# every detector watching from the first model fit on, stopped at 15,000 real steps
+# (10,000 of them learning) -- halfway through the pretraining, while SAC is still
+# learning its gait. Stage 2, detector_shift_cpu.yaml, starts each shift from this run's
+# last checkpoint (run.init_from) and continues its detectors, so one 15,000-step run per
+# seed serves all six shifts:
+#   fastslow sweep recipes/paper/detector_scratch_cpu.yaml --seeds 0 1 2 --threads 1
+# The watchers change no metric (docs/fast_slow.md).
+# Measured wall clock on the 2-core dev machine: not measured yet (about half of
+# fig5_sac_cpu.yaml's 2,584-2,620 s expected).
+env:
+  name: HalfCheetah-v5
+  max_episode_steps: 250
+agent:
+  kind: sac
+  total_steps: 15000
+  eval_every: 2500
+  eval_episodes: 10
+  random_steps: 5000
+model:
+  max_epochs: 100
+sac:
+  model_based: true
+  rollout_length: 10
+  rollouts_initial: 10000
+  rollouts_per_epoch: 5000
+  updates_per_step: 2
+switching:
+  watch: [mbcd, learned, bias, evidence]
+checkpoint:
+  every: 2500
+run:
+  seed: 0
