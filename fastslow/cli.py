@@ -99,7 +99,8 @@ def _parser() -> argparse.ArgumentParser:
     )
     sweep.add_argument("recipe", metavar="RECIPE", help="recipe YAML file")
     sweep.add_argument("overrides", nargs="*", metavar="KEY=VALUE", help="overrides for all runs")
-    sweep.add_argument("--seeds", nargs="+", type=int, default=[0], help="run.seed values")
+    # strings, split in main(): KEY=VALUE overrides may follow the seeds
+    sweep.add_argument("--seeds", nargs="+", default=["0"], help="run.seed values")
     sweep.add_argument(
         "--grid", action="append", default=[], metavar="KEY=V1,V2", help="a grid axis (repeat)"
     )
@@ -302,6 +303,21 @@ def main(argv: Sequence[str] | None = None) -> int:
         parser.error(f"unrecognized arguments: {' '.join(unknown)}")
     if extra:
         args.overrides = [*args.overrides, *extra]
+    if args.command == "sweep":
+        # `--seeds 0 1 key=value`: argparse hands the overrides to --seeds (nargs="+")
+        moved = [t for t in args.seeds if "=" in t]
+        seeds = [t for t in args.seeds if "=" not in t]
+        bad = [t for t in seeds if not t.lstrip("-").isdigit()]
+        if bad or not seeds:
+            parser.error(
+                f"--seeds: expected integers (run.seed values), got "
+                f"{', '.join(repr(t) for t in bad) if bad else 'none'}"
+            )
+        args.seeds = [int(t) for t in seeds]
+        # in the order they were typed: a later override of the same key wins
+        typed = list(sys.argv[1:] if argv is None else argv)
+        order = {t: i for i, t in reversed(list(enumerate(typed)))}
+        args.overrides = sorted([*args.overrides, *moved], key=lambda t: order.get(t, len(typed)))
     if args.command == "reference":
         if args.update:
             return _update_reference(args.update, reference_markdown())

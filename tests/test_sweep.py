@@ -148,6 +148,16 @@ def test_sweep_overrides_may_follow_the_options(
     refused as an unrecognized argument); anything else after the options is an error."""
     assert _sweep(root, tmp_path, "--seeds", "0", "--dry-run", "agent.eval_episodes=2") == 0
     assert "agent.eval_episodes=2" in capsys.readouterr().out
+    # right after the seeds (argparse gave them to --seeds, which refused them as ints),
+    # and in the order typed: the last of the same key wins
+    args = ("--seeds", "0", "1", "agent.eval_episodes=3", "--dry-run", "agent.eval_episodes=2")
+    assert _sweep(root, tmp_path, *args) == 0
+    plan = capsys.readouterr().out
+    assert plan.count("agent.eval_episodes=3 agent.eval_episodes=2") == 2, plan
+    assert "run.seed=0" in plan and "run.seed=1" in plan, plan
+    with pytest.raises(SystemExit):
+        _sweep(root, tmp_path, "--seeds", "0", "x", "--dry-run")
+    assert "--seeds: expected integers (run.seed values), got 'x'" in capsys.readouterr().err
     with pytest.raises(SystemExit):
         _sweep(root, tmp_path, "--seeds", "0", "--dry-run", "stray")
     assert "unrecognized arguments: stray" in capsys.readouterr().err
