@@ -6,9 +6,12 @@
 # last checkpoint (run.init_from) and continues its detectors, so one 15,000-step run per
 # seed serves all six shifts:
 #   fastslow sweep recipes/paper/detector_scratch_cpu.yaml --seeds 0 1 2 --threads 1
-# The watchers change no metric (docs/fast_slow.md).
-# Measured wall clock on the 2-core dev machine: not measured yet (about half of
-# fig5_sac_cpu.yaml's 2,584-2,620 s expected).
+# The watchers change no metric (docs/fast_slow.md): seed 0's evaluations here (-0.3 at
+# 250 steps ... 185.4 at 15,000) are those of the kept pretraining's seed 0 to the
+# decimal (docs/results/data/pretrain_kept.csv, run at f8bb3ca without watchers), so each
+# shift from here is the kept pretraining's seed changed at 15,000 instead of 30,000.
+# Measured wall clock on the 2-core dev machine, one thread, another one-thread run on
+# the other core: 909 s for seed 0 (2026-12-21, AMD EPYC, commit afbf8ba).
 env:
   name: HalfCheetah-v5
   max_episode_steps: 250
