@@ -275,6 +275,30 @@ def _sweep(args: argparse.Namespace) -> int:
     return 1 if failed else 130 if halted else 0
 
 
+def _is_int(text: str) -> bool:
+    try:
+        int(text)
+    except ValueError:
+        return False
+    return True
+
+
+def _as_typed(overrides: list[str], typed: Sequence[str]) -> list[str]:
+    """``overrides`` in the order they stand in ``typed``: the last of one key wins."""
+    where: dict[str, list[int]] = {}
+    for i, token in enumerate(typed):
+        where.setdefault(token, []).append(i)
+    # each occurrence of a token takes its own position, first to first
+    taken: dict[str, int] = {}
+    keyed = []
+    for token in overrides:
+        n = taken.get(token, 0)
+        taken[token] = n + 1
+        spots = where.get(token, [])
+        keyed.append((spots[n] if n < len(spots) else len(typed), token))
+    return [token for _, token in sorted(keyed, key=lambda kt: kt[0])]
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     """Entry point of the ``fastslow`` command.
 
@@ -307,17 +331,15 @@ def main(argv: Sequence[str] | None = None) -> int:
         # `--seeds 0 1 key=value`: argparse hands the overrides to --seeds (nargs="+")
         moved = [t for t in args.seeds if "=" in t]
         seeds = [t for t in args.seeds if "=" not in t]
-        bad = [t for t in seeds if not t.lstrip("-").isdigit()]
+        bad = [t for t in seeds if not _is_int(t)]
         if bad or not seeds:
             parser.error(
                 f"--seeds: expected integers (run.seed values), got "
                 f"{', '.join(repr(t) for t in bad) if bad else 'none'}"
             )
         args.seeds = [int(t) for t in seeds]
-        # in the order they were typed: a later override of the same key wins
-        typed = list(sys.argv[1:] if argv is None else argv)
-        order = {t: i for i, t in reversed(list(enumerate(typed)))}
-        args.overrides = sorted([*args.overrides, *moved], key=lambda t: order.get(t, len(typed)))
+        typed = sys.argv[1:] if argv is None else argv
+        args.overrides = _as_typed([*args.overrides, *moved], typed)
     if args.command == "reference":
         if args.update:
             return _update_reference(args.update, reference_markdown())

@@ -155,6 +155,10 @@ def test_sweep_overrides_may_follow_the_options(
     plan = capsys.readouterr().out
     assert plan.count("agent.eval_episodes=3 agent.eval_episodes=2") == 2, plan
     assert "run.seed=0" in plan and "run.seed=1" in plan, plan
+    # the same token twice with another value between: each keeps its own place
+    args = ("e=3", "--seeds", "0", "e=2", "--dry-run", "e=3")
+    assert _sweep(root, tmp_path, *(a.replace("e=", "agent.eval_episodes=") for a in args)) == 0
+    assert "eval_episodes=3 agent.eval_episodes=2 agent.eval_episodes=3" in capsys.readouterr().out
     with pytest.raises(SystemExit):
         _sweep(root, tmp_path, "--seeds", "0", "x", "--dry-run")
     assert "--seeds: expected integers (run.seed values), got 'x'" in capsys.readouterr().err

@@ -9,7 +9,8 @@
 # The watchers change no metric (docs/fast_slow.md): seed 0's evaluations here (-0.3 at
 # 250 steps ... 185.4 at 15,000) are those of the kept pretraining's seed 0 to the
 # decimal (docs/results/data/pretrain_kept.csv, run at f8bb3ca without watchers), so each
-# shift from here is the kept pretraining's seed changed at 15,000 instead of 30,000.
+# shift from here starts from the kept pretraining's state at 15,000 (model, D_real, SAC;
+# run.init_from draws the envs and RNGs afresh from run.seed).
 # Measured wall clock on the 2-core dev machine, one thread, another one-thread run on
 # the other core: 909 s for seed 0 (2026-12-21, AMD EPYC, commit afbf8ba).
 env:
