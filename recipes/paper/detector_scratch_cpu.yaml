@@ -6,13 +6,14 @@
 # last checkpoint (run.init_from) and continues its detectors, so one 15,000-step run per
 # seed serves all six shifts:
 #   fastslow sweep recipes/paper/detector_scratch_cpu.yaml --seeds 0 1 2 --threads 1
-# The watchers change no metric (docs/fast_slow.md): seed 0's evaluations here (-0.3 at
-# 250 steps ... 185.4 at 15,000) are those of the kept pretraining's seed 0 to the
-# decimal (docs/results/data/pretrain_kept.csv, run at f8bb3ca without watchers), so each
+# The watchers change no metric (docs/fast_slow.md): the evaluations of seeds 0-2 here
+# (seed 0: -0.3 at 250 steps ... 185.4 at 15,000) are those of the kept pretraining's
+# seeds to the decimal (docs/results/data/pretrain_kept.csv, run without watchers), so each
 # shift from here starts from the kept pretraining's state at 15,000 (model, D_real, SAC;
 # run.init_from draws the envs and RNGs afresh from run.seed).
 # Measured wall clock on the 2-core dev machine, one thread, another one-thread run on
-# the other core: 909 s for seed 0 (2026-12-21, AMD EPYC, commit afbf8ba).
+# the other core: 909 s for seed 0 and 730 s for seed 1; seed 2 1,203 s with a CI run on
+# the cores for part of it (2026-12-21, AMD EPYC, commit afbf8ba).
 env:
   name: HalfCheetah-v5
   max_episode_steps: 250
