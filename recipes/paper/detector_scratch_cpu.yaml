@@ -13,7 +13,8 @@
 # run.init_from draws the envs and RNGs afresh from run.seed).
 # Measured wall clock on the 2-core dev machine, one thread, another one-thread run on
 # the other core: 909 s for seed 0 and 730 s for seed 1; seed 2 1,203 s with a CI run on
-# the cores for part of it (2026-12-21, AMD EPYC, commit afbf8ba).
+# the cores for part of it (2026-12-21, AMD EPYC, commit afbf8ba;
+# benchmarks/results/detector-scratch-wall.txt).
 env:
   name: HalfCheetah-v5
   max_episode_steps: 250
