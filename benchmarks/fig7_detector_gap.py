@@ -1,0 +1,102 @@
+"""Fig. 7 with the combined agent on its own detector against the oracle and SAC, from the data.
+
+    python benchmarks/fig7_detector_gap.py [--own docs/results/data/fig7_bias_detector.csv] \
+        [--ref docs/results/data/fig7.csv] [--own-prefix fig7_combined_bias_d2c9/]
+
+Reads the committed evaluation rows (``fastslow plot --save-data`` format) of the combined
+agent acting on a learned detector (``--own``, runs whose name starts with
+``--own-prefix``) and of Fig. 7's oracle combined agent and SAC (``--ref``). Per gravity it
+prints, over the seeds each has, the IQM and 95 % bootstrap interval
+(``fastslow.experiments.stats.aggregate``) of the first evaluation after the change and
+of the window's mean (every evaluation after the change), and the paired gap own minus
+oracle (same gravity and seed); then the paired gaps over every gravity, over seed
+subsets and against SAC (on the seeds SAC has). ``docs/results.md`` (Fig. 7, detectors)
+quotes this output; the report is ``benchmarks/results/fig7-detector-gap.txt``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import statistics
+from collections import defaultdict
+from pathlib import Path
+
+from fastslow.experiments.stats import aggregate
+
+GRAVITIES = ("4.81", "6.81", "12.81", "14.81")
+Key = tuple[str, int]
+
+
+def windows(rows: list[dict[str, str]], agent: str, prefix: str) -> dict[Key, tuple[float, float]]:
+    """(gravity, seed) -> (first evaluation after the change, mean over the window)."""
+    runs: dict[Key, list[dict[str, str]]] = defaultdict(list)
+    for r in rows:
+        if r["agent"] == agent and r["run"].startswith(prefix):
+            runs[(f"{float(r['gravity']):.2f}", int(r["seed"]))].append(r)
+    out = {}
+    for key, rr in runs.items():
+        change = int(rr[0]["change_step"])
+        after = [
+            float(r["eval_return"])
+            for r in sorted(rr, key=lambda r: int(r["step"]))
+            if int(r["step"]) > change
+        ]
+        out[key] = (after[0], statistics.mean(after))
+    return out
+
+
+def fmt(values: list[float]) -> str:
+    """IQM [low, high] of values, with their count and mean."""
+    a = aggregate(values)
+    mean = statistics.mean(values)
+    return f"{a.iqm:.1f} [{a.low:.1f}, {a.high:.1f}] (n={len(values)}, mean {mean:.1f})"
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument(
+        "--own", type=Path, default=Path("docs/results/data/fig7_bias_detector.csv")
+    )
+    parser.add_argument("--ref", type=Path, default=Path("docs/results/data/fig7.csv"))
+    parser.add_argument("--own-prefix", default="fig7_combined_bias_d2c9/")
+    args = parser.parse_args()
+    with args.own.open() as f:
+        own_rows = list(csv.DictReader(f))
+    with args.ref.open() as f:
+        ref_rows = list(csv.DictReader(f))
+    own = windows(own_rows, "combined", args.own_prefix)
+    oracle = windows(ref_rows, "combined", "fig7_combined_cpu/")
+    sac = windows(ref_rows, "sac", "fig7_sac_cpu/")
+    for g in GRAVITIES:
+        print(f"== gravity {g}")
+        for name, d in (("own detector", own), ("oracle", oracle), ("sac", sac)):
+            seeds = sorted(s for gg, s in d if gg == g)
+            if not seeds:
+                continue
+            per_seed = ", ".join(f"s{s} {d[(g, s)][0]:.1f}/{d[(g, s)][1]:.1f}" for s in seeds)
+            print(f"  {name:12} first/window per seed: {per_seed}")
+            print(f"  {'':12} first  {fmt([d[(g, s)][0] for s in seeds])}")
+            print(f"  {'':12} window {fmt([d[(g, s)][1] for s in seeds])}")
+        paired = sorted(k for k in own if k in oracle and k[0] == g)
+        print(f"  paired window gap own - oracle {fmt([own[k][1] - oracle[k][1] for k in paired])}")
+    pairs = sorted(k for k in own if k in oracle)
+    subsets = {
+        "all": pairs,
+        "seeds 0-2": [k for k in pairs if k[1] < 3],
+        "seeds 3-5": [k for k in pairs if k[1] >= 3],
+        "without seed 4": [k for k in pairs if k[1] != 4],
+    }
+    print("== paired over gravities, own detector minus oracle")
+    for name, keys in subsets.items():
+        if keys:
+            print(f"  {name:15} window {fmt([own[k][1] - oracle[k][1] for k in keys])}")
+            print(f"  {'':15} first  {fmt([own[k][0] - oracle[k][0] for k in keys])}")
+    with_sac = [k for k in pairs if k in sac]
+    print("== paired, own detector minus SAC (the seeds SAC has)")
+    print(f"  window {fmt([own[k][1] - sac[k][1] for k in with_sac])}")
+    print(f"  first  {fmt([own[k][0] - sac[k][0] for k in with_sac])}")
+
+
+if __name__ == "__main__":
+    main()
