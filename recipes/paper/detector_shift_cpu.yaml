@@ -13,9 +13,9 @@
 #       --root runs/detector_shift_friction 'env.shifts=[{at_step: 15000, friction_scale: 0.5}]'
 #   python benchmarks/detector_table.py ...   # the rows of detector.csv (see its --help)
 # Run from the directory that holds runs/detector_scratch_cpu (run.init_from below).
-# Measured wall clock on the 2-core dev machine, one thread, two runs at a time: 307-342 s
-# for the 5,000 steps after the change (seeds 0-2, 2026-12-21, AMD EPYC, afbf8ba;
-# benchmarks/results/detector-scratch-wall.txt).
+# Measured wall clock on the 2-core dev machine, one thread, two runs at a time: 304-342 s
+# for the 5,000 steps after the change (18 runs, seeds 0-2, 2026-12-21, AMD EPYC, afbf8ba;
+# two more took 390 and 395 s beside a test run; benchmarks/results/detector-scratch-wall.txt).
 env:
   name: HalfCheetah-v5
   max_episode_steps: 250
