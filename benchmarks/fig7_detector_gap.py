@@ -10,7 +10,8 @@ prints, over the seeds each has, the IQM and 95 % bootstrap interval
 (``fastslow.experiments.stats.aggregate``) of the first evaluation after the change and
 of the window's mean (every evaluation after the change), and the paired gap own minus
 oracle (same gravity and seed); then the paired gaps over every gravity, over seed
-subsets and against SAC (on the seeds SAC has). ``docs/results.md`` (Fig. 7, detectors)
+subsets, summed by detection delay (``--switches``, from ``benchmarks/switch_times.py``)
+and against SAC (on the seeds SAC has). ``docs/results.md`` (Fig. 7, detectors)
 quotes this output; the report is ``benchmarks/results/fig7-detector-gap.txt``.
 """
 
@@ -60,6 +61,9 @@ def main() -> None:
     )
     parser.add_argument("--ref", type=Path, default=Path("docs/results/data/fig7.csv"))
     parser.add_argument("--own-prefix", default="fig7_combined_bias_d2c9/")
+    parser.add_argument(
+        "--switches", type=Path, default=Path("docs/results/data/fig7_bias_switches.csv")
+    )
     args = parser.parse_args()
     with args.own.open() as f:
         own_rows = list(csv.DictReader(f))
@@ -79,19 +83,39 @@ def main() -> None:
             print(f"  {'':12} first  {fmt([d[(g, s)][0] for s in seeds])}")
             print(f"  {'':12} window {fmt([d[(g, s)][1] for s in seeds])}")
         paired = sorted(k for k in own if k in oracle and k[0] == g)
-        print(f"  paired window gap own - oracle {fmt([own[k][1] - oracle[k][1] for k in paired])}")
+        gaps = [own[k][1] - oracle[k][1] for k in paired]
+        print(f"  paired window gap own - oracle {fmt(gaps)}, summed {sum(gaps):.1f}")
     pairs = sorted(k for k in own if k in oracle)
     subsets = {
         "all": pairs,
         "seeds 0-2": [k for k in pairs if k[1] < 3],
         "seeds 3-5": [k for k in pairs if k[1] >= 3],
         "without seed 4": [k for k in pairs if k[1] != 4],
+        # the seeds whose pretrained SAC runs (docs/results/pretrained/*.json) and the others
+        "seeds 0,1,3,5": [k for k in pairs if k[1] in (0, 1, 3, 5)],
+        "seeds 2,4": [k for k in pairs if k[1] in (2, 4)],
     }
     print("== paired over gravities, own detector minus oracle")
     for name, keys in subsets.items():
         if keys:
             print(f"  {name:15} window {fmt([own[k][1] - oracle[k][1] for k in keys])}")
             print(f"  {'':15} first  {fmt([own[k][0] - oracle[k][0] for k in keys])}")
+    print("== summed window gap own detector minus oracle, by detection delay")
+    print(f"  all {sum(own[k][1] - oracle[k][1] for k in pairs):.1f}")
+    if args.switches.exists():
+        with args.switches.open() as f:
+            delay = {
+                (f"{float(r['gravity']):.2f}", int(r["seed"])): r["delay_steps"]
+                for r in csv.DictReader(f)
+                if r["run"].startswith(args.own_prefix)
+            }
+        for name, test in (
+            ("flagged at 500", lambda d: d == "500"),
+            ("later or missed", lambda d: d != "500"),
+        ):
+            keys = [k for k in pairs if k in delay and test(delay[k])]
+            total = sum(own[k][1] - oracle[k][1] for k in keys)
+            print(f"  {name:15} {total:.1f} over {len(keys)} runs")
     with_sac = [k for k in pairs if k in sac]
     print("== paired, own detector minus SAC (the seeds SAC has)")
     print(f"  window {fmt([own[k][1] - sac[k][1] for k in with_sac])}")

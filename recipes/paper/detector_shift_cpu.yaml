@@ -2,8 +2,10 @@
 # detector_scratch_cpu.yaml run (15,000 real steps, every detector watching from the
 # start) continued for 5,000 steps with the dynamics changed at 15,000, SAC learning
 # throughout. The detectors are continued from that run's checkpoint, not warm-started
-# (run.json's "continued" lists them), so a false alarm or a delay here is one of a
-# detector that has watched this agent learn since its first model fit. A change is
+# (run.json's "detectors_continued" lists them), so a false alarm or a delay here is one
+# of a detector that has watched this agent learn since its first model fit; a detector
+# that was recalibrating after an alarm at the checkpoint is warm-started instead
+# ("detectors_not_continued" says so: seed 1's bias detector). A change is
 # "missed" when no alarm comes within these 5,000 steps, as in docs/results/data/detector.csv.
 #   fastslow sweep recipes/paper/detector_shift_cpu.yaml --seeds 0 1 2 --threads 1 \
 #       --grid env.shifts.0.gravity=4.81,6.81,12.81,14.81
@@ -14,8 +16,9 @@
 #   python benchmarks/detector_table.py ...   # the rows of detector.csv (see its --help)
 # Run from the directory that holds runs/detector_scratch_cpu (run.init_from below).
 # Measured wall clock on the 2-core dev machine, one thread, two runs at a time: 304-342 s
-# for the 5,000 steps after the change (18 runs, seeds 0-2, 2026-12-21, AMD EPYC, afbf8ba;
-# two more took 390 and 395 s beside a test run; benchmarks/results/detector-scratch-wall.txt).
+# for the 5,000 steps after the change (16 of the 18 runs, seeds 0-2, 2026-12-21, AMD
+# EPYC, afbf8ba; the other two took 390 and 395 s beside a test run;
+# benchmarks/results/detector-scratch-wall.txt).
 env:
   name: HalfCheetah-v5
   max_episode_steps: 250
