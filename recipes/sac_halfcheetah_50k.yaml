@@ -8,8 +8,8 @@
 # 20 on Hopper: ten to twenty times the hours on this CPU), model fits capped at 30 epochs,
 # 10 evaluation episodes every 2,500 steps as in the paper's figures.
 # Measured wall clock on the 2-core dev machine, one thread, another one-thread run on the
-# other core: 3,865 and 3,208 s with the bounded refits, 4,582 and 3,691 s with
-# model.holdout_split=redrawn model.refit_steps=null (seeds 0 and 1, 2026-12-21, AMD EPYC;
+# other core: 3,865, 3,208 and 2,664 s with the bounded refits, 4,582, 3,691 and 3,269 s
+# with model.holdout_split=redrawn model.refit_steps=null (seeds 0-2, 2026-12-21/22, AMD EPYC;
 # docs/results/data/refits_50k.csv, docs/results.md "SAC to 50,000 steps").
 env:
   name: HalfCheetah-v5
