@@ -92,7 +92,7 @@ def main() -> None:
         with args.out.open() as f:
             names = {str(r["run"]) for r in rows}
             kept = [r for r in csv.DictReader(f) if r["run"] not in names]
-    merged = sorted(kept + rows, key=lambda r: str(r["run"]))  # type: ignore[operator]
+    merged = sorted(kept + rows, key=lambda r: str(r["run"]))
     with args.out.open("w", newline="") as f:
         writer = csv.DictWriter(f, fieldnames=COLUMNS)
         writer.writeheader()
