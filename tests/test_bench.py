@@ -157,20 +157,22 @@ def test_paper_group_starts_the_init_from_recipes_from_the_pretraining(
 
 
 def test_quick_sac_group_times_ours_against_faithful_baselines(tmp_path: Path) -> None:
-    from torchrl.objectives import SACLoss
+    from torchrl.objectives import SACLoss, SoftUpdate
 
     from fastslow.bench import sac as bench_sac
     from fastslow.sac import FastSACLoss, make_sac
 
     report = run_suite(["sac"], quick=True, out=tmp_path / "bench.json", threads=1)
     by_name = {r["name"]: r for r in report["results"]}
-    assert set(by_name) == {"sac/update", "sac/update_plain", "sac/nan_guard"}
+    assert set(by_name) == {"sac/update", "sac/update_plain", "sac/nan_guard", "sac/plumbing"}
     assert all(r["ours"] > 0 and r["baseline"] > 0 for r in by_name.values())
     assert "sota" in by_name["sac/update"]["baseline_name"]
-    # the TorchRL baseline runs TorchRL's own loss, not ours
+    assert "SoftUpdate" in by_name["sac/plumbing"]["baseline_name"]
+    # the TorchRL baseline runs TorchRL's own loss and target update, not ours
     low, high = -torch.ones(bench_sac.ACT), torch.ones(bench_sac.ACT)
     sota = bench_sac._SotaUpdate(make_sac(bench_sac.OBS, low, high, loss="torchrl"))
     assert type(sota.loss) is SACLoss and not isinstance(sota.loss, FastSACLoss)
+    assert type(sota.target_update) is SoftUpdate
     # the plain baseline's actor loss leaves the critics alone: its critic gradients
     # are those of the critic loss by itself
     plain = bench_sac._PlainSAC()
@@ -393,7 +395,12 @@ def test_peers_group_trains_ours_torchrl_and_sb3_on_the_same_budget(tmp_path: Pa
         f"peers/{peer}_{what}"
         for peer in ("torchrl_sota", "sb3")
         for what in ("wall", "steps_per_s", "return")
-    }
+    } | {"peers/sb3_bound"}
+    # the bound: SB3's wall clock over ours' update seconds, which are part of ours' wall
+    bound = by_name["peers/sb3_bound"]
+    assert 0 < bound["ours"] < by_name["peers/sb3_wall"]["ours"]
+    assert bound["baseline"] == by_name["peers/sb3_wall"]["baseline"]
+    assert bound["ratio"] >= by_name["peers/sb3_wall"]["ratio"]
     for peer in ("torchrl_sota", "sb3"):
         wall = by_name[f"peers/{peer}_wall"]
         assert wall["ours"] > 0 and wall["baseline"] > 0

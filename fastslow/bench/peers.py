@@ -72,11 +72,13 @@ class PeerRun:
         wall_s: Wall clock of the training (construction included, evaluation not).
         eval_return: Final evaluation return.
         updates: SAC updates made (``None`` where the trainer does not count them).
+        update_s: Seconds spent in SAC updates (ours only: its ``time/sac_updates``).
     """
 
     wall_s: float
     eval_return: float
     updates: int | None
+    update_s: float | None = None
 
 
 def evaluate_actions(
@@ -272,11 +274,17 @@ def train_ours(
         final = [r["eval/return_mean"] for r in read_metrics(run_dir) if "eval/return_mean" in r]
         updates = CheckpointStore(run_dir / "checkpoints").load_latest()["parts"]["learner"]
     wall = prof["wall_s"] - prof["seconds"]["eval"]
-    return PeerRun(wall, float(final[-1]), int(updates["sac_updates"]))
+    return PeerRun(
+        wall, float(final[-1]), int(updates["sac_updates"]), prof["seconds"]["sac_updates"]
+    )
 
 
 def run(*, quick: bool = False) -> list[Result]:
-    """``peers/*``: wall clock, real steps/s and final return, ours vs TorchRL and SB3."""
+    """``peers/*``: wall clock, real steps/s and final return, ours vs TorchRL and SB3.
+
+    Also ``peers/sb3_bound``: SB3's wall clock over ours' SAC-update seconds, the
+    ceiling of the SB3 ratio while the updates cost what they do.
+    """
     try:
         import stable_baselines3  # noqa: F401
     except ImportError as exc:  # before any training, not after ten minutes of it
@@ -330,4 +338,21 @@ def run(*, quick: bool = False) -> list[Result]:
                 note=f"final return, {episodes} deterministic episodes of {EPISODE} steps",
             ),
         ]
+    if ours.update_s:  # what bounds the SB3 ratio: ours' updates alone, loop cost zero
+        sb3 = peers["sb3"]
+        out.append(
+            Result(
+                "peers/sb3_bound",
+                "s",
+                ours.update_s,
+                sb3.wall_s,
+                "SB3 SAC wall clock, against ours' SAC updates alone",
+                sb3.wall_s / ours.update_s,
+                note=(
+                    f"the most ours could be faster than SB3 with its {ours.updates} "
+                    "updates as they are and everything else (env, collector, replay, "
+                    "logging) free"
+                ),
+            )
+        )
     return out

@@ -171,8 +171,43 @@ def _interleaved(steps: dict[str, object], n: int, rounds: int) -> dict[str, flo
     return {k: sorted(v)[len(v) // 2] for k, v in rates.items()}
 
 
+def _plumbing(quick: bool) -> Result:
+    """``sac/plumbing``: one batch drawn and one target update, ours vs TorchRL's."""
+    from fastslow.agents.real_data import make_real_buffer
+    from fastslow.sac import sample_transitions
+
+    rows = 50_000
+    buffer = make_real_buffer(1_000_000)
+    data = _batch().expand(rows // BS, BS).reshape(-1).clone()
+    data.set(keys.OBSERVATION, torch.randn(rows, OBS))
+    buffer.extend(data)
+    low, high = -torch.ones(ACT), torch.ones(ACT)
+    fast, ref = make_sac(OBS, low, high), make_sac(OBS, low, high, loss="torchrl")
+
+    def ours() -> None:
+        sample_transitions(buffer, BS)
+        fast.target_update.step()
+
+    def torchrl() -> None:
+        buffer.sample(BS).select(*keys.TRANSITION)
+        ref.target_update.step()
+
+    n, rounds = (200, 3) if quick else (1000, 7)
+    r = _interleaved({"ours": ours, "torchrl": torchrl}, n, rounds)
+    return Result(
+        "sac/plumbing",
+        "batches/s",
+        r["ours"],
+        r["torchrl"],
+        "TorchRL ReplayBuffer.sample(256).select(...) + SoftUpdate.step()",
+        r["ours"] / r["torchrl"],
+        f"sample_transitions + FastSoftUpdate.step, {rows} rows in D_real, 256x256 critics; "
+        f"median of {rounds} interleaved rounds of {n}",
+    )
+
+
 def run(quick: bool = False) -> list[Result]:
-    """``sac/update`` (vs TorchRL sota), ``sac/update_plain`` and ``sac/nan_guard``."""
+    """``sac/update`` (vs TorchRL sota), ``sac/update_plain``, ``sac/nan_guard``, plumbing."""
     torch.manual_seed(0)
     n, rounds = (20, 3) if quick else (60, 7)
     batch = _batch()
@@ -195,7 +230,9 @@ def run(quick: bool = False) -> list[Result]:
         f"256x256 nets, batch 256; median of {rounds} interleaved rounds of {n}; ours: "
         "FastSACLoss, fused Adam, NaN guard every update"
     )
+    plumbing = _plumbing(quick)
     return [
+        plumbing,
         Result(
             "sac/update",
             "updates/s",

@@ -3,8 +3,9 @@
 Actor: ``ProbabilisticActor`` over a ``TanhNormal`` whose location and scale come from an
 MLP (``NormalParamExtractor``); critics: twin Q ``ValueOperator`` MLPs; loss: TorchRL's
 ``SACLoss`` with automatic entropy tuning (or :class:`~fastslow.sac.loss.FastSACLoss`,
-the same loss on plain tensors, the default); targets: TorchRL's ``SoftUpdate``. The
-same construction as TorchRL's ``sota-implementations/sac``.
+the same loss on plain tensors, the default); targets: TorchRL's ``SoftUpdate`` (with
+the fast loss :class:`~fastslow.sac.replay.FastSoftUpdate`, the same update in one
+foreach call). The same construction as TorchRL's ``sota-implementations/sac``.
 """
 
 from __future__ import annotations
@@ -28,6 +29,7 @@ from torchrl.objectives import SACLoss, SoftUpdate
 
 from fastslow import keys
 from fastslow.sac.loss import FastSACLoss
+from fastslow.sac.replay import FastSoftUpdate
 
 __all__ = ["FastActor", "SACModules", "make_sac"]
 
@@ -97,7 +99,8 @@ class SACModules:
         fast_actor: :class:`FastActor` on the same weights, for acting.
         qvalue: The Q network template (``SACLoss`` holds the twin copies).
         loss: TorchRL ``SACLoss`` or our :class:`~fastslow.sac.loss.FastSACLoss`.
-        target_update: TorchRL ``SoftUpdate`` of the critics' targets.
+        target_update: ``SoftUpdate`` of the critics' targets (``FastSoftUpdate`` with
+            the fast loss).
     """
 
     actor: ProbabilisticActor
@@ -202,6 +205,6 @@ def make_sac(
         actor=actor,
         qvalue=qvalue,
         loss=loss_module,
-        target_update=SoftUpdate(loss_module, tau=tau),
+        target_update=(FastSoftUpdate if loss == "fast" else SoftUpdate)(loss_module, tau=tau),
         fast_actor=FastActor(actor),
     )

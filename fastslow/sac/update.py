@@ -5,7 +5,9 @@ as the reference) computes the three losses; this object owns the three Adam
 optimizers (actor, critics, entropy coefficient) and the ``SoftUpdate``, as TorchRL's
 ``sota-implementations/sac`` loop does: one backward of the summed losses, then the
 three steps and the target update. With ``FastSACLoss`` the batch's tensors go straight
-into :meth:`~fastslow.sac.loss.FastSACLoss.losses` (no TensorDict in between).
+into :meth:`~fastslow.sac.loss.FastSACLoss.losses` (no TensorDict in between), and a
+batch may come as :class:`~fastslow.sac.replay.Transitions` (what the agents'
+:func:`~fastslow.sac.replay.sample_transitions` draws).
 
 Two things read values on the host, and both are optional per update:
 
@@ -28,6 +30,7 @@ from tensordict import TensorDictBase
 from fastslow import keys
 from fastslow.sac.loss import FastSACLoss
 from fastslow.sac.networks import SACModules
+from fastslow.sac.replay import Transitions
 
 __all__ = ["SACUpdate"]
 
@@ -97,11 +100,27 @@ class SACUpdate:
         """The optimizers by name (for checkpoints)."""
         return {"actor": self.actor_opt, "critic": self.critic_opt, "alpha": self.alpha_opt}
 
-    def losses(self, batch: TensorDictBase) -> dict[str, torch.Tensor]:
+    @property
+    def fast(self) -> bool:
+        """Whether the loss is :class:`FastSACLoss` (batches may come as :class:`Transitions`)."""
+        return self._fast
+
+    def losses(self, batch: TensorDictBase | Transitions) -> dict[str, torch.Tensor]:
         """The loss module's outputs for a batch (``loss_*``, ``alpha``, ``entropy``)."""
         if not self._fast:
+            if isinstance(batch, Transitions):
+                batch = batch.to_tensordict()
             out = self._loss(batch)
             return {k: out[k] for k in METRICS}
+        if isinstance(batch, Transitions):  # the learner's hot path: tensors throughout
+            values = self._loss(
+                batch.observation,
+                batch.action,
+                batch.reward,
+                batch.next_observation,
+                batch.terminated,
+            )
+            return dict(zip(METRICS, values[:5], strict=True))
         tk = self.sac.loss.tensor_keys
         if batch.get(tk.priority_weight, None) is not None:
             raise NotImplementedError(
@@ -116,11 +135,14 @@ class SACUpdate:
         )
         return dict(zip(METRICS, values[:5], strict=True))
 
-    def __call__(self, batch: TensorDictBase, *, metrics: bool = True) -> dict[str, float] | None:
+    def __call__(
+        self, batch: TensorDictBase | Transitions, *, metrics: bool = True
+    ) -> dict[str, float] | None:
         """Take one update on a batch of transitions.
 
         Args:
-            batch: Transitions (``observation``, ``action``, ``("next", …)``).
+            batch: Transitions (``observation``, ``action``, ``("next", …)``), as a
+                TensorDict or as :class:`~fastslow.sac.replay.Transitions`.
             metrics: Return the ``sac/…`` metrics of this update (reads them on the host).
 
         Returns:
