@@ -176,7 +176,7 @@ def _plumbing(quick: bool) -> Result:
     from fastslow.agents.real_data import make_real_buffer
     from fastslow.sac import sample_transitions
 
-    rows = 50_000
+    rows = 200 * BS
     buffer = make_real_buffer(1_000_000)
     data = _batch().expand(rows // BS, BS).reshape(-1).clone()
     data.set(keys.OBSERVATION, torch.randn(rows, OBS))
