@@ -1,12 +1,12 @@
 """SAC's hot-path plumbing around TorchRL: batch sampling and the target update.
 
 Each SAC update samples a batch from a TorchRL replay buffer and ends with TorchRL's
-``SoftUpdate``. Both do little arithmetic and much bookkeeping: measured on the 2-core
-dev machine (AMD EPYC, one thread, ``HalfCheetah-v5`` sizes, 2026-12-23), a
-``TensorDictReplayBuffer.sample(256).select(...)`` costs 288 µs where indexing the
-storage's tensors costs 69 µs, and ``SoftUpdate.step()`` about 250 µs, against an
-update of about 12 ms: together some 4 % of every SAC update
-(``docs/performance.md``, "SAC"). So the fast path has its own two pieces, each equal
+``SoftUpdate``. Both do little arithmetic and much bookkeeping: one
+``TensorDictReplayBuffer.sample(256).select(...)`` plus one ``SoftUpdate.step()`` took
+617 µs against 165 µs for the two pieces below, beside an update of 11.5 ms
+(``sac/plumbing`` and ``sac/update`` of ``benchmarks/results/cpu-sac-1thread-amd.json``:
+one thread, AMD EPYC, HalfCheetah sizes, 2026-12-23; ``docs/performance.md``, "SAC").
+So the fast path has its own two pieces, each equal
 to TorchRL's, which stays the reference (``sac.loss: torchrl`` runs TorchRL's sampling,
 loss and target update throughout):
 
