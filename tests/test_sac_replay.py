@@ -15,7 +15,14 @@ from fastslow import keys
 from fastslow.agents.mbpo_learner import MBPOLearner, MBPOModel, MBPOSchedule
 from fastslow.agents.real_data import make_real_buffer
 from fastslow.models import EnsembleTrainer, GaussianEnsemble
-from fastslow.sac import FastSoftUpdate, SACUpdate, Transitions, make_sac, sample_transitions
+from fastslow.sac import (
+    FastSoftUpdate,
+    SACUpdate,
+    Transitions,
+    make_sac,
+    sample_transitions,
+    samples_directly,
+)
 
 OBS, ACT = 5, 2
 
@@ -46,6 +53,7 @@ def _assert_same(fast: Transitions, ref: TensorDict) -> None:
 def test_sample_transitions_draws_the_rows_torchrl_draws() -> None:
     buffer = make_real_buffer(1000)
     buffer.extend(_rows(300))
+    assert samples_directly(buffer)  # the direct path is the one compared
     for seed in range(3):
         torch.manual_seed(seed)
         ref = buffer.sample(64)
@@ -61,24 +69,51 @@ def test_sample_transitions_draws_the_rows_torchrl_draws() -> None:
     assert torch.equal(torch.rand(3), after_ref)
 
 
+def _halve(batch: TensorDict) -> TensorDict:
+    return batch.apply(lambda x: x / 2 if x.is_floating_point() else x)
+
+
 @pytest.mark.parametrize(
-    "buffer",
+    "make",
     [
-        TensorDictReplayBuffer(storage=LazyTensorStorage(500), sampler=SamplerWithoutReplacement()),
-        TensorDictReplayBuffer(storage=ListStorage(500)),
+        lambda: TensorDictReplayBuffer(
+            storage=LazyTensorStorage(500), sampler=SamplerWithoutReplacement()
+        ),
+        lambda: TensorDictReplayBuffer(storage=ListStorage(500)),
+        lambda: TensorDictReplayBuffer(storage=LazyTensorStorage(500), collate_fn=_halve),
+        lambda: TensorDictReplayBuffer(storage=LazyTensorStorage(500), batch_size=16, prefetch=2),
     ],
-    ids=["without-replacement", "list-storage"],
+    ids=["without-replacement", "list-storage", "collate-fn", "prefetch"],
 )
-def test_other_buffers_go_through_torchrl_sample(buffer: TensorDictReplayBuffer) -> None:
+def test_other_buffers_go_through_torchrl_sample(make) -> None:
+    buffer = make()
     buffer.extend(_rows(100))
+    assert not samples_directly(buffer)
+    calls = []
+    sample = buffer.sample
+
+    def spy(*args, **kwargs):
+        calls.append(args)
+        return sample(*args, **kwargs)
+
+    buffer.sample = spy
     torch.manual_seed(0)
-    ref = buffer.sample(16)
-    buffer.empty()
-    buffer.extend(_rows(100))  # the same rows again (fresh sampler state)
-    torch.manual_seed(0)
-    fast = sample_transitions(buffer, 16)
-    assert fast.batch_size == 16
-    assert fast.observation.shape == ref.get(keys.OBSERVATION).shape
+    got = sample_transitions(buffer, 16)
+    assert calls == [(16,)] and got.batch_size == 16
+    if buffer._collate_fn is _halve:  # what buffer.sample returns: collated
+        torch.manual_seed(0)
+        _assert_same(got, sample(16))
+        torch.manual_seed(0)
+        raw = buffer.storage._storage[buffer.storage._rand_given_ndim(16)]
+        assert torch.equal(got.observation, raw[keys.OBSERVATION] / 2)
+
+
+def test_learner_keeps_torchrl_sampling_for_other_buffers() -> None:
+    learner = _learner("fast")
+    assert learner._direct()
+    learner.d_real = TensorDictReplayBuffer(storage=ListStorage(1000))
+    learner.d_real.extend(_rows(50))
+    assert not learner._direct() and isinstance(learner._batch(), TensorDict)
 
 
 def test_sample_transitions_refuses_an_empty_buffer() -> None:
@@ -123,9 +158,11 @@ def test_fast_soft_update_equals_torchrl_soft_update() -> None:
             strict=True,
         ):
             assert torch.equal(a, b), step
-    # a checkpoint loaded into the loss is what the next step moves
-    ref_state = ref.loss.state_dict()
-    fast.loss.load_state_dict(ref_state)
+    # a checkpoint loaded into the loss (other values) is what the next step moves
+    torch.manual_seed(1)
+    other = make_sac(OBS, -torch.ones(ACT), torch.ones(ACT), hidden_size=16, tau=0.05)
+    fast.loss.load_state_dict(other.loss.state_dict())
+    ref.loss.load_state_dict(other.loss.state_dict())
     fast.target_update.step()
     reference.step()
     for a, b in zip(
@@ -190,4 +227,5 @@ def test_the_learners_batches_are_the_rows_of_the_torchrl_path() -> None:
         torch.manual_seed(seed)
         want = ref._batch()
         assert isinstance(got, Transitions) and got.batch_size == 40
+        assert fast._direct() and not isinstance(want, Transitions)
         _assert_same(got, want)

@@ -24,7 +24,7 @@ from fastslow.agents.real_data import extend_real, held_out_real
 from fastslow.models import EnsembleTrainer, GaussianEnsemble, SampleWeighting, episode_error
 from fastslow.models.ensemble import Propagation
 from fastslow.sac import SACModules, SACUpdate, branch_rollouts
-from fastslow.sac.replay import Transitions, sample_transitions
+from fastslow.sac.replay import Transitions, sample_transitions, samples_directly
 from fastslow.sac.termination import DoneFn, never
 from fastslow.state import buffer_state, load_buffer_state
 from fastslow.timing import Stopwatch
@@ -228,9 +228,15 @@ class MBPOLearner:
             "mbpo/rollout_obs_absmax": float(art[keys.NEXT, keys.OBSERVATION].abs().max()),
         }
 
+    def _direct(self) -> bool:
+        """Whether every buffer a batch comes from is sampled directly (``sac.replay``)."""
+        if not samples_directly(self.d_real):
+            return False
+        return self.mbpo is None or samples_directly(self.mbpo.d_art)
+
     def _batch(self) -> TensorDictBase | Transitions:
         bs = self.schedule.batch_size
-        if self.update.fast:  # plain tensors; the same rows as the TorchRL path below
+        if self.update.fast and self._direct():  # plain tensors; the TorchRL path's rows
             if self.mbpo is None:
                 return sample_transitions(self.d_real, bs)
             n_real = round(bs * self.schedule.real_ratio)
@@ -238,7 +244,7 @@ class MBPOLearner:
             if n_real:
                 batches.append(sample_transitions(self.d_real, n_real))
             return Transitions.cat(batches)
-        if self.mbpo is None:  # sac.loss=torchrl: TorchRL's sampling, as its reference
+        if self.mbpo is None:  # sac.loss=torchrl (or another buffer): TorchRL's sampling
             return self.d_real.sample(bs).select(*SAC_KEYS)
         n_real = round(bs * self.schedule.real_ratio)
         parts = [self.mbpo.d_art.sample(bs - n_real).select(*SAC_KEYS)]

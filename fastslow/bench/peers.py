@@ -72,7 +72,8 @@ class PeerRun:
         wall_s: Wall clock of the training (construction included, evaluation not).
         eval_return: Final evaluation return.
         updates: SAC updates made (``None`` where the trainer does not count them).
-        update_s: Seconds spent in SAC updates (ours only: its ``time/sac_updates``).
+        update_s: Seconds spent in SAC updates, batch draws included (ours only: its
+            ``time/sac_update_s``).
     """
 
     wall_s: float
@@ -350,8 +351,8 @@ def run(*, quick: bool = False) -> list[Result]:
                 sb3.wall_s / ours.update_s,
                 note=(
                     f"the most ours could be faster than SB3 with its {ours.updates} "
-                    "updates as they are and everything else (env, collector, replay, "
-                    "logging) free"
+                    "updates (batch draws included) as they are and everything else "
+                    "(env, collector, replay writes, logging, start-up) free"
                 ),
             )
         )

@@ -180,6 +180,7 @@ def _plumbing(quick: bool) -> Result:
     buffer = make_real_buffer(1_000_000)
     data = _batch().expand(rows // BS, BS).reshape(-1).clone()
     data.set(keys.OBSERVATION, torch.randn(rows, OBS))
+    data.set(keys.COLLECTED_AT, torch.arange(rows))  # every column D_real keeps
     buffer.extend(data)
     low, high = -torch.ones(ACT), torch.ones(ACT)
     fast, ref = make_sac(OBS, low, high), make_sac(OBS, low, high, loss="torchrl")

@@ -3,7 +3,7 @@
 from fastslow.sac.loss import FastSACLoss
 from fastslow.sac.mbpo import branch_rollouts
 from fastslow.sac.networks import FastActor, SACModules, make_sac
-from fastslow.sac.replay import FastSoftUpdate, Transitions, sample_transitions
+from fastslow.sac.replay import FastSoftUpdate, Transitions, sample_transitions, samples_directly
 from fastslow.sac.termination import DONE_FNS, done_fn_for
 from fastslow.sac.update import SACUpdate
 
@@ -19,4 +19,5 @@ __all__ = [
     "done_fn_for",
     "make_sac",
     "sample_transitions",
+    "samples_directly",
 ]

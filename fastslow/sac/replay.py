@@ -13,8 +13,11 @@ loss and target update throughout):
 - :func:`sample_transitions` draws the row indices with the storage's own
   ``_rand_given_ndim`` (the very call, generator and order TorchRL's ``RandomSampler``
   uses, so a run draws the same batches either way) and indexes the storage's tensors
-  directly, for a plain buffer (``RandomSampler``, a one-dimensional ``TensorStorage``,
-  no transform); any other buffer goes through ``buffer.sample``.
+  directly, for a plain buffer (:func:`samples_directly`: ``RandomSampler``, a
+  one-dimensional ``TensorStorage``, no transform, collate function or prefetching);
+  any other buffer goes through ``buffer.sample`` (and the agents keep TorchRL's
+  TensorDict path for it, so that what ``buffer.sample`` adds, such as priority
+  weights, reaches the loss).
 - :class:`FastSoftUpdate` is a ``SoftUpdate`` whose ``step`` is one
   ``torch._foreach_lerp_`` over the target leaves, the arithmetic of
   ``SoftUpdate._step`` (``target.lerp_(source, 1 - eps)``) without the TensorDict
@@ -30,14 +33,15 @@ from typing import NamedTuple
 import torch
 from tensordict import TensorDictBase
 from torch import Tensor
-from torchrl.data import ReplayBuffer
+from torchrl.data import ReplayBuffer, TensorDictReplayBuffer
 from torchrl.data.replay_buffers.samplers import RandomSampler
 from torchrl.data.replay_buffers.storages import TensorStorage
+from torchrl.data.replay_buffers.storages.utils import _collate_id
 from torchrl.objectives import SoftUpdate
 
 from fastslow import keys
 
-__all__ = ["FastSoftUpdate", "Transitions", "sample_transitions"]
+__all__ = ["FastSoftUpdate", "Transitions", "sample_transitions", "samples_directly"]
 
 
 class Transitions(NamedTuple):
@@ -84,18 +88,38 @@ class Transitions(NamedTuple):
 
 
 def _plain_storage(buffer: ReplayBuffer) -> TensorStorage | None:
-    """The buffer's storage where indexing it is what ``buffer.sample`` does, else None."""
+    """The buffer's storage where indexing it is what ``buffer.sample`` does, else None.
+
+    Plain: a ``ReplayBuffer`` or ``TensorDictReplayBuffer`` itself (not a subclass such
+    as ``HERReplayBuffer``, which overrides sampling), a ``RandomSampler``, an
+    initialised one-dimensional ``TensorStorage`` of a TensorDict, the default (identity)
+    collate function, no transform, no sample unit and no prefetching.
+    """
     storage = buffer.storage
     plain = (
-        type(buffer.sampler) is RandomSampler
+        type(buffer) in (ReplayBuffer, TensorDictReplayBuffer)
+        and type(buffer.sampler) is RandomSampler
         and isinstance(storage, TensorStorage)
         and getattr(storage, "ndim", None) == 1
+        and getattr(buffer, "_collate_fn", None) is _collate_id
         and not getattr(buffer, "_transform", None)
         and getattr(buffer, "_sample_unit", None) is None
+        and not getattr(buffer, "_prefetch", True)
         and isinstance(getattr(storage, "_storage", None), TensorDictBase)
         and callable(getattr(storage, "_rand_given_ndim", None))
     )
     return storage if plain else None
+
+
+def samples_directly(buffer: ReplayBuffer) -> bool:
+    """Whether :func:`sample_transitions` indexes this buffer's storage itself.
+
+    Examples:
+        >>> from torchrl.data import LazyTensorStorage, TensorDictReplayBuffer
+        >>> samples_directly(TensorDictReplayBuffer(storage=LazyTensorStorage(10)))
+        False
+    """
+    return _plain_storage(buffer) is not None
 
 
 def sample_transitions(buffer: ReplayBuffer, batch_size: int) -> Transitions:
@@ -150,9 +174,16 @@ class FastSoftUpdate(SoftUpdate):
         >>> sac.target_update.step()
     """
 
+    def init_(self) -> None:
+        """As ``SoftUpdate.init_``; the leaves are collected again on the next step."""
+        self.__dict__.pop("_fast_leaves", None)
+        super().init_()
+
     def _leaves(self) -> tuple[list[Tensor], list[Tensor]]:
         pairs = self.__dict__.get("_fast_leaves")
         if pairs is None:
+            for name in self._target_names:  # as SoftUpdate.step: materialises lazy targets
+                getattr(self.loss_module, name)
             sources: list[Tensor] = []
             targets: list[Tensor] = []
             for key, source in self._sources.items():
