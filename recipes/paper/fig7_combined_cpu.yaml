@@ -14,6 +14,9 @@
 # seeds 3-4; an offline replay, a CI run or tests beside), 4,781 s for 6.81 seed 1 (three
 # other processes), 2,549-3,351 s at 14.81 seeds 0-2 (a CI run and two other runs);
 # wall_clock_s in docs/results/data/fig7.csv.
+# With switching.detector=learned (2026-12-23, AMD EPYC, one thread, two runs at a time):
+# 290-327 s where the agent never switched, 629-689 s where it did
+# (wall_clock_s in docs/results/data/fig7_learned_detector.csv).
 # The pretraining of each seed is kept in the repository, made small with all of its
 # D_real (docs/results/pretrained/fig5_sac_cpu-s<seed>.pt; run from the repository root).
 # Seeds without a file there: pretrain and package them first:
