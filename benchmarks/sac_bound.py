@@ -25,30 +25,13 @@ from datetime import UTC, datetime
 from pathlib import Path
 
 import torch
-from tensordict import TensorDict
 
-from fastslow import keys
+from fastslow.bench.sac import _batch  # the bench's HalfCheetah-sized batch
 from fastslow.perf import tune_malloc
 from fastslow.sac import SACUpdate, make_sac
 
-OBS, ACT, B, H = 17, 6, 256, 256
+OBS, ACT, H = 17, 6, 256
 GEMMS = ("aten::mm", "aten::addmm", "aten::bmm", "aten::baddbmm")
-
-
-def _batch() -> TensorDict:
-    return TensorDict(
-        {
-            keys.OBSERVATION: torch.randn(B, OBS),
-            keys.ACTION: torch.rand(B, ACT) * 2 - 1,
-            keys.NEXT: {
-                keys.OBSERVATION: torch.randn(B, OBS),
-                keys.REWARD: torch.randn(B, 1),
-                keys.DONE: torch.zeros(B, 1, dtype=torch.bool),
-                keys.TERMINATED: torch.zeros(B, 1, dtype=torch.bool),
-            },
-        },
-        [B],
-    )
 
 
 def _median_ms(step, n: int = 200, rounds: int = 5) -> float:

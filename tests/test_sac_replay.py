@@ -133,6 +133,12 @@ def test_transitions_round_trip_and_cat() -> None:
     assert both.batch_size == 12 and torch.equal(both.observation[:8], t.observation)
 
 
+def _leaves(a, b, name: str):
+    """The leaves of loss parameter group ``name`` of two SAC modules, paired."""
+    pa, pb = getattr(a.loss, name), getattr(b.loss, name)
+    return zip(pa.values(True, True), pb.values(True, True), strict=True)
+
+
 def test_fast_soft_update_equals_torchrl_soft_update() -> None:
     torch.manual_seed(0)
     fast = make_sac(OBS, -torch.ones(ACT), torch.ones(ACT), hidden_size=16, tau=0.05)
@@ -142,21 +148,13 @@ def test_fast_soft_update_equals_torchrl_soft_update() -> None:
     reference = SoftUpdate(ref.loss, tau=0.05)
     for step in range(5):
         with torch.no_grad():  # move the critics so that the targets have work to do
-            for a, b in zip(
-                fast.loss.qvalue_network_params.values(True, True),
-                ref.loss.qvalue_network_params.values(True, True),
-                strict=True,
-            ):
+            for a, b in _leaves(fast, ref, "qvalue_network_params"):
                 noise = torch.randn_like(a)
                 a.add_(noise)
                 b.add_(noise)
         fast.target_update.step()
         reference.step()
-        for a, b in zip(
-            fast.loss.target_qvalue_network_params.values(True, True),
-            ref.loss.target_qvalue_network_params.values(True, True),
-            strict=True,
-        ):
+        for a, b in _leaves(fast, ref, "target_qvalue_network_params"):
             assert torch.equal(a, b), step
     # a checkpoint loaded into the loss (other values) is what the next step moves
     torch.manual_seed(1)
@@ -165,11 +163,7 @@ def test_fast_soft_update_equals_torchrl_soft_update() -> None:
     ref.loss.load_state_dict(other.loss.state_dict())
     fast.target_update.step()
     reference.step()
-    for a, b in zip(
-        fast.loss.target_qvalue_network_params.values(True, True),
-        ref.loss.target_qvalue_network_params.values(True, True),
-        strict=True,
-    ):
+    for a, b in _leaves(fast, ref, "target_qvalue_network_params"):
         assert torch.equal(a, b)
 
 
