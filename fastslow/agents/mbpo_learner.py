@@ -229,7 +229,7 @@ class MBPOLearner:
         }
 
     def _direct(self) -> bool:
-        """Whether every buffer a batch comes from is sampled directly (``sac.replay``)."""
+        """Whether every buffer a batch comes from is sampled directly (``samples_directly``)."""
         if not samples_directly(self.d_real):
             return False
         return self.mbpo is None or samples_directly(self.mbpo.d_art)
