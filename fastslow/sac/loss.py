@@ -38,6 +38,7 @@ from torchrl.objectives import SACLoss
 from torchrl.objectives.utils import ValueEstimators
 
 from fastslow import keys
+from fastslow.sac.plain import PlainActor, activation_fn, linear_layers
 
 __all__ = ["FastSACLoss", "SACLosses"]
 
@@ -46,29 +47,6 @@ _LOG_SQRT_2PI = math.log(math.sqrt(2 * math.pi))
 
 #: ``(loss_actor, loss_qvalue, loss_alpha, alpha, entropy, td_error)`` of one batch.
 SACLosses = tuple[Tensor, Tensor, Tensor, Tensor, Tensor, Tensor]
-
-
-def _linear_layers(mlp: nn.Module, what: str) -> tuple[list[str], type[nn.Module]]:
-    """Names of an MLP's Linear layers and its (single) activation class."""
-    if not isinstance(mlp, nn.Sequential):
-        raise TypeError(f"FastSACLoss: the {what} must be an MLP (nn.Sequential), got {mlp}")
-    names, acts = [], set()
-    for name, layer in mlp.named_children():
-        if isinstance(layer, nn.Linear):
-            names.append(name)
-        elif isinstance(layer, (nn.ReLU, nn.Tanh, nn.ELU, nn.SiLU, nn.LeakyReLU)):
-            acts.add(type(layer))
-        else:
-            raise TypeError(
-                f"FastSACLoss: the {what} has a {type(layer).__name__} layer; only Linear "
-                "layers and one activation are supported (use sac.loss=torchrl)"
-            )
-    if len(acts) != 1 or not isinstance(mlp[-1], nn.Linear):
-        raise TypeError(
-            f"FastSACLoss: the {what} needs one activation class between Linear layers "
-            "and a Linear last layer (use sac.loss=torchrl)"
-        )
-    return names, acts.pop()
 
 
 class FastSACLoss(SACLoss):
@@ -126,6 +104,7 @@ class FastSACLoss(SACLoss):
         # (not registered again: the state_dict stays SACLoss's). Build the loss on its
         # device (make_sac does) rather than moving it: .to() would part the two.
         self.__dict__["_actor_net"] = params_module.module
+        self.__dict__["_actor_fn"] = PlainActor(params_module.module)
         self._obs_key = params_module.in_keys[0]
         low = torch.as_tensor(dist_kw.get("low", -1.0), dtype=torch.float32)
         high = torch.as_tensor(dist_kw.get("high", 1.0), dtype=torch.float32)
@@ -142,9 +121,9 @@ class FastSACLoss(SACLoss):
                 f"{self.tensor_keys.action!r}], got {q_in}"
             )
         mlp = qvalue_network.module
-        names, act = _linear_layers(mlp, "critic")
+        names, act = linear_layers(mlp, "critic")
         self._q_keys = [(("module", n, "weight"), ("module", n, "bias")) for n in names]
-        self._q_act = act()
+        self.__dict__["_q_act"] = activation_fn(act)
 
     def make_value_estimator(self, value_type: ValueEstimators | None = None, **hp: Any) -> Any:
         """As ``SACLoss``; only TD(0) (the default), whose target the fast path computes."""
@@ -158,7 +137,7 @@ class FastSACLoss(SACLoss):
     # ------------------------------------------------------------------ tensor pieces
     def _sample(self, obs: Tensor) -> tuple[Tensor, Tensor]:
         """Reparameterised TanhNormal action and its log-probability, as TorchRL draws."""
-        loc, scale = self._actor_net(obs)
+        loc, scale = self._actor_fn(obs)
         u = loc + torch.empty_like(loc).normal_() * scale  # Normal.rsample
         log_prob = (-((u - loc) ** 2) / (2 * scale**2) - scale.log() - _LOG_SQRT_2PI).sum(-1)
         log_prob = log_prob - (2.0 * (_LOG2 - u - nn.functional.softplus(-2.0 * u))).sum(-1)

@@ -29,6 +29,7 @@ from torchrl.objectives import SACLoss, SoftUpdate
 
 from fastslow import keys
 from fastslow.sac.loss import FastSACLoss
+from fastslow.sac.plain import PlainActor
 from fastslow.sac.replay import FastSoftUpdate
 
 __all__ = ["FastActor", "SACModules", "make_sac"]
@@ -64,6 +65,7 @@ class FastActor(TensorDictModuleBase):
     def __init__(self, actor: ProbabilisticActor) -> None:
         super().__init__()
         self.net = actor.module[0].module  # MLP + NormalParamExtractor, shared
+        self._net_fn = PlainActor(self.net)  # the same weights, no module calls
         space = actor.spec[keys.ACTION].space if keys.ACTION in actor.spec else actor.spec.space
         low, high = space.low.float(), space.high.float()
         self.register_buffer("center", (high + low) / 2)
@@ -77,7 +79,7 @@ class FastActor(TensorDictModuleBase):
         if random is None:
             kind = interaction_type() or self.default
             random = kind == InteractionType.RANDOM
-        loc, scale = self.net(obs)
+        loc, scale = self._net_fn(obs)
         u = torch.normal(loc, scale) if random else loc
         lim = 1.0 - torch.finfo(u.dtype).resolution
         a = u.tanh().clamp(-lim, lim)

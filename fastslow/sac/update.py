@@ -22,7 +22,7 @@ Two things read values on the host, and both are optional per update:
 
 from __future__ import annotations
 
-from typing import Any
+from typing import Any, NamedTuple
 
 import torch
 from tensordict import TensorDictBase
@@ -84,7 +84,9 @@ class SACUpdate:
         )
         self.alpha_opt = torch.optim.Adam([loss.log_alpha], **kw)
         self._opts = (self.actor_opt, self.critic_opt, self.alpha_opt)
+        self._params = [p for opt in self._opts for g in opt.param_groups for p in g["params"]]
         self._fast = isinstance(loss, FastSACLoss)
+        self._fused = fused
         fn = loss.losses if self._fast else loss
         self._loss = torch.compile(fn) if compile else fn
         if nan_check_every is None:
@@ -162,11 +164,10 @@ class SACUpdate:
                 self._bad, self._bad_since = bad, self.count
             else:
                 self._bad = self._bad | bad
-        for opt in self._opts:
-            opt.zero_grad(set_to_none=True)
+        for p in self._params:
+            p.grad = None
         total.backward()
-        for opt in self._opts:
-            opt.step()
+        self._step()
         self.sac.target_update.step()
         self.count += 1
         if self._bad is not None and self.count % self.nan_check_every == 0:
@@ -179,6 +180,45 @@ class SACUpdate:
             )
             for k in METRICS
         }
+
+    def _step(self) -> None:
+        """The three optimizers' steps: one fused Adam call where that is the same update.
+
+        ``torch.optim.Adam(fused=True).step`` is one ``_foreach_add_`` on the step counts
+        and one ``_fused_adam_`` kernel per optimizer, plus about 60 µs of Python around
+        them (measured on the AMD EPYC of 2026-12-23,
+        ``benchmarks/results/sac-overhead-amd.txt``). When the three share one group
+        each with the same hyperparameters, have been stepped once (their state
+        exists), and no optimizer hook is registered, this issues those two calls once
+        for all their parameters: Adam is elementwise, so every parameter and state
+        tensor comes out bitwise as from the three steps (``tests/test_sac.py``).
+        Anything else — a hook, differing learning rates, a parameter without state or
+        gradient — takes the three ``step()`` calls.
+        """
+        merged = _merged_adam(self._opts) if self._fused else None
+        if merged is None:
+            for opt in self._opts:
+                opt.step()
+            return
+        params, grads, avgs, sqs, steps, group = merged
+        torch._foreach_add_(steps, 1)
+        torch._fused_adam_(
+            params,
+            grads,
+            avgs,
+            sqs,
+            [],
+            steps,
+            amsgrad=False,
+            lr=group["lr"],
+            beta1=group["betas"][0],
+            beta2=group["betas"][1],
+            weight_decay=group["weight_decay"],
+            eps=group["eps"],
+            maximize=False,
+            grad_scale=None,
+            found_inf=None,
+        )
 
     def check(self) -> None:
         """Read the accumulated non-finite flag now (``nan_check_every > 1``)."""
@@ -194,3 +234,69 @@ class SACUpdate:
     def _raise(self, out: dict[str, torch.Tensor], where: str) -> None:
         bad = [k for k in LOSSES if not torch.isfinite(out[k])]
         raise FloatingPointError(f"SACUpdate: non-finite {', '.join(bad)} {where}")
+
+
+_HYPER = ("lr", "betas", "eps", "weight_decay")
+
+
+class _AdamBatch(NamedTuple):
+    params: list[torch.Tensor]
+    grads: list[torch.Tensor]
+    exp_avgs: list[torch.Tensor]
+    exp_avg_sqs: list[torch.Tensor]
+    steps: list[torch.Tensor]
+    group: dict[str, Any]
+
+
+def _merged_adam(opts: tuple[torch.optim.Optimizer, ...]) -> _AdamBatch | None:
+    """Parameters, gradients and Adam states of ``opts`` for one fused call.
+
+    ``None`` where one call would not be the same as each optimizer's own ``step()``.
+    """
+    from torch.optim.optimizer import (
+        _global_optimizer_post_hooks,
+        _global_optimizer_pre_hooks,
+    )
+
+    if _global_optimizer_pre_hooks or _global_optimizer_post_hooks:
+        return None
+    first = opts[0].param_groups[0]
+    hyper = tuple(first[k] for k in _HYPER)
+    params: list[torch.Tensor] = []
+    grads: list[torch.Tensor] = []
+    avgs: list[torch.Tensor] = []
+    sqs: list[torch.Tensor] = []
+    steps: list[torch.Tensor] = []
+    for opt in opts:
+        if (
+            type(opt) is not torch.optim.Adam
+            or len(opt.param_groups) != 1
+            or opt._optimizer_step_pre_hooks
+            or opt._optimizer_step_post_hooks
+            or hasattr(opt.step, "_wrapped_by_lr_sched")  # a scheduler counts the steps
+        ):
+            return None
+        group = opt.param_groups[0]
+        if (
+            not group["fused"]
+            or group["amsgrad"]
+            or group["maximize"]
+            or group["capturable"]
+            or group["differentiable"]
+            or group["decoupled_weight_decay"]
+            or isinstance(group["lr"], torch.Tensor)
+            or tuple(group[k] for k in _HYPER) != hyper
+        ):
+            return None
+        for p in group["params"]:
+            state = opt.state.get(p)
+            if p.grad is None or not state or p.grad.is_sparse:
+                return None
+            params.append(p)
+            grads.append(p.grad)
+            avgs.append(state["exp_avg"])
+            sqs.append(state["exp_avg_sq"])
+            steps.append(state["step"])
+    if len({(p.device, p.dtype) for p in params}) != 1:
+        return None
+    return _AdamBatch(params, grads, avgs, sqs, steps, first)
