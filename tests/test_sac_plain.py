@@ -58,6 +58,57 @@ def test_plain_actor_reads_the_live_weights() -> None:
     assert torch.equal(actor(obs)[0], net(obs)[0])
 
 
+def test_the_sac_modules_take_the_plain_path() -> None:
+    sac = make_sac(5, -torch.ones(2), torch.ones(2), hidden_size=16)
+    assert sac.loss._actor_fn.plain and sac.fast_actor._net_fn.plain
+
+
+def _head(mlp: nn.Module) -> nn.Sequential:
+    return nn.Sequential(mlp, NormalParamExtractor())
+
+
+def test_plain_actor_is_the_modules_or_falls_back_for_any_mlp() -> None:
+    class MyLinear(nn.Linear):
+        def forward(self, x: torch.Tensor) -> torch.Tensor:
+            return super().forward(x) * 2
+
+    class MySequential(nn.Sequential):
+        def forward(self, x: torch.Tensor) -> tuple[torch.Tensor, ...]:
+            return super().forward(x * 0)
+
+    slopes = nn.Sequential(
+        nn.Linear(3, 8), nn.LeakyReLU(0.01), nn.Linear(8, 8), nn.LeakyReLU(0.5), nn.Linear(8, 4)
+    )
+    cases = {
+        "leaky slopes per layer": (_head(slopes), True),
+        "wrong order": (_head(nn.Sequential(nn.Linear(3, 8), nn.Linear(8, 8), nn.ReLU(),
+                                            nn.Linear(8, 4))), False),
+        "two activations in a row": (_head(nn.Sequential(nn.Linear(3, 8), nn.Tanh(), nn.Tanh(),
+                                                         nn.Linear(8, 4))), False),
+        "Linear subclass": (_head(nn.Sequential(MyLinear(3, 8), nn.ReLU(), nn.Linear(8, 4))),
+                            False),
+        "Sequential subclass": (MySequential(nn.Sequential(nn.Linear(3, 4)),
+                                             NormalParamExtractor()), False),
+    }  # fmt: skip
+    x = torch.randn(6, 3)
+    for what, (net, plain) in cases.items():
+        actor = PlainActor(net)
+        assert actor.plain == plain, what
+        for ours, theirs in zip(actor(x), net(x), strict=True):
+            assert torch.equal(ours, theirs), what
+
+
+def test_plain_actor_runs_hooks_and_reads_its_head_live() -> None:
+    net = _head(nn.Sequential(nn.Linear(3, 8), nn.ReLU(), nn.Linear(8, 4)))
+    actor = PlainActor(net)
+    x = torch.randn(5, 3)
+    handle = net[0][2].register_forward_hook(lambda mod, inp, out: out + 1.0)
+    assert torch.equal(actor(x)[0], net(x)[0])  # a hook registered later: the module's call
+    handle.remove()
+    net[1].scale_lb = 0.9  # the head changed after construction
+    assert torch.equal(actor(x)[1], net(x)[1]) and bool((actor(x)[1] >= 0.9).all())
+
+
 def test_plain_actor_falls_back_to_the_module_for_other_networks() -> None:
     class Odd(nn.Module):
         def forward(self, x: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
@@ -71,12 +122,48 @@ def test_plain_actor_falls_back_to_the_module_for_other_networks() -> None:
     assert torch.equal(PlainActor(exp_head)(x)[1], exp_head(x)[1])
 
 
-def test_linear_layers_keeps_the_activation_instance() -> None:
-    mlp = nn.Sequential(nn.Linear(2, 4), nn.LeakyReLU(0.3), nn.Linear(4, 1))
-    names, act = linear_layers(mlp, "critic")
-    assert names == ["0", "2"] and act is mlp[1]
+def test_linear_layers_pairs_each_linear_with_its_activation() -> None:
+    mlp = nn.Sequential(nn.Linear(2, 4), nn.LeakyReLU(0.3), nn.Linear(4, 4), nn.LeakyReLU(0.1),
+                        nn.Linear(4, 1))  # fmt: skip
+    assert linear_layers(mlp, "critic") == [("0", mlp[1]), ("2", mlp[3]), ("4", None)]
     with pytest.raises(TypeError, match="Dropout"):
         linear_layers(nn.Sequential(nn.Linear(2, 2), nn.Dropout(), nn.Linear(2, 1)), "critic")
+    with pytest.raises(TypeError, match=r"Linear layer \(1\) where an activation"):
+        linear_layers(nn.Sequential(nn.Linear(2, 2), nn.Linear(2, 2)), "critic")
+    mlp[0].register_forward_pre_hook(lambda mod, inp: None)
+    with pytest.raises(TypeError, match="hooks"):
+        linear_layers(mlp, "critic")
+
+
+def test_fast_loss_keeps_each_critic_layers_activation() -> None:
+    from tensordict import TensorDict
+    from torchrl.modules import MLP, ValueOperator
+    from torchrl.objectives import SACLoss
+
+    from fastslow.sac import FastSACLoss
+
+    sac = make_sac(5, -torch.ones(2), torch.ones(2), hidden_size=16)
+    torch.manual_seed(0)
+    critic = ValueOperator(
+        MLP(in_features=7, out_features=1, num_cells=[16, 16], activation_class=nn.LeakyReLU,
+            activation_kwargs=[{"negative_slope": 0.01}, {"negative_slope": 0.7}]),
+        in_keys=["observation", "action"],
+    )  # fmt: skip
+    kw = {"num_qvalue_nets": 2, "loss_function": "l2", "delay_qvalue": True}
+    torch.manual_seed(1)
+    ours = FastSACLoss(sac.actor, critic, **kw)
+    torch.manual_seed(1)
+    ref = SACLoss(sac.actor, critic, **kw)
+    ref.load_state_dict(ours.state_dict())
+    batch = TensorDict({"observation": torch.randn(32, 5), "action": torch.rand(32, 2),
+        "next": {"observation": torch.randn(32, 5), "reward": torch.randn(32, 1),
+                 "done": torch.zeros(32, 1, dtype=torch.bool),
+                 "terminated": torch.zeros(32, 1, dtype=torch.bool)}}, [32])  # fmt: skip
+    torch.manual_seed(2)
+    a = ours(batch.clone())["loss_qvalue"]
+    torch.manual_seed(2)
+    b = ref(batch.clone())["loss_qvalue"]
+    torch.testing.assert_close(a, b, rtol=1e-5, atol=1e-6)
 
 
 def _fused_calls(monkeypatch: pytest.MonkeyPatch) -> list[int]:
@@ -154,3 +241,35 @@ def test_merged_step_survives_a_checkpoint_and_falls_back_when_not_the_same(
     _train(ours, 2)
     handle.remove()
     assert seen == [1, 1] and calls == [6, 6, 1] * 2
+
+
+def test_merged_step_falls_back_for_schedulers_unfused_betas_and_new_groups(
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    calls = _fused_calls(monkeypatch)
+    scheduled = _sac()
+    torch.optim.lr_scheduler.StepLR(scheduled.actor_opt, step_size=1000)
+    _train(scheduled, 3)
+    assert calls == [6, 6, 1] * 3
+    calls.clear()
+    betas = _sac()
+    betas.alpha_opt.param_groups[0]["betas"] = (0.5, 0.999)
+    _train(betas, 3)
+    assert calls == [6, 6, 1] * 3
+    calls.clear()
+    torch.manual_seed(0)
+    unfused = SACUpdate(make_sac(5, -torch.ones(2), torch.ones(2), hidden_size=8), fused=False)
+    _train(unfused, 2)
+    assert calls == []
+    # a group added later: the three steps, and its gradients cleared every update
+    grown = _sac()
+    _train(grown, 2)
+    extra = torch.nn.Parameter(torch.ones(3))
+    grown.critic_opt.add_param_group({"params": [extra]})
+    calls.clear()
+    batch = _transitions()
+    for _ in range(3):
+        extra.grad = torch.ones(3)  # a stale gradient, as a user's own backward leaves it
+        grown(batch, metrics=False)
+        assert extra.grad is None  # cleared before the backward, never written
+    assert len(calls) == 9

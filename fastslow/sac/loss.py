@@ -121,9 +121,10 @@ class FastSACLoss(SACLoss):
                 f"{self.tensor_keys.action!r}], got {q_in}"
             )
         mlp = qvalue_network.module
-        names, act = linear_layers(mlp, "critic")
-        self._q_keys = [(("module", n, "weight"), ("module", n, "bias")) for n in names]
-        self.__dict__["_q_act"] = activation_fn(act)
+        pairs = linear_layers(mlp, "critic")
+        self._q_keys = [(("module", n, "weight"), ("module", n, "bias")) for n, _ in pairs]
+        # each layer's own activation instance (a LeakyReLU keeps its slope)
+        self.__dict__["_q_acts"] = [activation_fn(a) for _, a in pairs if a is not None]
 
     def make_value_estimator(self, value_type: ValueEstimators | None = None, **hp: Any) -> Any:
         """As ``SACLoss``; only TD(0) (the default), whose target the fast path computes."""
@@ -159,8 +160,8 @@ class FastSACLoss(SACLoss):
         k, out = w.shape[0], w.shape[1]
         h = nn.functional.linear(x, w.reshape(k * out, -1), b.reshape(k * out))
         h = h.view(-1, k, out).transpose(0, 1)  # [K, B, out]
-        for w, b in layers[1:]:
-            h = torch.baddbmm(b.unsqueeze(1), self._q_act(h), w.transpose(1, 2))
+        for (w, b), act in zip(layers[1:], self._q_acts, strict=True):
+            h = torch.baddbmm(b.unsqueeze(1), act(h), w.transpose(1, 2))
         return h.squeeze(-1)
 
     def losses(

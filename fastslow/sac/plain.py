@@ -3,14 +3,16 @@
 A call of the actor through its modules — ``nn.Sequential`` → TorchRL's ``MLP`` → three
 ``nn.Linear`` and two ``nn.ReLU``, then tensordict's ``NormalParamExtractor`` and its
 ``biased_softplus`` — is nine ``nn.Module`` calls. On the AMD EPYC of 2026-12-23 that
-took 132 µs per call at 8 rows and 8 units, where the same ops called directly take
-about 60 µs less (``benchmarks/results/sac-overhead-amd.txt``). The SAC update calls
+took 122.9 µs per call at one row (acting) against 81.8 µs for the same ops called
+directly, and 99.5 against 71.5 µs at 8 rows and 8 units
+(``benchmarks/results/sac-overhead-amd.txt``). The SAC update calls
 the actor twice and the collector once per real step, so :class:`PlainActor` runs the
 actor's own ``Linear`` weights (the module's parameters themselves, never a copy) with
 ``torch.nn.functional.linear`` and the activation, then the extractor's mapping, in the
 modules' own op order: its outputs are bitwise those of the modules
-(``tests/test_sac_loss.py``). Anything it does not recognise (another layer type, a
-scale mapping other than ``biased_softplus``) falls back to calling the module.
+(``tests/test_sac_plain.py``). Anything it does not recognise (another layer type or
+order, a ``Linear`` subclass, a scale mapping other than ``biased_softplus``, a module
+hook, also one registered later) falls back to calling the module.
 """
 
 from __future__ import annotations
@@ -27,44 +29,85 @@ __all__ = ["PlainActor", "activation_fn", "linear_layers"]
 _ACTIVATIONS = (nn.ReLU, nn.Tanh, nn.ELU, nn.SiLU, nn.LeakyReLU)
 
 
-def linear_layers(mlp: nn.Module, what: str) -> tuple[list[str], nn.Module]:
-    """Names of an MLP's ``Linear`` layers and its (single kind of) activation layer.
+def linear_layers(mlp: nn.Module, what: str) -> list[tuple[str, nn.Module | None]]:
+    """An MLP's ``Linear`` layers, each with the activation layer that follows it.
 
     Args:
-        mlp: An ``nn.Sequential`` of ``Linear`` layers with one activation class between
-            them (TorchRL's ``MLP`` is one), ending in a ``Linear``.
+        mlp: An ``nn.Sequential`` (TorchRL's ``MLP`` is one) of exactly ``Linear``,
+            activation, ``Linear``, …, ``Linear`` — ``nn.Linear`` itself, not a subclass;
+            activations of one class (each keeps its own instance, e.g. its slope) — with
+            no module hooks (a plain-tensor call would not run them).
         what: What the MLP is, for the error message (``"critic"``, ``"actor"``).
 
     Returns:
-        The ``Linear`` layers' child names in order, and the first activation layer.
+        ``[(linear_name, activation_after_it), …]``; the last activation is ``None``.
 
     Raises:
-        TypeError: Naming the layer that makes ``mlp`` something else.
+        TypeError: Naming what makes ``mlp`` something else.
 
     Examples:
         >>> linear_layers(nn.Sequential(nn.Linear(2, 4), nn.ReLU(), nn.Linear(4, 1)), "critic")
-        (['0', '2'], ReLU())
+        [('0', ReLU()), ('2', None)]
     """
     if not isinstance(mlp, nn.Sequential):
         raise TypeError(f"FastSACLoss: the {what} must be an MLP (nn.Sequential), got {mlp}")
-    names: list[str] = []
-    acts: list[nn.Module] = []
-    for name, layer in mlp.named_children():
-        if isinstance(layer, nn.Linear):
-            names.append(name)
-        elif isinstance(layer, _ACTIVATIONS):
-            acts.append(layer)
-        else:
+    children = list(mlp.named_children())
+    for i, (name, layer) in enumerate(children):
+        linear_slot = i % 2 == 0
+        if linear_slot and type(layer) is not nn.Linear:
             raise TypeError(
-                f"FastSACLoss: the {what} has a {type(layer).__name__} layer; only Linear "
-                "layers and one activation are supported (use sac.loss=torchrl)"
+                f"FastSACLoss: the {what}'s layer {name} is a {type(layer).__name__} where "
+                "an nn.Linear belongs (Linear, activation, ..., Linear); use sac.loss=torchrl"
             )
-    if len({type(a) for a in acts}) != 1 or not isinstance(mlp[-1], nn.Linear):
+        if not linear_slot and type(layer) not in _ACTIVATIONS:
+            raise TypeError(
+                f"FastSACLoss: the {what} has a {type(layer).__name__} layer ({name}) where "
+                "an activation belongs; only Linear layers with one activation between "
+                "them are supported (use sac.loss=torchrl)"
+            )
+    acts = {type(layer) for _, layer in children[1::2]}
+    if not children or len(children) % 2 == 0 or len(acts) > 1:
         raise TypeError(
             f"FastSACLoss: the {what} needs one activation class between Linear layers "
             "and a Linear last layer (use sac.loss=torchrl)"
         )
-    return names, acts[0]
+    if any(_hooks(m) for m in mlp.modules()):
+        raise TypeError(
+            f"FastSACLoss: the {what} has module hooks, which its plain-tensor forward "
+            "would not run (use sac.loss=torchrl)"
+        )
+    pairs: list[tuple[str, nn.Module | None]] = []
+    for i in range(0, len(children), 2):
+        act = children[i + 1][1] if i + 1 < len(children) else None
+        pairs.append((children[i][0], act))
+    return pairs
+
+
+def _hooks(module: nn.Module) -> list[dict[int, object]]:
+    """The module's own hook dicts that are not empty."""
+    names = ("_forward_hooks", "_forward_pre_hooks", "_backward_hooks", "_backward_pre_hooks")
+    return [d for n in names if (d := getattr(module, n, None))]
+
+
+def _hook_dicts(modules: list[nn.Module]) -> list[dict[int, object]]:
+    """Every hook dict that a module call of ``modules`` would consult, global ones too.
+
+    PyTorch adds hooks to these dicts in place, so a hook registered later shows here.
+    """
+    from torch.nn.modules import module as torch_module
+
+    names = ("_forward_hooks", "_forward_pre_hooks", "_backward_hooks", "_backward_pre_hooks")
+    out: list[dict[int, object]] = [getattr(m, n) for m in modules for n in names]
+    out += [
+        getattr(torch_module, n)
+        for n in (
+            "_global_forward_hooks",
+            "_global_forward_pre_hooks",
+            "_global_backward_hooks",
+            "_global_backward_pre_hooks",
+        )
+    ]
+    return out
 
 
 def activation_fn(layer: nn.Module) -> Callable[[Tensor], Tensor]:
@@ -104,7 +147,7 @@ class PlainActor:
     def __init__(self, net: nn.Module) -> None:
         self.net = net
         self.plain = False
-        if not (isinstance(net, nn.Sequential) and len(net) == 2):
+        if not (type(net) is nn.Sequential and len(net) == 2):
             return
         mlp, head = net[0], net[1]
         if type(head) is not NormalParamExtractor:
@@ -112,41 +155,45 @@ class PlainActor:
         mapping = head.scale_mapping
         if not isinstance(mapping, biased_softplus) or type(mapping) is not biased_softplus:
             return
-        try:
-            names, act = linear_layers(mlp, "actor")
-        except TypeError:
-            return
+        if not _numbers(mapping.bias, mapping.min_val, head.scale_lb):
+            return  # a tensor-valued mapping has its own dtype rules: the module's call
         if not _sequential_forward(mlp):
             return
-        self._linears: list[nn.Linear] = [mlp.get_submodule(n) for n in names]  # type: ignore[misc]
-        self._act = activation_fn(act)
-        shift, min_val = mapping.bias, mapping.min_val
-        if not (isinstance(shift, (int, float)) and isinstance(min_val, (int, float))):
-            return  # a tensor-valued mapping: its own dtype rules, so the module's call
-        self._shift, self._min_val = float(shift), float(min_val)
-        lb = head.scale_lb
-        if not isinstance(lb, (int, float)):
+        try:
+            pairs = linear_layers(mlp, "actor")
+        except TypeError:
             return
-        self._scale_lb = float(lb)
+        self._layers = [
+            (mlp.get_submodule(name), None if act is None else activation_fn(act))
+            for name, act in pairs
+        ]
+        self._head: NormalParamExtractor = head
+        self._mapping: biased_softplus = mapping
+        # a hook registered after construction goes into one of these dicts: then the
+        # module's call (which runs it) instead of the plain path
+        self._hook_dicts = _hook_dicts(list(net.modules()))
         self.plain = True
 
     def __call__(self, obs: Tensor) -> tuple[Tensor, Tensor]:
         """``(loc, scale)`` for observations ``[..., obs_dim]``."""
-        if not self.plain:
+        if not self.plain or any(self._hook_dicts):
             loc, scale = self.net(obs)
             return loc, scale
         x = obs
-        last = len(self._linears) - 1
-        for i, layer in enumerate(self._linears):
-            x = nn.functional.linear(x, layer.weight, layer.bias)
-            if i < last:
-                x = self._act(x)
+        for layer, act in self._layers:
+            x = nn.functional.linear(x, layer.weight, layer.bias)  # type: ignore[arg-type]
+            if act is not None:
+                x = act(x)
         loc, scale = x.chunk(2, -1)
         # biased_softplus, then NormalParamExtractor's lower bound, in their op order
-        scale = (nn.functional.softplus(scale + self._shift) + self._min_val).clamp_min(
-            self._scale_lb
-        )
+        mapping, lb = self._mapping, self._head.scale_lb
+        shift, min_val = mapping.bias, mapping.min_val
+        scale = (nn.functional.softplus(scale + shift) + min_val).clamp_min(lb)  # type: ignore[operator, arg-type]
         return loc, scale
+
+
+def _numbers(*values: object) -> bool:
+    return all(isinstance(v, (int, float)) and not isinstance(v, bool) for v in values)
 
 
 def _sequential_forward(mlp: nn.Module) -> bool:

@@ -84,7 +84,6 @@ class SACUpdate:
         )
         self.alpha_opt = torch.optim.Adam([loss.log_alpha], **kw)
         self._opts = (self.actor_opt, self.critic_opt, self.alpha_opt)
-        self._params = [p for opt in self._opts for g in opt.param_groups for p in g["params"]]
         self._fast = isinstance(loss, FastSACLoss)
         self._fused = fused
         fn = loss.losses if self._fast else loss
@@ -164,8 +163,10 @@ class SACUpdate:
                 self._bad, self._bad_since = bad, self.count
             else:
                 self._bad = self._bad | bad
-        for p in self._params:
-            p.grad = None
+        for opt in self._opts:  # zero_grad(set_to_none=True), without its profiler hooks
+            for group in opt.param_groups:
+                for p in group["params"]:
+                    p.grad = None
         total.backward()
         self._step()
         self.sac.target_update.step()
@@ -185,15 +186,19 @@ class SACUpdate:
         """The three optimizers' steps: one fused Adam call where that is the same update.
 
         ``torch.optim.Adam(fused=True).step`` is one ``_foreach_add_`` on the step counts
-        and one ``_fused_adam_`` kernel per optimizer, plus about 60 µs of Python around
-        them (measured on the AMD EPYC of 2026-12-23,
+        and one ``_fused_adam_`` kernel per optimizer, with Python around them: the three
+        ``step()`` calls of an update took 497.6 µs against 248.9 µs for the one call
+        below at 256 units, 329.2 against 89.8 µs at 8 (AMD EPYC, 2026-12-23,
         ``benchmarks/results/sac-overhead-amd.txt``). When the three share one group
         each with the same hyperparameters, have been stepped once (their state
-        exists), and no optimizer hook is registered, this issues those two calls once
-        for all their parameters: Adam is elementwise, so every parameter and state
-        tensor comes out bitwise as from the three steps (``tests/test_sac.py``).
-        Anything else — a hook, differing learning rates, a parameter without state or
-        gradient — takes the three ``step()`` calls.
+        exists), and nothing else hooks into ``step`` (an optimizer or global hook, an
+        LR scheduler, a patched ``step``, a grad scaler), this issues those two calls
+        once for all their parameters: Adam is elementwise, so every parameter and state
+        tensor comes out bitwise as from the three steps (``tests/test_sac_plain.py``).
+        Anything else — differing learning rates or betas, a parameter without state or
+        gradient, a parameter group added later, ``fused=False`` — takes the three
+        ``step()`` calls. The one difference left: no ``Optimizer.step#Adam.step``
+        profiler label.
         """
         merged = _merged_adam(self._opts) if self._fused else None
         if merged is None:
@@ -201,6 +206,18 @@ class SACUpdate:
                 opt.step()
             return
         params, grads, avgs, sqs, steps, group = merged
+        with torch.no_grad():  # as Adam.step (not differentiable)
+            self._fused_call(params, grads, avgs, sqs, steps, group)
+
+    @staticmethod
+    def _fused_call(
+        params: list[torch.Tensor],
+        grads: list[torch.Tensor],
+        avgs: list[torch.Tensor],
+        sqs: list[torch.Tensor],
+        steps: list[torch.Tensor],
+        group: dict[str, Any],
+    ) -> None:
         torch._foreach_add_(steps, 1)
         torch._fused_adam_(
             params,
@@ -273,7 +290,9 @@ def _merged_adam(opts: tuple[torch.optim.Optimizer, ...]) -> _AdamBatch | None:
             or len(opt.param_groups) != 1
             or opt._optimizer_step_pre_hooks
             or opt._optimizer_step_post_hooks
-            or hasattr(opt.step, "_wrapped_by_lr_sched")  # a scheduler counts the steps
+            or "step" in vars(opt)  # patched (an LR scheduler counts the steps so)
+            or getattr(opt, "grad_scale", None) is not None
+            or getattr(opt, "found_inf", None) is not None
         ):
             return None
         group = opt.param_groups[0]
@@ -297,6 +316,8 @@ def _merged_adam(opts: tuple[torch.optim.Optimizer, ...]) -> _AdamBatch | None:
             avgs.append(state["exp_avg"])
             sqs.append(state["exp_avg_sq"])
             steps.append(state["step"])
-    if len({(p.device, p.dtype) for p in params}) != 1:
-        return None
+    if len({(p.device, p.dtype) for p in params}) != 1 or len({id(p) for p in params}) != len(
+        params
+    ):
+        return None  # one kernel per device and dtype, and no tensor stepped twice
     return _AdamBatch(params, grads, avgs, sqs, steps, first)
