@@ -20,23 +20,14 @@ from pathlib import Path
 from fastslow.bench.e2e import profile
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from sac_bound import _commit
+from sac_bound import header
 
 LOSSES = ("fast", "torchrl")
 
 
 def main(recipe: str, out: str, overrides: list[str]) -> None:
     root = Path(out)
-    cpu = next(
-        (
-            line.split(":", 1)[1].strip()
-            for line in Path("/proc/cpuinfo").read_text().splitlines()
-            if line.startswith("model name")
-        ),
-        "unknown",
-    )
-    print(f"# python benchmarks/e2e_loss_pair.py {recipe} {out} {' '.join(overrides)}")
-    print(f"# started {datetime.now(UTC):%Y-%m-%d %H:%M} UTC, {cpu}, commit {_commit()}")
+    header(f"benchmarks/e2e_loss_pair.py {recipe} {out} {' '.join(overrides)}", 1)
     procs = {}
     for loss in LOSSES:
         cmd = [

@@ -59,9 +59,8 @@ def _commit() -> str:
     return out.stdout.strip() + (" (uncommitted changes under fastslow/)" if dirty else "")
 
 
-def main(threads: int) -> None:
-    torch.set_num_threads(threads)
-    tune_malloc()
+def header(command: str, threads: int) -> None:
+    """Print a report's two header lines: the command, then date, CPU, threads, torch, commit."""
     cpu = next(
         (
             line.split(":", 1)[1].strip()
@@ -70,11 +69,17 @@ def main(threads: int) -> None:
         ),
         "unknown",
     )
-    print(f"# python benchmarks/sac_bound.py {threads}")
+    print(f"# python {command}")
     print(
         f"# {datetime.now(UTC):%Y-%m-%d %H:%M} UTC, {cpu}, {threads} thread(s), "
         f"torch {torch.__version__}, commit {_commit()}"
     )
+
+
+def main(threads: int) -> None:
+    torch.set_num_threads(threads)
+    tune_malloc()
+    header(f"benchmarks/sac_bound.py {threads}", threads)
     torch.manual_seed(0)
     batch = _batch()
     low, high = -torch.ones(ACT), torch.ones(ACT)

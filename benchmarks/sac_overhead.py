@@ -25,7 +25,6 @@ import statistics
 import sys
 import time
 from collections.abc import Callable
-from datetime import UTC, datetime
 from pathlib import Path
 
 import torch
@@ -36,7 +35,7 @@ from fastslow.sac.plain import PlainActor
 from fastslow.sac.replay import Transitions
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from sac_bound import _commit
+from sac_bound import header
 
 OBS, ACT = 17, 6
 
@@ -88,19 +87,7 @@ def _update(hidden: int, *, plain: bool) -> SACUpdate:
 def main(threads: int) -> None:
     torch.set_num_threads(threads)
     tune_malloc()
-    cpu = next(
-        (
-            line.split(":", 1)[1].strip()
-            for line in Path("/proc/cpuinfo").read_text().splitlines()
-            if line.startswith("model name")
-        ),
-        "unknown",
-    )
-    print(f"# python benchmarks/sac_overhead.py {threads}")
-    print(
-        f"# {datetime.now(UTC):%Y-%m-%d %H:%M} UTC, {cpu}, {threads} thread(s), "
-        f"torch {torch.__version__}, commit {_commit()}"
-    )
+    header(f"benchmarks/sac_overhead.py {threads}", threads)
     print("# CPU µs per call, median of 15 interleaved rounds; ratio = before / after")
     print(f"{'what':52s} {'before':>9s} {'after':>9s} {'ratio':>6s}")
 
