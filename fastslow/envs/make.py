@@ -63,7 +63,12 @@ def make_env(
     Args:
         cfg: The ``env`` section of a recipe.
         seed: Seed for the env's reset RNG; ``None`` leaves it unseeded.
-        device: Device of the TensorDicts the env returns.
+        device: Device of the TensorDicts the env returns. On the CPU the env is built
+            device-less (TorchRL's ``GymEnv(device=None)``): its TensorDicts hold CPU
+            tensors with no device tag, which skips the ``TensorDict.to`` that
+            ``GymLikeEnv`` runs on every step otherwise, and changes no value: a
+            ``Collector`` on ``make_env`` + ``FastActor`` gathers bitwise the same
+            batches 1.2–1.4× faster (``benchmarks/results/collect-deviceless-amd.txt``).
         schedule: Apply ``cfg.shifts``. An evaluation env passes ``False`` and mirrors
             the training env's values with :meth:`DynamicsShift.set_values` instead.
 
@@ -79,7 +84,7 @@ def make_env(
         >>> sorted(td["next"].keys())[:4]
         ['done', 'dynamics', 'episode_reward', 'is_init']
     """
-    base = GymEnv(cfg.name, device=device)
+    base = GymEnv(cfg.name, device=None if torch.device(device).type == "cpu" else device)
     env = TransformedEnv(
         base,
         Compose(
