@@ -68,7 +68,7 @@ def make_env(
             tensors with no device tag, which skips the ``TensorDict.to`` that
             ``GymLikeEnv`` runs on every step otherwise, and changes no value: a
             ``Collector`` on ``make_env`` + ``FastActor`` gathers bitwise the same
-            batches 1.2–1.4× faster (``benchmarks/results/collect-deviceless-amd.txt``).
+            batches 1.24–1.30× faster (``benchmarks/results/collect-deviceless-amd.txt``).
         schedule: Apply ``cfg.shifts``. An evaluation env passes ``False`` and mirrors
             the training env's values with :meth:`DynamicsShift.set_values` instead.
 
