@@ -139,3 +139,13 @@ def test_buffer_rows_saved_under_a_gpu_label_restore_into_a_cpu_buffer() -> None
     load_buffer_state(restored, state)
     assert restored[:]["x"].tolist() == [0, 1, 2]
     assert restored[:]["x"].device.type == "cpu"
+
+
+@CUDA
+def test_watching_detectors_on_cuda_write_their_evidence_where_the_env_is(
+    root: str, tmp_path: Path
+) -> None:
+    """Detectors whose model lives on the GPU write into the CPU env's (device-less) data."""
+    cfg = _cfg(root, tmp_path, "run.device=cuda", "switching.watch=[evidence, learned, mbcd]")
+    rows = read_metrics(run_experiment(cfg).run_dir.path)
+    assert rows and rows[-1]["step"] == cfg.agent.total_steps

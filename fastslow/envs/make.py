@@ -51,7 +51,7 @@ def make_env(
     cfg: EnvSettings,
     *,
     seed: int | None = None,
-    device: str | torch.device = "cpu",
+    device: str | torch.device | None = "cpu",
     schedule: bool = True,
 ) -> TransformedEnv:
     """The real environment: ``GymEnv`` plus the standard transforms and dynamics shifts.
@@ -63,12 +63,14 @@ def make_env(
     Args:
         cfg: The ``env`` section of a recipe.
         seed: Seed for the env's reset RNG; ``None`` leaves it unseeded.
-        device: Device of the TensorDicts the env returns. On the CPU the env is built
-            device-less (TorchRL's ``GymEnv(device=None)``): its TensorDicts hold CPU
-            tensors with no device tag, which skips the ``TensorDict.to`` that
-            ``GymLikeEnv`` runs on every step otherwise, and changes no value: a
-            ``Collector`` on ``make_env`` + ``FastActor`` gathers bitwise the same
-            batches 1.24–1.30× faster (``benchmarks/results/collect-deviceless-amd.txt``).
+        device: Device of the TensorDicts the env returns. On the CPU (or ``None``) the
+            env is built device-less (TorchRL's ``GymEnv(device=None)``): its
+            TensorDicts hold CPU tensors with no device tag, which skips the two
+            ``TensorDict.to`` calls per step with nothing to move (``GymLikeEnv``'s
+            output, and a ``Collector``'s cast to the env's device) and changes no
+            value: a ``Collector`` on ``make_env`` + ``FastActor`` gathers bitwise the
+            same batches 1.24–1.30× faster on the CPU
+            (``benchmarks/results/collect-deviceless-amd.txt``).
         schedule: Apply ``cfg.shifts``. An evaluation env passes ``False`` and mirrors
             the training env's values with :meth:`DynamicsShift.set_values` instead.
 
@@ -84,7 +86,8 @@ def make_env(
         >>> sorted(td["next"].keys())[:4]
         ['done', 'dynamics', 'episode_reward', 'is_init']
     """
-    base = GymEnv(cfg.name, device=None if torch.device(device).type == "cpu" else device)
+    cpu = device is None or torch.device(device).type == "cpu"
+    base = GymEnv(cfg.name, device=None if cpu else device)
     env = TransformedEnv(
         base,
         Compose(

@@ -117,8 +117,11 @@ class EvidenceRecorder(DetectorTransform):
         self, td: TensorDictBase, residual: torch.Tensor | None, novelty: torch.Tensor | None
     ) -> None:
         """Set ``residual`` and ``novelty`` (NaN where ``None``: nothing scored)."""
-        batch, device = td.batch_size, td.device
-        dim = td.get(keys.OBSERVATION).shape[-1] + 1
+        obs = td.get(keys.OBSERVATION)
+        # where the env's tensors live: a device-less env (make_env on the CPU) has no
+        # td.device, and the model that scored them may be on run.device (a GPU)
+        batch, device = td.batch_size, td.device if td.device is not None else obs.device
+        dim = obs.shape[-1] + 1
         if residual is None or novelty is None:
             residual = torch.full((*batch, dim), math.nan)
             novelty = torch.full((*batch, 1), math.nan)
