@@ -83,10 +83,13 @@ def linear_layers(mlp: nn.Module, what: str) -> list[tuple[str, nn.Module | None
     return pairs
 
 
+#: The hook dicts of an ``nn.Module`` that its call consults.
+_HOOKS = ("_forward_hooks", "_forward_pre_hooks", "_backward_hooks", "_backward_pre_hooks")
+
+
 def _hooks(module: nn.Module) -> list[dict[int, object]]:
     """The module's own hook dicts that are not empty."""
-    names = ("_forward_hooks", "_forward_pre_hooks", "_backward_hooks", "_backward_pre_hooks")
-    return [d for n in names if (d := getattr(module, n, None))]
+    return [d for n in _HOOKS if (d := getattr(module, n, None))]
 
 
 def _hook_dicts(modules: list[nn.Module]) -> list[dict[int, object]]:
@@ -96,18 +99,8 @@ def _hook_dicts(modules: list[nn.Module]) -> list[dict[int, object]]:
     """
     from torch.nn.modules import module as torch_module
 
-    names = ("_forward_hooks", "_forward_pre_hooks", "_backward_hooks", "_backward_pre_hooks")
-    out: list[dict[int, object]] = [getattr(m, n) for m in modules for n in names]
-    out += [
-        getattr(torch_module, n)
-        for n in (
-            "_global_forward_hooks",
-            "_global_forward_pre_hooks",
-            "_global_backward_hooks",
-            "_global_backward_pre_hooks",
-        )
-    ]
-    return out
+    out: list[dict[int, object]] = [getattr(m, n) for m in modules for n in _HOOKS]
+    return out + [getattr(torch_module, "_global" + n) for n in _HOOKS]
 
 
 def activation_fn(layer: nn.Module) -> Callable[[Tensor], Tensor]:
