@@ -207,35 +207,24 @@ class SACUpdate:
             return
         params, grads, avgs, sqs, steps, group = merged
         with torch.no_grad():  # as Adam.step (not differentiable)
-            self._fused_call(params, grads, avgs, sqs, steps, group)
-
-    @staticmethod
-    def _fused_call(
-        params: list[torch.Tensor],
-        grads: list[torch.Tensor],
-        avgs: list[torch.Tensor],
-        sqs: list[torch.Tensor],
-        steps: list[torch.Tensor],
-        group: dict[str, Any],
-    ) -> None:
-        torch._foreach_add_(steps, 1)
-        torch._fused_adam_(
-            params,
-            grads,
-            avgs,
-            sqs,
-            [],
-            steps,
-            amsgrad=False,
-            lr=group["lr"],
-            beta1=group["betas"][0],
-            beta2=group["betas"][1],
-            weight_decay=group["weight_decay"],
-            eps=group["eps"],
-            maximize=False,
-            grad_scale=None,
-            found_inf=None,
-        )
+            torch._foreach_add_(steps, 1)
+            torch._fused_adam_(
+                params,
+                grads,
+                avgs,
+                sqs,
+                [],
+                steps,
+                amsgrad=False,
+                lr=group["lr"],
+                beta1=group["betas"][0],
+                beta2=group["betas"][1],
+                weight_decay=group["weight_decay"],
+                eps=group["eps"],
+                maximize=False,
+                grad_scale=None,
+                found_inf=None,
+            )
 
     def check(self) -> None:
         """Read the accumulated non-finite flag now (``nan_check_every > 1``)."""
