@@ -20,7 +20,10 @@ there). Each run is sorted by what its rows hold:
 - **warm**: every run from a kept pretraining with a change, from its first row after its
   start: the detector warm-started on the held-out rows of the seed's kept pretraining
   (:mod:`fastslow.switching.warm`, exactly as ``benchmarks/bias_warm_offline.py`` replays
-  it); the delay;
+  it); the delay. Only runs that start where the kept pretraining ends
+  (:data:`KEPT_STEPS`): a run started from another checkpoint (the from-scratch shift
+  runs of ``detector_shift_cpu.yaml`` start at 15,000 from their own first stage) has
+  no committed model to warm-start on, and is replayed continued only;
 - **continued stationary**: no change, a run from a pretraining whose evidence it
   carries: its false alarms, the detector watching throughout;
 - **warm stationary**: no change, a run from a kept pretraining without that pretraining's
@@ -53,6 +56,9 @@ from fastslow.switching import BiasDetector, warm_start
 EVIDENCE = Path("docs/results/data/evidence_cpu.csv")
 RECIPE = "recipes/paper/fig7_sac_cpu.yaml"
 CHANGE = 30000
+#: Real steps of the kept pretraining (``docs/results/pretrained/*.json``, ``steps``):
+#: where a run from it starts.
+KEPT_STEPS = 30000
 #: (drift, clip, min_threshold): the default of before first; then settings where two
 #: saturated episodes cross the threshold and one does not (clip - drift between 5 and 10).
 GRID: list[tuple[float, float, float]] = [
@@ -103,7 +109,7 @@ def groups(runs: dict[str, list[dict]]) -> dict[str, dict[str, tuple[int | None,
         change, start = _where(rows)
         first = int(rows[0]["step"])
         if change is not None:
-            if start > 0:  # from a kept pretraining: a warm start is defined
+            if start == KEPT_STEPS:  # from a kept pretraining: a warm start is defined
                 out["warm"][name] = (change, [r for r in rows if int(r["step"]) > start])
             if first <= change:
                 out["continued"][name] = (change, rows)
@@ -111,8 +117,13 @@ def groups(runs: dict[str, list[dict]]) -> dict[str, dict[str, tuple[int | None,
             out["scratch"][name] = (None, rows)
         elif first <= start:
             out["continued stationary"][name] = (None, rows)
-        else:
+        elif start == KEPT_STEPS:
             out["warm stationary"][name] = (None, rows)
+        else:
+            raise SystemExit(
+                f"{name}: no change, starts at step {start} without the rows before it; "
+                f"a warm start is replayed only from the kept pretraining (step {KEPT_STEPS})"
+            )
     return out
 
 

@@ -143,6 +143,9 @@ def test_the_grid_sorts_runs_by_their_change_and_start(root: str) -> None:
     g = groups({
         "scratch": rows("none", range(5250, 30001, 250), "", "0"),
         "scratch_shift": rows("gravity=4.81", range(5250, 20001, 250), "15000", "0"),
+        # detector_shift_cpu.yaml: from its own first stage's checkpoint at 15,000, the
+        # evidence carried; no kept model to warm-start on, so continued only
+        "staged_shift": rows("gravity=4.81", range(5250, 20001, 250), "15000", "15000"),
         "warm_only": rows("gravity=6.81", range(30250, 35001, 250), None, None),
         "carried": rows("gravity=6.81", range(5250, 35001, 250), None, None),
         "cont_stationary": rows("none", range(5250, 50001, 250), "", "30000"),
@@ -150,12 +153,14 @@ def test_the_grid_sorts_runs_by_their_change_and_start(root: str) -> None:
         "old_scratch": rows("none", range(5250, 30001, 250), None, None),
     })  # fmt: skip
     assert set(g["scratch"]) == {"scratch", "old_scratch"}
-    assert set(g["continued"]) == {"scratch_shift", "carried"}
+    assert set(g["continued"]) == {"scratch_shift", "staged_shift", "carried"}
     assert g["continued"]["scratch_shift"][0] == 15000 and g["continued"]["carried"][0] == 30000
     assert set(g["warm"]) == {"warm_only", "carried"}  # never a run from scratch
     assert int(g["warm"]["carried"][1][0]["step"]) == 30250  # from its start on
     assert set(g["continued stationary"]) == {"cont_stationary"}
     assert set(g["warm stationary"]) == {"warm_stationary"}
+    with pytest.raises(SystemExit, match="starts at step 15000"):  # nothing to replay it on
+        groups({"orphan": rows("none", range(15250, 20001, 250), "", "15000")})
 
 
 def test_evidence_dims_names_the_dimension_a_change_moves(root: str) -> None:
