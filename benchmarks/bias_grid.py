@@ -23,7 +23,9 @@ there). Each run is sorted by what its rows hold:
   it); the delay. Only runs that start where the kept pretraining ends
   (:data:`KEPT_STEPS`): a run started from another checkpoint (the from-scratch shift
   runs of ``detector_shift_cpu.yaml`` start at 15,000 from their own first stage) has
-  no committed model to warm-start on, and is replayed continued only;
+  no committed model to warm-start on, and is replayed continued only (one without rows
+  before its change is an error). The test is on the start step: every run of the table
+  that starts at 30,000 starts from the kept pretraining;
 - **continued stationary**: no change, a run from a pretraining whose evidence it
   carries: its false alarms, the detector watching throughout;
 - **warm stationary**: no change, a run from a kept pretraining without that pretraining's
@@ -109,6 +111,12 @@ def groups(runs: dict[str, list[dict]]) -> dict[str, dict[str, tuple[int | None,
         change, start = _where(rows)
         first = int(rows[0]["step"])
         if change is not None:
+            if start != KEPT_STEPS and first > change:
+                raise SystemExit(
+                    f"{name}: a change at {change}, no rows before it, and a start at step "
+                    f"{start}: a warm start is replayed only from the kept pretraining "
+                    f"(step {KEPT_STEPS})"
+                )
             if start == KEPT_STEPS:  # from a kept pretraining: a warm start is defined
                 out["warm"][name] = (change, [r for r in rows if int(r["step"]) > start])
             if first <= change:

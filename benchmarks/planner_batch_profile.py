@@ -30,6 +30,8 @@ def main(argv: list[str]) -> None:
     threads = 1
     if "--threads" in argv:
         i = argv.index("--threads")
+        if i + 1 >= len(argv) or not argv[i + 1].isdigit():
+            raise SystemExit("--threads takes a number of threads")
         threads = int(argv[i + 1])
         argv = argv[:i] + argv[i + 2 :]
     torch.set_num_threads(threads)

@@ -11,7 +11,7 @@
 # other core: 3,865, 3,208 and 2,664 s with the bounded refits, 4,582, 3,691 and 3,269 s
 # with model.holdout_split=redrawn model.refit_steps=null (seeds 0-2, 2026-12-21/22, AMD EPYC;
 # docs/results/data/refits_50k.csv, docs/results.md "SAC to 50,000 steps").
-# With sac.updates_per_step=4 agent.total_steps=25000 (the setting that meets the science
+# With sac.updates_per_step=4 agent.total_steps=25000 (a setting that meets the science
 # issue's 25,000-step return goal, mean 859.4 over seeds 0-2): 4,274-4,304 s, three runs
 # at once on the two cores (2026-12-23, AMD EPYC; docs/results/data/sac50k_u4.csv).
 env:

@@ -161,6 +161,8 @@ def test_the_grid_sorts_runs_by_their_change_and_start(root: str) -> None:
     assert set(g["warm stationary"]) == {"warm_stationary"}
     with pytest.raises(SystemExit, match="starts at step 15000"):  # nothing to replay it on
         groups({"orphan": rows("none", range(15250, 20001, 250), "", "15000")})
+    with pytest.raises(SystemExit, match="start at step 15000"):  # changed, nothing before
+        groups({"orphan": rows("gravity=4.81", range(15250, 20001, 250), "15000", "15000")})
 
 
 def test_evidence_dims_names_the_dimension_a_change_moves(root: str) -> None:
