@@ -12,8 +12,9 @@
 # with model.holdout_split=redrawn model.refit_steps=null (seeds 0-2, 2026-12-21/22, AMD EPYC;
 # docs/results/data/refits_50k.csv, docs/results.md "SAC to 50,000 steps").
 # With sac.updates_per_step=4 agent.total_steps=25000 (a setting that meets the science
-# issue's 25,000-step return goal, mean 859.4 over seeds 0-2): 4,274-4,304 s, three runs
-# at once on the two cores (2026-12-23, AMD EPYC; docs/results/data/sac50k_u4.csv).
+# issue's 25,000-step return goal at 3 seeds, mean 859.4 over seeds 0-2; 795.3 over
+# seeds 0-4): 4,274-4,304 s with three runs at once on the two cores, 1,899 and 1,915 s
+# with two (2026-12-23, AMD EPYC; docs/results/data/sac50k_u4_runs.csv).
 env:
   name: HalfCheetah-v5
   max_episode_steps: 250
