@@ -924,11 +924,12 @@ def _check_bounds(value: float, meta: Mapping[str, Any], path: str) -> None:
         raise _Fail(path, f"must be <= {meta['le']}, got {value}")
 
 
-def from_dict(raw: Any, source: str = "<dict>") -> Config:
+def from_dict(raw: object, source: str = "<dict>") -> Config:
     """Build and validate a :class:`Config` from plain data (a parsed recipe).
 
     Args:
         raw: A mapping of sections, as ``yaml.safe_load`` returns it; ``None`` is empty.
+            Anything else is a :class:`ConfigError` naming what it got.
         source: What to name in error messages (a file, or a file with overrides).
 
     Returns:
@@ -943,7 +944,7 @@ def from_dict(raw: Any, source: str = "<dict>") -> Config:
         raise ConfigError(f"{source}: {fail.path}: {fail.message}") from None
 
 
-def to_dict(cfg: Any) -> dict[str, Any]:
+def to_dict(cfg: Config) -> dict[str, Any]:
     """The config as plain data, ready for YAML, JSON or W&B."""
     return dataclasses.asdict(cfg)
 
@@ -970,7 +971,7 @@ def _parse_override(text: str) -> tuple[list[str], Any]:
     return parts, value
 
 
-def apply_overrides(raw: Any, overrides: Sequence[str]) -> dict[str, Any]:
+def apply_overrides(raw: Mapping[str, Any] | None, overrides: Sequence[str]) -> dict[str, Any]:
     """Apply ``key.sub=value`` overrides to a parsed recipe (a copy; the input is kept).
 
     Values are read as YAML (``true``, ``3``, ``1e-3``, ``[1, 2]``, ``null``). A numeric

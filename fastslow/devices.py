@@ -21,6 +21,8 @@ SAC, ``D_real``, ``D_art`` and the planners live on the run's device
 
 from __future__ import annotations
 
+from typing import TypeVar
+
 import torch
 from tensordict import TensorDictBase
 from tensordict.nn import TensorDictModuleBase
@@ -73,6 +75,10 @@ def randperm(
     return torch.randperm(n, generator=generator, device=generator.device).to(device)
 
 
+#: A policy of any kind (a TensorDict module, or TorchRL's ``RandomPolicy``).
+P = TypeVar("P")
+
+
 class OnDevice(TensorDictModuleBase):
     """A policy on ``device`` acting in an env whose TensorDicts are elsewhere (the CPU).
 
@@ -107,7 +113,7 @@ class OnDevice(TensorDictModuleBase):
         return tensordict.update(out.to(home))
 
 
-def on_device(policy: object, device: torch.device | str) -> object:
+def on_device(policy: P, device: torch.device | str) -> P | OnDevice:
     """``policy`` wrapped in :class:`OnDevice`, or as it is on the CPU.
 
     Policies that are not TensorDict modules (TorchRL's ``RandomPolicy``: it draws from

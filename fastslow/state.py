@@ -65,7 +65,7 @@ def load_buffer_state(buffer: ReplayBuffer, state: dict[str, Any]) -> None:
     buffer.writer.load_state_dict(state["writer"])
 
 
-def state_of(obj: Any) -> Any:
+def state_of(obj: object) -> Any:
     """The saveable state of a generator, replay buffer, state_dict holder or dataclass.
 
     Examples:
@@ -87,7 +87,7 @@ def state_of(obj: Any) -> Any:
     raise TypeError(f"cannot checkpoint a {type(obj).__name__}: it has no state_dict")
 
 
-def load_into(obj: Any, state: Any) -> None:
+def load_into(obj: object, state: Any) -> None:
     """Load what :func:`state_of` returned back into the same kind of object."""
     if isinstance(obj, torch.Generator):
         obj.set_state(state)

@@ -16,8 +16,6 @@ Examples:
 
 from __future__ import annotations
 
-from typing import Any
-
 import torch
 from tensordict.utils import NestedKey
 
@@ -27,7 +25,7 @@ __all__ = ["check_tensor"]
 def check_tensor(
     owner: str,
     key: NestedKey,
-    value: Any,
+    value: object,
     *,
     last_dim: int | None = None,
     floating: bool = True,

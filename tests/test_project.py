@@ -40,6 +40,60 @@ def test_type_checker_is_clean() -> None:
     assert out.returncode == 0, out.stdout + out.stderr
 
 
+#: Public signatures that say ``Any`` on purpose, and why.
+ANY_ALLOWED = {
+    # a checkpoint part's state is whatever its kind saves (tensor, dict, bytes)
+    "fastslow/state.py state_of -> return",
+    "fastslow/state.py load_into state",
+    # a dotted recipe key's value: int, float, str, list or a sub-config
+    "fastslow/experiments/build.py recipe_value -> return",
+    # nn.Module.__setattr__ takes any value
+    "fastslow/switching/detectors.py DetectorTransform.__setattr__ value",
+}
+#: ``Any`` in these forms is what the data is (JSON-like metrics, state dicts).
+ANY_FORMS = re.compile(r"\b(dict|Mapping)\[str, Any\]")
+
+
+def _public_any(path: Path) -> list[str]:
+    """``Any`` in the public signatures and class attributes of one module."""
+    import ast
+
+    rel = path.relative_to(ROOT).as_posix()
+    found: list[str] = []
+
+    def check(where: str, ann: ast.expr | None) -> None:
+        if ann is None:
+            return
+        text = ast.unparse(ann)
+        if re.search(r"\bAny\b", ANY_FORMS.sub("", text)) and f"{rel} {where}" not in ANY_ALLOWED:
+            found.append(f"{rel} {where}: {text}")
+
+    def visit(node: ast.AST, prefix: str) -> None:
+        for n in ast.iter_child_nodes(node):
+            if isinstance(n, ast.ClassDef) and not n.name.startswith("_"):
+                visit(n, f"{prefix}{n.name}.")
+            elif isinstance(n, ast.FunctionDef | ast.AsyncFunctionDef):
+                dunder = n.name.startswith("__") and n.name.endswith("__")
+                if n.name.startswith("_") and not dunder:
+                    continue
+                a = n.args
+                for arg in a.posonlyargs + a.args + a.kwonlyargs:
+                    check(f"{prefix}{n.name} {arg.arg}", arg.annotation)
+                check(f"{prefix}{n.name} -> return", n.returns)
+            elif isinstance(n, ast.AnnAssign) and isinstance(node, ast.ClassDef):
+                check(f"{prefix}{ast.unparse(n.target)}", n.annotation)
+
+    visit(ast.parse(path.read_text(encoding="utf-8")), "")
+    return found
+
+
+def test_public_signatures_say_what_they_take() -> None:
+    # *args / **kwargs: Any and the forms of ANY_FORMS pass; anything else needs a type
+    # (or a line in ANY_ALLOWED that says why it cannot have one)
+    found = [f for p in sorted((ROOT / "fastslow").rglob("*.py")) for f in _public_any(p)]
+    assert not found, "public signatures typed Any:\n" + "\n".join(found)
+
+
 def test_docs_build_strict(tmp_path: Path) -> None:
     out = subprocess.run(
         [tool("mkdocs"), "build", "--strict", "-q", "-d", str(tmp_path)],

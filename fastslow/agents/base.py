@@ -19,13 +19,16 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 from dataclasses import dataclass, field
-from typing import Any, Protocol, runtime_checkable
+from typing import TYPE_CHECKING, Any, Protocol, runtime_checkable
 
 from tensordict import TensorDictBase
 from tensordict.nn import TensorDictModuleBase
 
 from fastslow.state import load_into, state_of
 from fastslow.timing import Stopwatch
+
+if TYPE_CHECKING:
+    from fastslow.models import GaussianEnsemble
 
 __all__ = ["Agent", "AgentBase", "Evaluation", "Steps", "last_change"]
 
@@ -41,7 +44,7 @@ class Evaluation:
         extra: More metrics for the evaluation's line (e.g. the mode it evaluates).
     """
 
-    policy: Any
+    policy: TensorDictModuleBase
     batched: bool = False
     extra: dict[str, Any] = field(default_factory=dict)
 
@@ -91,9 +94,9 @@ class Agent(Protocol):
 class AgentBase:
     """Defaults for the :class:`Agent` protocol; subclasses name their parts.
 
-    A subclass sets :attr:`policy`, keeps its step count in ``self.loop`` (a dataclass
-    with a ``step`` field, checkpointed as the part ``loop``), implements
-    :meth:`observe` and :meth:`parts`, and overrides the rest where it differs.
+    A subclass sets :attr:`policy`, keeps its step count in ``self.loop`` (a
+    :class:`Steps` or a dataclass subclass of it, checkpointed as the part ``loop``),
+    implements :meth:`observe` and :meth:`parts`, and overrides the rest where it differs.
 
     Attributes:
         timer: Where the agent times its steps (``time/<name>_s``); the runner passes
@@ -107,7 +110,7 @@ class AgentBase:
     policy: TensorDictModuleBase
     random_steps: int | None = None
     evaluate_first: bool = False
-    loop: Any
+    loop: Steps
 
     def __init__(self, timer: Stopwatch | None = None) -> None:
         self.timer = timer if timer is not None else Stopwatch()
@@ -133,7 +136,7 @@ class AgentBase:
     def begin(self) -> None:
         """Called once after a restore (resume or ``init_from``), before the first batch."""
 
-    def fitted_model(self) -> Any:
+    def fitted_model(self) -> GaussianEnsemble | None:
         """The agent's dynamics model once fitted (what watching detectors read), else None.
 
         Model-free agents have none; the model-based ones override this.

@@ -23,8 +23,9 @@ from typing import Any
 from tensordict import TensorDictBase
 
 from fastslow import keys
-from fastslow.agents.base import AgentBase, Evaluation
+from fastslow.agents.base import AgentBase, Evaluation, Steps
 from fastslow.agents.mbpo_learner import MBPOLearner
+from fastslow.models import GaussianEnsemble
 from fastslow.planners import PlannerPolicy
 from fastslow.switching import FastSlowPolicy, OracleDetector, SlowPhase, SwitchBack
 from fastslow.switching.detectors import DetectorTransform
@@ -40,10 +41,9 @@ def _mean(values: list[float]) -> float | None:
 
 
 @dataclass
-class _Loop:
+class _Loop(Steps):
     """What Algorithm 1 carries from episode to episode (checkpointed)."""
 
-    step: int = 0
     mode: str = "fast"
     change_step: int | None = None  # the last detected change
     phase: SlowPhase | None = None  # the current slow phase
@@ -66,6 +66,9 @@ class FastSlowAgent(AgentBase):
         sac_burn_in: Steps after a change before SAC training resumes.
         timer: Where the steps are timed.
     """
+
+    loop: _Loop
+    random_steps: int
 
     def __init__(
         self,
@@ -108,7 +111,7 @@ class FastSlowAgent(AgentBase):
         self.policy.mode = self.loop.mode  # fast, or where a restored run left off
         self._arm_detector()
 
-    def fitted_model(self) -> Any:
+    def fitted_model(self) -> GaussianEnsemble | None:
         """The shared model once fitted."""
         return self.learner.model if self.learner.fitted else None
 

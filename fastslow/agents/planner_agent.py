@@ -16,7 +16,7 @@ from tensordict import TensorDictBase
 from torchrl.data import TensorDictReplayBuffer
 
 from fastslow import keys
-from fastslow.agents.base import AgentBase, Evaluation, last_change
+from fastslow.agents.base import AgentBase, Evaluation, Steps, last_change
 from fastslow.agents.real_data import extend_real, held_out_real
 from fastslow.models import EnsembleTrainer, GaussianEnsemble, episode_error
 from fastslow.planners import PlannerPolicy
@@ -26,8 +26,7 @@ __all__ = ["PlannerAgent"]
 
 
 @dataclass
-class _Loop:
-    step: int = 0
+class _Loop(Steps):
     fitted: bool = False
 
 
@@ -47,6 +46,8 @@ class PlannerAgent(AgentBase):
         seed: Seed of the fits' generator.
         timer: Where the fits are timed.
     """
+
+    loop: _Loop
 
     def __init__(
         self,
@@ -86,7 +87,7 @@ class PlannerAgent(AgentBase):
         """The evaluation planner, its episodes batched."""
         return Evaluation(self.eval_planner, batched=True)
 
-    def fitted_model(self) -> Any:
+    def fitted_model(self) -> GaussianEnsemble | None:
         """The planner's model once fitted."""
         return self.model if self.loop.fitted else None
 

@@ -23,6 +23,7 @@ from tensordict import TensorDictBase
 
 from fastslow.agents.base import AgentBase, Steps, last_change
 from fastslow.agents.mbpo_learner import MBPOLearner
+from fastslow.models import GaussianEnsemble
 from fastslow.timing import Stopwatch
 
 __all__ = ["SACAgent"]
@@ -50,6 +51,8 @@ class SACAgent(AgentBase):
         (0, True)
     """
 
+    random_steps: int
+
     def __init__(
         self,
         learner: MBPOLearner,
@@ -72,7 +75,7 @@ class SACAgent(AgentBase):
         """The learner and the step count."""
         return {"learner": self.learner, "loop": self.loop}
 
-    def fitted_model(self) -> Any:
+    def fitted_model(self) -> GaussianEnsemble | None:
         """The MBPO model once fitted (None for model-free SAC)."""
         ok = self.learner.model_based and self.learner.fitted
         return self.learner.model if ok else None

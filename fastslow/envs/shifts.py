@@ -20,8 +20,9 @@ from __future__ import annotations
 import copy
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
-from typing import Any, ClassVar
+from typing import TYPE_CHECKING, Any, ClassVar
 
+import gymnasium as gym
 import numpy as np
 import torch
 from tensordict import TensorDictBase
@@ -29,6 +30,9 @@ from torchrl.data import Composite, Unbounded
 from torchrl.envs import Transform
 
 from fastslow import keys
+
+if TYPE_CHECKING:
+    import mujoco
 
 __all__ = [
     "PARAMETERS",
@@ -41,7 +45,7 @@ __all__ = [
 ]
 
 
-def _mujoco_model(env: Any) -> Any | None:
+def _mujoco_model(env: gym.Env) -> mujoco.MjModel | None:
     model = getattr(env, "model", None)
     if model is None:
         return None
@@ -62,14 +66,14 @@ class DynamicsParameter:
 
     name: ClassVar[str]
 
-    def bind(self, env: Any) -> None:
+    def bind(self, env: gym.Env) -> None:
         """Remember what :meth:`write` needs (e.g. nominal values). Default: nothing."""
 
-    def read(self, env: Any) -> float:
+    def read(self, env: gym.Env) -> float:
         """The parameter's current value."""
         raise NotImplementedError
 
-    def write(self, env: Any, value: float) -> None:
+    def write(self, env: gym.Env, value: float) -> None:
         """Set the parameter in place; takes effect from the next simulator step."""
         raise NotImplementedError
 
@@ -83,7 +87,7 @@ class Gravity(DynamicsParameter):
 
     name = "gravity"
 
-    def _attr(self, env: Any) -> str:
+    def _attr(self, env: gym.Env) -> str:
         for attr in ("g", "gravity"):
             if isinstance(getattr(env, attr, None), (int, float)):
                 return attr
@@ -92,13 +96,13 @@ class Gravity(DynamicsParameter):
             "has a numeric 'g'/'gravity' attribute"
         )
 
-    def read(self, env: Any) -> float:  # noqa: D102
+    def read(self, env: gym.Env) -> float:  # noqa: D102
         model = _mujoco_model(env)
         if model is not None:
             return float(-model.opt.gravity[2])
         return float(getattr(env, self._attr(env)))
 
-    def write(self, env: Any, value: float) -> None:  # noqa: D102
+    def write(self, env: gym.Env, value: float) -> None:  # noqa: D102
         model = _mujoco_model(env)
         if model is not None:
             model.opt.gravity[2] = -float(value)
@@ -113,23 +117,23 @@ class _MujocoScale(DynamicsParameter):
         self._nominal: dict[str, np.ndarray] = {}
         self._scale = 1.0
 
-    def _arrays(self, model: Any) -> dict[str, np.ndarray]:
+    def _arrays(self, model: mujoco.MjModel) -> dict[str, np.ndarray]:
         raise NotImplementedError
 
-    def _model(self, env: Any) -> Any:
+    def _model(self, env: gym.Env) -> mujoco.MjModel:
         model = _mujoco_model(env)
         if model is None:
             raise TypeError(f"{type(self).__name__}: {type(env).__name__} is not a MuJoCo env")
         return model
 
-    def bind(self, env: Any) -> None:
+    def bind(self, env: gym.Env) -> None:
         if not self._nominal:
             self._nominal = {k: v.copy() for k, v in self._arrays(self._model(env)).items()}
 
-    def read(self, env: Any) -> float:
+    def read(self, env: gym.Env) -> float:
         return self._scale
 
-    def write(self, env: Any, value: float) -> None:
+    def write(self, env: gym.Env, value: float) -> None:
         self.bind(env)
         for name, array in self._arrays(self._model(env)).items():
             array[...] = self._nominal[name] * float(value)
@@ -141,7 +145,7 @@ class BodyMassScale(_MujocoScale):
 
     name = "body_mass_scale"
 
-    def _arrays(self, model: Any) -> dict[str, np.ndarray]:
+    def _arrays(self, model: mujoco.MjModel) -> dict[str, np.ndarray]:
         return {"body_mass": model.body_mass, "body_inertia": model.body_inertia}
 
 
@@ -150,10 +154,10 @@ class FrictionScale(_MujocoScale):
 
     name = "friction_scale"
 
-    def _arrays(self, model: Any) -> dict[str, np.ndarray]:
+    def _arrays(self, model: mujoco.MjModel) -> dict[str, np.ndarray]:
         return {"geom_friction": model.geom_friction[:, :1]}
 
-    def write(self, env: Any, value: float) -> None:  # noqa: D102
+    def write(self, env: gym.Env, value: float) -> None:  # noqa: D102
         # geom_friction[:, :1] is a view; write through the full array.
         self.bind(env)
         model = self._model(env)
@@ -236,7 +240,7 @@ class DynamicsShift(Transform):
         self.register_buffer("_global_step", torch.zeros((), dtype=torch.int64))
 
     # ----------------------------------------------------------------- simulator access
-    def _gym_env(self) -> Any:
+    def _gym_env(self) -> gym.Env:
         parent = self.parent
         if parent is None:
             raise RuntimeError("DynamicsShift must sit in a TransformedEnv before it is used")
@@ -251,7 +255,7 @@ class DynamicsShift(Transform):
             )
         return gym_env.unwrapped
 
-    def _bind(self) -> Any:
+    def _bind(self) -> gym.Env:
         env = self._gym_env()
         if self._nominal is None:
             for p in self.params.values():
@@ -267,7 +271,7 @@ class DynamicsShift(Transform):
 
     # -------------------------------------------------------------------- public API
     @property
-    def simulator(self) -> Any:
+    def simulator(self) -> gym.Env:
         """The unwrapped gymnasium env whose physics this transform edits."""
         return self._gym_env()
 
@@ -356,9 +360,9 @@ class DynamicsShift(Transform):
             )
         return td
 
-    def _reset_env_preprocess(self, tensordict: TensorDictBase | None) -> Any:
+    def _reset_env_preprocess(self, tensordict: TensorDictBase | None) -> TensorDictBase | None:
         rng = self._gym_env().np_random
-        self._reset_rng = copy.deepcopy(rng.bit_generator.state)
+        self._reset_rng = dict(copy.deepcopy(rng.bit_generator.state))
         return super()._reset_env_preprocess(tensordict)
 
     def _reset(

@@ -12,7 +12,7 @@ components and plain settings, so a user's own pipeline can build them by hand
 from __future__ import annotations
 
 from collections.abc import Callable
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING, Any, TypeVar
 
 import torch
 from torchrl.data import LazyTensorStorage, TensorDictReplayBuffer
@@ -51,6 +51,8 @@ if TYPE_CHECKING:
     from fastslow.experiments.loop import RealEnvs
 
 __all__ = ["CONVERT", "WIRING", "build_agent", "construct", "make_learner", "make_planner"]
+
+T = TypeVar("T")
 
 #: component -> {argument: recipe key}. Arguments not named here are plumbing the
 #: builder passes itself (shapes, bounds, the model, generators, timers).
@@ -182,7 +184,7 @@ def recipe_value(cfg: Config, key: str) -> Any:
     return CONVERT[key](obj) if key in CONVERT else obj
 
 
-def construct(cfg: Config, component: Callable[..., Any], *args: Any, **given: Any) -> Any:
+def construct(cfg: Config, component: Callable[..., T], *args: Any, **given: Any) -> T:
     """Call ``component`` with its recipe-set arguments (:data:`WIRING`) and ``given``.
 
     Examples:

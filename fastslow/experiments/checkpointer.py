@@ -20,7 +20,8 @@ from __future__ import annotations
 import random
 import warnings
 from collections.abc import Callable, Mapping
-from typing import Any
+from pathlib import Path
+from typing import Any, TypeVar
 
 import numpy as np
 import torch
@@ -43,6 +44,9 @@ from fastslow.experiments.rundir import MetricsLogger, RunDir
 __all__ = ["Checkpointer"]
 
 FORMAT = 1
+
+#: What a loop's collector factory builds: a collector, or ``None`` (a probe has none).
+C = TypeVar("C", bound="Collector | None")
 
 
 class Checkpointer:
@@ -109,9 +113,7 @@ class Checkpointer:
         """Whether this loop starts from a checkpoint."""
         return self.saved is not None
 
-    def start(
-        self, parts: Mapping[str, Any], make_collector: Callable[[], Collector | None]
-    ) -> Any:
+    def start(self, parts: Mapping[str, Any], make_collector: Callable[[], C]) -> C:
         """Build the loop's collector; on resume, restore every part around it.
 
         The order matters for a bit-identical resume: the ``envs`` part first (its
@@ -122,7 +124,7 @@ class Checkpointer:
 
         Args:
             parts: The loop's stateful parts by name.
-            make_collector: Builds the collector.
+            make_collector: Builds the collector (a probe's returns ``None``).
 
         Returns:
             The collector.
@@ -170,8 +172,8 @@ class Checkpointer:
         self,
         pre: Pretrained,
         parts: Mapping[str, Any],
-        make_collector: Callable[[], Collector | None],
-    ) -> Any:
+        make_collector: Callable[[], C],
+    ) -> C:
         first = {n: parts[n] for n in parts if n in self.BEFORE_COLLECTOR}
         init_parts(first, pre)
         collector = make_collector()
@@ -212,7 +214,7 @@ class Checkpointer:
         collector: Collector | None = None,
         *,
         boundary: bool = True,
-    ) -> Any:
+    ) -> Path:
         """Write a checkpoint of ``parts`` at ``step`` now; returns its path."""
         frames: dict[str, Any] = {}
         if collector is not None:

@@ -28,9 +28,12 @@ import csv
 import json
 from collections import defaultdict
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 from fastslow.config import from_dict
+
+if TYPE_CHECKING:
+    from fastslow.experiments.figures import RunInfo
 
 __all__ = ["COLUMNS", "agent_id", "read_data", "write_data"]
 
@@ -55,7 +58,7 @@ COLUMNS = [
 ]
 
 
-def agent_id(run: Any, figure: int, name: str = "") -> str:
+def agent_id(run: RunInfo, figure: int, name: str = "") -> str:
     """The stable agent identifier of a run in a figure's data (see the module doc).
 
     Args:
@@ -104,7 +107,7 @@ def _wall_clock(run: Any, status: dict[str, Any]) -> float | None:
     return float(timed[-1]["time"]) - start
 
 
-def write_data(runs: list[Any], figure: int, path: str | Path, name: str | None = None) -> Path:
+def write_data(runs: list[RunInfo], figure: int, path: str | Path, name: str | None = None) -> Path:
     """Write the runs' evaluations (Fig. 8: model errors) as ``path`` (CSV).
 
     Args:
@@ -174,7 +177,7 @@ def write_data(runs: list[Any], figure: int, path: str | Path, name: str | None 
     return path
 
 
-def read_data(path: str | Path) -> list[Any]:
+def read_data(path: str | Path) -> list[RunInfo]:
     """The runs of a CSV written by :func:`write_data`, as the figures read run dirs.
 
     Raises:

@@ -31,7 +31,7 @@ from datetime import datetime, timezone
 from pathlib import Path
 from typing import Any
 
-from fastslow.config import ConfigError, from_dict, to_dict
+from fastslow.config import Config, ConfigError, from_dict, to_dict
 from fastslow.experiments.checkpoint import CheckpointError, CheckpointStore
 
 __all__ = [
@@ -220,7 +220,7 @@ def export_pretrained(
     return path
 
 
-def packaged_config(meta: dict[str, Any]) -> Any:
+def packaged_config(meta: dict[str, Any]) -> Config:
     """The pretraining run's config from a sidecar.
 
     Raises:

@@ -231,10 +231,14 @@ def _job_env(threads: int) -> dict[str, str]:
     return env
 
 
+#: ``done(i, rc, seconds)``: job ``i`` of the list ended with exit status ``rc``.
+JobDone = Callable[[int, int, float], object]
+
+
 class Launcher(Protocol):
     """Runs a list of commands; calls ``done(i, rc, seconds)`` as each ends."""
 
-    def launch(self, jobs: list[tuple[list[str], Path]], done: Any) -> None: ...
+    def launch(self, jobs: list[tuple[list[str], Path]], done: JobDone) -> None: ...
 
 
 class LocalLauncher:
@@ -261,7 +265,7 @@ class LocalLauncher:
             raise SweepError(f"--jobs and --threads must be >= 1, got {jobs} and {threads}")
         self.jobs, self.threads = jobs, threads
 
-    def launch(self, jobs: list[tuple[list[str], Path]], done: Any) -> None:
+    def launch(self, jobs: list[tuple[list[str], Path]], done: JobDone) -> None:
         """Run every command; return when all have ended."""
         pending = list(enumerate(jobs))
         running: dict[int, tuple[subprocess.Popen, float, Any]] = {}
@@ -317,7 +321,7 @@ class RayLauncher:
             raise SweepError('--launcher ray needs Ray: pip install "fastslow[ray]"') from exc
         self.address, self.threads, self.num_cpus = address, threads, num_cpus
 
-    def launch(self, jobs: list[tuple[list[str], Path]], done: Any) -> None:
+    def launch(self, jobs: list[tuple[list[str], Path]], done: JobDone) -> None:
         """Submit every command; return when all have ended."""
         import ray
 

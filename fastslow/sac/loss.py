@@ -32,6 +32,7 @@ from typing import Any
 
 import torch
 from tensordict import TensorDict, TensorDictBase
+from tensordict.nn import ProbabilisticTensorDictSequential, TensorDictModule
 from torch import Tensor, nn
 from torchrl.modules import TanhNormal
 from torchrl.objectives import SACLoss
@@ -74,7 +75,12 @@ class FastSACLoss(SACLoss):
         torch.Size([])
     """
 
-    def __init__(self, actor_network: Any, qvalue_network: Any, **kwargs: Any) -> None:
+    def __init__(
+        self,
+        actor_network: ProbabilisticTensorDictSequential,
+        qvalue_network: TensorDictModule,
+        **kwargs: Any,
+    ) -> None:
         if kwargs.get("value_network") is not None:
             raise TypeError("FastSACLoss: the v1 loss (a value network) is not supported")
         if kwargs.get("num_qvalue_nets", 2) < 1:
@@ -126,8 +132,14 @@ class FastSACLoss(SACLoss):
         # each layer's own activation instance (a LeakyReLU keeps its slope)
         self.__dict__["_q_acts"] = [activation_fn(a) for _, a in pairs if a is not None]
 
-    def make_value_estimator(self, value_type: ValueEstimators | None = None, **hp: Any) -> Any:
-        """As ``SACLoss``; only TD(0) (the default), whose target the fast path computes."""
+    def make_value_estimator(
+        self, value_type: ValueEstimators | None = None, **hp: Any
+    ) -> FastSACLoss | None:
+        """As ``SACLoss``; only TD(0) (the default), whose target the fast path computes.
+
+        Returns what ``SACLoss``'s does: the loss itself where TorchRL handled the call
+        whole (an estimator instance or class was passed), else ``None``.
+        """
         if value_type not in (None, ValueEstimators.TD0):
             raise ValueError(
                 f"FastSACLoss computes the TD(0) target only, got {value_type}; "

@@ -20,7 +20,7 @@ and drive env 0, the one env of an unbatched env.
 from __future__ import annotations
 
 from collections.abc import Callable, Iterator, Sequence
-from typing import Any, Generic, TypeVar
+from typing import TYPE_CHECKING, Any, Generic, TypeVar
 
 import torch
 from tensordict import TensorDictBase
@@ -29,6 +29,9 @@ from torchrl.data.tensor_specs import Categorical
 from torchrl.envs import Transform
 
 from fastslow import keys
+
+if TYPE_CHECKING:
+    from fastslow.models import GaussianEnsemble
 
 __all__ = ["DetectorTransform", "OracleDetector", "PerEnv"]
 
@@ -104,12 +107,12 @@ class DetectorTransform(Transform):
     """
 
     @property
-    def model(self) -> Any:
+    def model(self) -> GaussianEnsemble | None:
         """The dynamics model the detector reads, or ``None`` (not armed)."""
         return self.__dict__.get("_watched_model")
 
     @model.setter
-    def model(self, value: Any) -> None:
+    def model(self, value: GaussianEnsemble | None) -> None:
         self.__dict__["_watched_model"] = value
 
     def __setattr__(self, name: str, value: Any) -> None:

@@ -30,6 +30,7 @@ from typing import Any
 from tensordict import TensorDictBase
 
 from fastslow import keys
+from fastslow.models import GaussianEnsemble
 from fastslow.switching.detectors import DetectorTransform
 from fastslow.switching.evidence import EvidenceRecorder
 
@@ -60,7 +61,7 @@ class DetectorWatch:
     def __iter__(self) -> Iterator[DetectorTransform]:
         return iter(self.detectors.values())
 
-    def arm(self, model: Any) -> None:
+    def arm(self, model: GaussianEnsemble | None) -> None:
         """Give the detectors the fitted model (``None``: not fitted yet, nothing changes)."""
         if model is not None:
             for det in self.detectors.values():
