@@ -6,8 +6,9 @@
 # against the kept pretraining's six (docs/results/data/pretrain_kept.csv):
 #   fastslow sweep recipes/paper/sac_model_free_cpu.yaml --seeds 0 1 2 3 4 5 --threads 1
 # Measured wall clock on the 2-core dev machine, one thread, two runs at a time: 984-1,063 s
-# per seed (seeds 0-2, 2026-12-18, AMD EPYC) and 439-478 s (seeds 3-5, 2026-12-23, a
-# faster AMD EPYC host, where a re-run of seed 0 gave the evaluations of 2026-12-18);
+# per seed (seeds 0-2, 2026-12-18, AMD EPYC) and 439-478 s (seeds 3-5, 2026-12-23, AMD
+# EPYC, after the SAC update path was made faster; a re-run of seed 0 gave the
+# evaluations of 2026-12-18; the two days' wall clocks are not a speed comparison);
 # wall_clock_s in docs/results/data/sample_efficiency_cpu.csv.
 env:
   name: HalfCheetah-v5

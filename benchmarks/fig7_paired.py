@@ -1,0 +1,113 @@
+"""Fig. 7 paired: the combined agent (oracle) minus SAC on the same gravity and seed.
+
+    python benchmarks/fig7_paired.py [--data docs/results/data/fig7.csv]
+
+Reads Fig. 7's committed evaluation rows (``fastslow plot --save-data`` format). Per
+gravity it prints, for each agent over the seeds it has, the IQM and 95 % bootstrap
+interval (``fastslow.experiments.stats.aggregate``) of the first evaluation after the
+change and of the window's mean (every evaluation after the change), then the paired gap
+combined minus SAC over the seeds both have; then the paired gaps over the lower
+gravities (4.81, 6.81: the paper's C3b) and the higher ones (12.81, 14.81: C3a), one gap
+per seed (the mean of its gaps at the group's gravities, so that a seed counts once),
+over seed subsets: 0-2 and 3-5, and the seeds whose pretrained SAC runs (0, 1, 3, 5:
+their pretraining's last evaluation is above 700, ``docs/results/data/pretrain_kept.csv``)
+against the two whose does not (2, 4). Each line names the seeds it pairs (a seed counts
+only where both agents have every gravity of the group). Runs are those of Fig. 7's
+recipes (``run`` starting ``fig7_combined_cpu/`` and ``fig7_sac_cpu/``).
+"""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import statistics
+from collections import defaultdict
+from pathlib import Path
+
+from fastslow.experiments.stats import aggregate
+
+GRAVITIES = ("4.81", "6.81", "12.81", "14.81")
+GROUPS = {"lower (4.81, 6.81)": ("4.81", "6.81"), "higher (12.81, 14.81)": ("12.81", "14.81")}
+SUBSETS = {
+    "all seeds": (0, 1, 2, 3, 4, 5),
+    "seeds 0-2": (0, 1, 2),
+    "seeds 3-5": (3, 4, 5),
+    "seeds 0,1,3,5": (0, 1, 3, 5),
+    "seeds 2,4": (2, 4),
+}
+Key = tuple[str, int]
+
+
+def windows(rows: list[dict[str, str]], agent: str, prefix: str) -> dict[Key, tuple[float, float]]:
+    """(gravity, seed) -> (first evaluation after the change, mean over the window)."""
+    runs: dict[Key, list[dict[str, str]]] = defaultdict(list)
+    names: dict[Key, set[str]] = defaultdict(set)
+    for r in rows:
+        if r["agent"] == agent and r["run"].startswith(prefix):
+            key = (f"{float(r['gravity']):.2f}", int(r["seed"]))
+            runs[key].append(r)
+            names[key].add(r["run"])
+    out = {}
+    for key, rr in runs.items():
+        if len(names[key]) > 1:
+            raise SystemExit(f"{agent} at {key}: more than one run: {sorted(names[key])}")
+        change = int(rr[0]["change_step"])
+        after = [
+            float(r["eval_return"])
+            for r in sorted(rr, key=lambda r: int(r["step"]))
+            if int(r["step"]) > change
+        ]
+        out[key] = (after[0], statistics.mean(after))
+    return out
+
+
+def fmt(values: list[float]) -> str:
+    """IQM [low, high] of values, with their count, mean and how many are above zero."""
+    a = aggregate(values)
+    above = sum(v > 0 for v in values)
+    return (
+        f"{a.iqm:.1f} [{a.low:.1f}, {a.high:.1f}] (n={len(values)}, "
+        f"mean {statistics.mean(values):.1f}, {above} of {len(values)} > 0)"
+    )
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--data", type=Path, default=Path("docs/results/data/fig7.csv"))
+    args = parser.parse_args()
+    with args.data.open() as f:
+        rows = list(csv.DictReader(f))
+    combined = windows(rows, "combined", "fig7_combined_cpu/")
+    sac = windows(rows, "sac", "fig7_sac_cpu/")
+    for g in GRAVITIES:
+        print(f"== gravity {g}")
+        for name, d in (("combined", combined), ("sac", sac)):
+            seeds = sorted(s for gg, s in d if gg == g)
+            if not seeds:
+                continue
+            per_seed = ", ".join(f"s{s} {d[(g, s)][0]:.1f}/{d[(g, s)][1]:.1f}" for s in seeds)
+            print(f"  {name:8} first/window per seed: {per_seed}")
+            print(f"  {'':8} first  {fmt([d[(g, s)][0] for s in seeds])}")
+            print(f"  {'':8} window {fmt([d[(g, s)][1] for s in seeds])}")
+        pairs = sorted(k for k in combined if k in sac and k[0] == g)
+        if not pairs:
+            continue
+        gaps = ", ".join(f"s{k[1]} {combined[k][1] - sac[k][1]:+.1f}" for k in pairs)
+        print(f"  paired window gap combined - sac per seed: {gaps}")
+        print(f"  paired window gap {fmt([combined[k][1] - sac[k][1] for k in pairs])}")
+        print(f"  paired first gap  {fmt([combined[k][0] - sac[k][0] for k in pairs])}")
+    print("== paired combined - sac: one gap per seed, its mean over the group's gravities")
+    for gname, gs in GROUPS.items():
+        for sname, subset in SUBSETS.items():
+            seeds = [s for s in subset if all((g, s) in combined and (g, s) in sac for g in gs)]
+            if not seeds:
+                continue
+            window = [statistics.mean(combined[g, s][1] - sac[g, s][1] for g in gs) for s in seeds]
+            first = [statistics.mean(combined[g, s][0] - sac[g, s][0] for g in gs) for s in seeds]
+            used = ",".join(map(str, seeds))
+            print(f"  {gname:22} {sname:14} (seeds {used}) window {fmt(window)}")
+            print(f"  {'':22} {'':14} {'':{len(used) + 9}} first  {fmt(first)}")
+
+
+if __name__ == "__main__":
+    main()
