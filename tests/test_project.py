@@ -54,19 +54,26 @@ ANY_ALLOWED = {
 ANY_FORMS = re.compile(r"\b(dict|Mapping)\[str, Any\]")
 
 
-def _public_any(path: Path) -> list[str]:
-    """``Any`` in the public signatures and class attributes of one module."""
+def _public_any(path: Path, allowed_seen: set[str]) -> list[str]:
+    """``Any`` in the public signatures and class attributes of one module.
+
+    Entries of :data:`ANY_ALLOWED` met here go into ``allowed_seen`` instead.
+    """
     import ast
 
     rel = path.relative_to(ROOT).as_posix()
     found: list[str] = []
 
     def check(where: str, ann: ast.expr | None) -> None:
-        if ann is None:
+        if ann is None:  # unannotated: Any by default
+            found.append(f"{rel} {where}: not annotated")
             return
         text = ast.unparse(ann)
-        if re.search(r"\bAny\b", ANY_FORMS.sub("", text)) and f"{rel} {where}" not in ANY_ALLOWED:
-            found.append(f"{rel} {where}: {text}")
+        if re.search(r"\bAny\b", ANY_FORMS.sub("", text)):
+            if f"{rel} {where}" in ANY_ALLOWED:
+                allowed_seen.add(f"{rel} {where}")
+            else:
+                found.append(f"{rel} {where}: {text}")
 
     def visit(node: ast.AST, prefix: str) -> None:
         for n in ast.iter_child_nodes(node):
@@ -77,8 +84,14 @@ def _public_any(path: Path) -> list[str]:
                 if n.name.startswith("_") and not dunder:
                     continue
                 a = n.args
-                for arg in a.posonlyargs + a.args + a.kwonlyargs:
+                args = a.posonlyargs + a.args + a.kwonlyargs
+                if isinstance(node, ast.ClassDef) and args and args[0].arg in ("self", "cls"):
+                    args = args[1:]
+                for arg in args:
                     check(f"{prefix}{n.name} {arg.arg}", arg.annotation)
+                for star in (a.vararg, a.kwarg):  # *args / **kwargs: Any is fine, none is not
+                    if star is not None and star.annotation is None:
+                        check(f"{prefix}{n.name} *{star.arg}", None)
                 check(f"{prefix}{n.name} -> return", n.returns)
             elif isinstance(n, ast.AnnAssign) and isinstance(node, ast.ClassDef):
                 check(f"{prefix}{ast.unparse(n.target)}", n.annotation)
@@ -88,10 +101,16 @@ def _public_any(path: Path) -> list[str]:
 
 
 def test_public_signatures_say_what_they_take() -> None:
-    # *args / **kwargs: Any and the forms of ANY_FORMS pass; anything else needs a type
-    # (or a line in ANY_ALLOWED that says why it cannot have one)
-    found = [f for p in sorted((ROOT / "fastslow").rglob("*.py")) for f in _public_any(p)]
-    assert not found, "public signatures typed Any:\n" + "\n".join(found)
+    # every public parameter and return is annotated; *args / **kwargs: Any and the forms
+    # of ANY_FORMS pass; anything else needs a type (or a line in ANY_ALLOWED saying why
+    # it cannot have one). Module-level functions and public classes' methods and
+    # attributes are read, nested blocks (if/try at module level) are not: none exist.
+    files = sorted((ROOT / "fastslow").rglob("*.py"))
+    assert len(files) > 50, files
+    seen: set[str] = set()
+    found = [f for p in files for f in _public_any(p, seen)]
+    assert not found, "public signatures typed Any or not annotated:\n" + "\n".join(found)
+    assert seen == ANY_ALLOWED, f"stale ANY_ALLOWED entries: {sorted(ANY_ALLOWED - seen)}"
 
 
 def test_docs_build_strict(tmp_path: Path) -> None:
