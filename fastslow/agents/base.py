@@ -19,10 +19,11 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 from dataclasses import dataclass, field
-from typing import TYPE_CHECKING, Any, Protocol, runtime_checkable
+from typing import TYPE_CHECKING, Any, Protocol, TypeAlias, runtime_checkable
 
 from tensordict import TensorDictBase
 from tensordict.nn import TensorDictModuleBase
+from torchrl.envs.utils import RandomPolicy
 
 from fastslow.state import load_into, state_of
 from fastslow.timing import Stopwatch
@@ -30,7 +31,11 @@ from fastslow.timing import Stopwatch
 if TYPE_CHECKING:
     from fastslow.models import GaussianEnsemble
 
-__all__ = ["Agent", "AgentBase", "Evaluation", "Steps", "last_change"]
+__all__ = ["Agent", "AgentBase", "Evaluation", "Policy", "Steps", "last_change"]
+
+#: What an agent acts or is evaluated with: a TensorDict module, or TorchRL's
+#: ``RandomPolicy`` (the random agent's; it draws from the env's action spec).
+Policy: TypeAlias = TensorDictModuleBase | RandomPolicy
 
 
 @dataclass
@@ -44,7 +49,7 @@ class Evaluation:
         extra: More metrics for the evaluation's line (e.g. the mode it evaluates).
     """
 
-    policy: TensorDictModuleBase
+    policy: Policy
     batched: bool = False
     extra: dict[str, Any] = field(default_factory=dict)
 
@@ -61,7 +66,7 @@ class Agent(Protocol):
     """The protocol the runner drives (see the module docstring)."""
 
     #: The policy that acts in the training env.
-    policy: TensorDictModuleBase
+    policy: Policy
     #: Steps to act at random first (a collector's ``init_random_frames``), or None.
     random_steps: int | None
 
@@ -107,7 +112,7 @@ class AgentBase:
             curve starts at step 0).
     """
 
-    policy: TensorDictModuleBase
+    policy: Policy
     random_steps: int | None = None
     evaluate_first: bool = False
     loop: Steps

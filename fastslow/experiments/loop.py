@@ -29,6 +29,7 @@ from torchrl.envs import SerialEnv, TransformedEnv
 
 from fastslow import keys
 from fastslow.agents import AgentBase, ModelErrorProbe, evaluate, evaluate_batch
+from fastslow.agents.base import Policy
 from fastslow.config import Config
 from fastslow.devices import on_device
 from fastslow.envs import DynamicsShift, make_env
@@ -98,9 +99,7 @@ class RealEnvs:
             )
         return self._batch_env
 
-    def collector(
-        self, cfg: Config, policy: TensorDictModuleBase, random_steps: int | None
-    ) -> Collector:
+    def collector(self, cfg: Config, policy: Policy, random_steps: int | None) -> Collector:
         """A TorchRL collector on the training env: one episode per batch.
 
         Args:
@@ -185,7 +184,7 @@ class RealEnvs:
     def evaluate(
         self,
         ctx: RunContext,
-        policy: TensorDictModuleBase,
+        policy: Policy,
         step: int,
         extra: dict[str, Any] | None = None,
         *,
@@ -271,7 +270,7 @@ class EpisodeLog:
         self.last_eval = dict(state["last_eval"])
         self._tick = time.perf_counter()
 
-    def timed_policy(self, policy: TensorDictModuleBase) -> TensorDictModuleBase:
+    def timed_policy(self, policy: Policy) -> Policy:
         """``policy`` for the collector, its forward time added to ``time/act_s``.
 
         ``time/collect_s`` holds acting and env stepping together; this separates the
@@ -298,7 +297,7 @@ class EpisodeLog:
         steps: int,
         metrics: dict[str, Any],
         *,
-        eval_policy: TensorDictModuleBase,
+        eval_policy: Policy | None,
         eval_extra: dict[str, Any] | None = None,
         eval_batched: bool = False,
     ) -> dict[str, Any] | None:
@@ -311,6 +310,8 @@ class EpisodeLog:
         metrics.update({f"env/{k}": v for k, v in self.envs.shift.values.items()})
         ran = None
         if step >= self.next_eval or step >= cfg.agent.total_steps:
+            if eval_policy is None:
+                raise ValueError(f"an evaluation is due at step {step} and eval_policy is None")
             with self.watch.timed("eval"):
                 ran = self.envs.evaluate(
                     self.ctx, eval_policy, step, extra=eval_extra, batched=eval_batched

@@ -132,20 +132,18 @@ class FastSACLoss(SACLoss):
         # each layer's own activation instance (a LeakyReLU keeps its slope)
         self.__dict__["_q_acts"] = [activation_fn(a) for _, a in pairs if a is not None]
 
-    def make_value_estimator(
-        self, value_type: ValueEstimators | None = None, **hp: Any
-    ) -> FastSACLoss | None:
+    def make_value_estimator(self, value_type: ValueEstimators | None = None, **hp: Any) -> None:
         """As ``SACLoss``; only TD(0) (the default), whose target the fast path computes.
 
-        Returns what ``SACLoss``'s does: the loss itself where TorchRL handled the call
-        whole (an estimator instance or class was passed), else ``None``.
+        Any other type, an estimator instance or class among them, is refused before
+        ``SACLoss`` sees it, so this returns ``None``, as ``SACLoss`` does for TD(0).
         """
         if value_type not in (None, ValueEstimators.TD0):
             raise ValueError(
                 f"FastSACLoss computes the TD(0) target only, got {value_type}; "
                 "use sac.loss=torchrl for other estimators"
             )
-        return super().make_value_estimator(value_type, **hp)
+        super().make_value_estimator(value_type, **hp)
 
     # ------------------------------------------------------------------ tensor pieces
     def _sample(self, obs: Tensor) -> tuple[Tensor, Tensor]:
