@@ -1,6 +1,7 @@
 # Fig. 7, the SAC-only comparison at the CPU scale: the protocol of
 # fig7_combined_cpu.yaml (same pretraining, same change) with MBPO SAC acting and
-# training throughout. Three seeds (the paper's count):
+# training throughout. Three seeds (the paper's count; seeds 3-5 as well pair it with the
+# combined agent's six):
 #   fastslow sweep recipes/paper/fig7_sac_cpu.yaml --seeds 0 1 2 --threads 1 \
 #       --grid env.shifts.0.gravity=4.81,6.81,12.81,14.81
 # The learned-detector issue's other shifts, every detector watching (its detector table):
@@ -10,7 +11,9 @@
 #   (and --root runs/fig7_sac_friction with friction_scale: 0.5)
 # Measured wall clock on the 2-core dev machine, one thread, two runs at a time: 766-1,250 s
 # (g = 4.81, 6.81 and 12.81, seeds 0-2, with switching.watch=[mbcd,learned,bias,evidence],
-# 2026-12-18, AMD EPYC; wall_clock_s in docs/results/data/fig7.csv).
+# 2026-12-18, AMD EPYC) and 329-419 s (seeds 3-5, the four gravities, the same watchers,
+# 2026-12-23, AMD EPYC, after the SAC update path was made faster; beyond the paper's 3
+# seeds, for a paired comparison); wall_clock_s in docs/results/data/fig7.csv.
 # The pretraining of each seed is kept in the repository, made small with all of its
 # D_real (docs/results/pretrained/fig5_sac_cpu-s<seed>.pt; run from the repository root).
 # Seeds without a file there: pretrain and package them first:
