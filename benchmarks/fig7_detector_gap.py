@@ -21,6 +21,7 @@ import argparse
 import csv
 import statistics
 from collections import defaultdict
+from collections.abc import Callable
 from pathlib import Path
 
 from fastslow.experiments.stats import aggregate
@@ -37,6 +38,8 @@ def windows(rows: list[dict[str, str]], agent: str, prefix: str) -> dict[Key, tu
             runs[(f"{float(r['gravity']):.2f}", int(r["seed"]))].append(r)
     out = {}
     for key, rr in runs.items():
+        if len(names := {r["run"] for r in rr}) > 1:
+            raise SystemExit(f"{agent} at {key}: more than one run: {sorted(names)}")
         change = int(rr[0]["change_step"])
         after = [
             float(r["eval_return"])
@@ -52,6 +55,23 @@ def fmt(values: list[float]) -> str:
     a = aggregate(values)
     mean = statistics.mean(values)
     return f"{a.iqm:.1f} [{a.low:.1f}, {a.high:.1f}] (n={len(values)}, mean {mean:.1f})"
+
+
+def print_agent(
+    name: str,
+    d: dict[Key, tuple[float, float]],
+    g: str,
+    fmt: Callable[[list[float]], str] = fmt,
+    width: int = 12,
+) -> None:
+    """One agent's first and window values at gravity ``g``: per seed, then their IQM."""
+    seeds = sorted(s for gg, s in d if gg == g)
+    if not seeds:
+        return
+    per_seed = ", ".join(f"s{s} {d[(g, s)][0]:.1f}/{d[(g, s)][1]:.1f}" for s in seeds)
+    print(f"  {name:{width}} first/window per seed: {per_seed}")
+    print(f"  {'':{width}} first  {fmt([d[(g, s)][0] for s in seeds])}")
+    print(f"  {'':{width}} window {fmt([d[(g, s)][1] for s in seeds])}")
 
 
 def main() -> None:
@@ -75,13 +95,7 @@ def main() -> None:
     for g in GRAVITIES:
         print(f"== gravity {g}")
         for name, d in (("own detector", own), ("oracle", oracle), ("sac", sac)):
-            seeds = sorted(s for gg, s in d if gg == g)
-            if not seeds:
-                continue
-            per_seed = ", ".join(f"s{s} {d[(g, s)][0]:.1f}/{d[(g, s)][1]:.1f}" for s in seeds)
-            print(f"  {name:12} first/window per seed: {per_seed}")
-            print(f"  {'':12} first  {fmt([d[(g, s)][0] for s in seeds])}")
-            print(f"  {'':12} window {fmt([d[(g, s)][1] for s in seeds])}")
+            print_agent(name, d, g)
         paired = sorted(k for k in own if k in oracle and k[0] == g)
         gaps = [own[k][1] - oracle[k][1] for k in paired]
         print(f"  paired window gap own - oracle {fmt(gaps)}, summed {sum(gaps):.1f}")

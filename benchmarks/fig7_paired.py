@@ -21,8 +21,9 @@ from __future__ import annotations
 import argparse
 import csv
 import statistics
-from collections import defaultdict
 from pathlib import Path
+
+from fig7_detector_gap import print_agent, windows  # benchmarks/, beside this script
 
 from fastslow.experiments.stats import aggregate
 
@@ -35,30 +36,6 @@ SUBSETS = {
     "seeds 0,1,3,5": (0, 1, 3, 5),
     "seeds 2,4": (2, 4),
 }
-Key = tuple[str, int]
-
-
-def windows(rows: list[dict[str, str]], agent: str, prefix: str) -> dict[Key, tuple[float, float]]:
-    """(gravity, seed) -> (first evaluation after the change, mean over the window)."""
-    runs: dict[Key, list[dict[str, str]]] = defaultdict(list)
-    names: dict[Key, set[str]] = defaultdict(set)
-    for r in rows:
-        if r["agent"] == agent and r["run"].startswith(prefix):
-            key = (f"{float(r['gravity']):.2f}", int(r["seed"]))
-            runs[key].append(r)
-            names[key].add(r["run"])
-    out = {}
-    for key, rr in runs.items():
-        if len(names[key]) > 1:
-            raise SystemExit(f"{agent} at {key}: more than one run: {sorted(names[key])}")
-        change = int(rr[0]["change_step"])
-        after = [
-            float(r["eval_return"])
-            for r in sorted(rr, key=lambda r: int(r["step"]))
-            if int(r["step"]) > change
-        ]
-        out[key] = (after[0], statistics.mean(after))
-    return out
 
 
 def fmt(values: list[float]) -> str:
@@ -82,13 +59,7 @@ def main() -> None:
     for g in GRAVITIES:
         print(f"== gravity {g}")
         for name, d in (("combined", combined), ("sac", sac)):
-            seeds = sorted(s for gg, s in d if gg == g)
-            if not seeds:
-                continue
-            per_seed = ", ".join(f"s{s} {d[(g, s)][0]:.1f}/{d[(g, s)][1]:.1f}" for s in seeds)
-            print(f"  {name:8} first/window per seed: {per_seed}")
-            print(f"  {'':8} first  {fmt([d[(g, s)][0] for s in seeds])}")
-            print(f"  {'':8} window {fmt([d[(g, s)][1] for s in seeds])}")
+            print_agent(name, d, g, fmt, width=8)
         pairs = sorted(k for k in combined if k in sac and k[0] == g)
         if not pairs:
             continue
