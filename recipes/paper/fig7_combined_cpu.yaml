@@ -1,5 +1,6 @@
 # Fig. 7, the combined (fast-slow) agent after a gravity change, at the CPU scale. Six
-# seeds (the paper's count), each from the CPU-scale pretraining of its seed:
+# seeds (the paper's count; seeds 6-7 as well pair it with SAC on eight), each from the
+# CPU-scale pretraining of its seed:
 #   fastslow sweep recipes/paper/fig5_sac_cpu.yaml --seeds 0 1 2 3 4 5 --threads 1 \
 #       "switching.watch=[mbcd,learned,bias,evidence]"
 #   fastslow sweep recipes/paper/fig7_combined_cpu.yaml --seeds 0 1 2 3 4 5 \
@@ -13,6 +14,7 @@
 # on the cores: 1,613-2,874 s (seeds 0-2 at 4.81, 6.81 and 12.81, 4.81 seeds 3-5, 6.81
 # seeds 3-4; an offline replay, a CI run or tests beside), 4,781 s for 6.81 seed 1 (three
 # other processes), 2,549-3,351 s at 14.81 seeds 0-2 (a CI run and two other runs);
+# Seeds 6-7 (2026-12-24, AMD EPYC, two runs at a time, light work beside): 329-373 s;
 # wall_clock_s in docs/results/data/fig7.csv.
 # With switching.detector=learned (2026-12-23, AMD EPYC, one thread, two runs at a time):
 # 290-327 s where the agent never switched, 629-689 s where it did

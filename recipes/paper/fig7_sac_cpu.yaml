@@ -13,7 +13,9 @@
 # (g = 4.81, 6.81 and 12.81, seeds 0-2, with switching.watch=[mbcd,learned,bias,evidence],
 # 2026-12-18, AMD EPYC) and 329-419 s (seeds 3-5, the four gravities, the same watchers,
 # 2026-12-23, AMD EPYC, after the SAC update path was made faster; beyond the paper's 3
-# seeds, for a paired comparison); wall_clock_s in docs/results/data/fig7.csv.
+# seeds, for a paired comparison); 164-192 s (seeds 6-7, 2026-12-24, AMD EPYC, the same
+# watchers; 169-274 s for their body-mass and friction runs); wall_clock_s in
+# docs/results/data/fig7.csv.
 # The pretraining of each seed is kept in the repository, made small with all of its
 # D_real (docs/results/pretrained/fig5_sac_cpu-s<seed>.pt; run from the repository root).
 # Seeds without a file there: pretrain and package them first:
