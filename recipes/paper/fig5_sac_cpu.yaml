@@ -12,7 +12,7 @@
 # HalfCheetah): SAC updates are the largest share of a run's time. Model fits: the
 # paper's 100 epochs with early stopping for the first fit, then refits bounded by
 # model.refit_steps (docs/model.md). 10 evaluation episodes every 2,500 steps, as in
-# the paper's figures. Six seeds: Fig. 7 needs six independent combined agents (seeds
+# the paper's figures. Eight seeds: Fig. 7 needs six independent combined agents (seeds
 # 6-7 added 2026-12-23 to pair Fig. 7 on eight).
 # Measured wall clock (2-core dev machine, one thread, two runs at a time): 2,275-2,620 s
 # per seed, seeds 0-2 of the kept pretraining (2026-12-17, AMD EPYC; wall_clock_s in
