@@ -9,7 +9,7 @@ change and of the window's mean (every evaluation after the change), then the pa
 combined minus SAC over the seeds both have; then the paired gaps over the lower
 gravities (4.81, 6.81: the paper's C3b) and the higher ones (12.81, 14.81: C3a), one gap
 per seed (the mean of its gaps at the group's gravities, so that a seed counts once),
-over seed subsets: all seeds, the paper's batches 0-2 and 3-5 and the later 6-7, and the
+over seed subsets: all seeds, the paper's batches 0-2 and 3-5 and the later 6-7 and 8-9, and the
 seeds whose pretrained SAC runs against those whose does not (its pretraining's last
 evaluation above ``RUNS_ABOVE`` = 700 or not, read from ``--pretrain``,
 ``docs/results/data/pretrain_kept.csv``). Each line names the seeds it pairs (a seed counts
@@ -30,7 +30,12 @@ from fastslow.experiments.stats import aggregate
 
 GRAVITIES = ("4.81", "6.81", "12.81", "14.81")
 GROUPS = {"lower (4.81, 6.81)": ("4.81", "6.81"), "higher (12.81, 14.81)": ("12.81", "14.81")}
-BATCHES = {"seeds 0-2": (0, 1, 2), "seeds 3-5": (3, 4, 5), "seeds 6-7": (6, 7)}
+BATCHES = {
+    "seeds 0-2": (0, 1, 2),
+    "seeds 3-5": (3, 4, 5),
+    "seeds 6-7": (6, 7),
+    "seeds 8-9": (8, 9),
+}
 #: A pretrained SAC "runs" where its pretraining's last evaluation is above this.
 RUNS_ABOVE = 700.0
 
