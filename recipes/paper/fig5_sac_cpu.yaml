@@ -1,7 +1,7 @@
 # Fig. 5, SAC curve, at the CPU scale (docs/results.md "CPU-scale protocol"); also the
 # shared pretraining of the CPU-scale Figs. 6-8, which start from its end through
 # run.init_from (one run per seed):
-#   fastslow sweep recipes/paper/fig5_sac_cpu.yaml --seeds 0 1 2 3 4 5 6 7 --threads 1 \
+#   fastslow sweep recipes/paper/fig5_sac_cpu.yaml --seeds 0 1 2 3 4 5 6 7 8 9 --threads 1 \
 #       "switching.watch=[mbcd,learned,bias,evidence]"
 # (the watchers change no metric; the runs from its end continue them:
 # switching.continue_detectors. Seeds 0-2 were pretrained before that, without them.)
@@ -12,12 +12,13 @@
 # HalfCheetah): SAC updates are the largest share of a run's time. Model fits: the
 # paper's 100 epochs with early stopping for the first fit, then refits bounded by
 # model.refit_steps (docs/model.md). 10 evaluation episodes every 2,500 steps, as in
-# the paper's figures. Eight seeds: Fig. 7 needs six independent combined agents (seeds
-# 6-7 added 2026-12-23 to pair Fig. 7 on eight).
+# the paper's figures. Ten seeds: Fig. 7 needs six independent combined agents (seeds
+# 6-7 added 2026-12-23 and 8-9 2026-12-24 to pair Fig. 7 on ten).
 # Measured wall clock (2-core dev machine, one thread, two runs at a time): 2,275-2,620 s
 # per seed, seeds 0-2 of the kept pretraining (2026-12-17, AMD EPYC; wall_clock_s in
 # docs/results/data/pretrain_kept.csv); 1,733-1,744 s for seeds 6-7 (2026-12-23, AMD EPYC,
-# light work beside); 2,238-3,523 s on an Intel Xeon, 2026-12-15
+# light work beside); 1,201-1,207 s for seeds 8-9 (2026-12-24, AMD EPYC with AVX-512, part
+# beside a CI run); 2,238-3,523 s on an Intel Xeon, 2026-12-15
 # (docs/results/data/refits_cpu.csv, summary rows; the longest with tests sharing the
 # cores); docs/results.md (CPU-scale protocol).
 env:

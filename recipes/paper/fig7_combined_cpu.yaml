@@ -1,9 +1,9 @@
 # Fig. 7, the combined (fast-slow) agent after a gravity change, at the CPU scale. Six
-# seeds (the paper's count; seeds 6-7 as well pair it with SAC on eight), each from the
+# seeds (the paper's count; seeds 6-9 as well pair it with SAC on ten), each from the
 # CPU-scale pretraining of its seed:
-#   fastslow sweep recipes/paper/fig5_sac_cpu.yaml --seeds 0 1 2 3 4 5 6 7 --threads 1 \
+#   fastslow sweep recipes/paper/fig5_sac_cpu.yaml --seeds 0 1 2 3 4 5 6 7 8 9 --threads 1 \
 #       "switching.watch=[mbcd,learned,bias,evidence]"
-#   fastslow sweep recipes/paper/fig7_combined_cpu.yaml --seeds 0 1 2 3 4 5 6 7 \
+#   fastslow sweep recipes/paper/fig7_combined_cpu.yaml --seeds 0 1 2 3 4 5 6 7 8 9 \
 #       --threads 1 --grid env.shifts.0.gravity=4.81,6.81,12.81,14.81
 # The paper's protocol scaled by 1/4 after the change: 5,000 steps instead of 20,000,
 # the SAC-adjusted planner acting for 2,500 (paper 10,000), SAC training again from 750
@@ -15,6 +15,7 @@
 # seeds 3-4; an offline replay, a CI run or tests beside), 4,781 s for 6.81 seed 1 (three
 # other processes), 2,549-3,351 s at 14.81 seeds 0-2 (a CI run and two other runs);
 # Seeds 6-7 (2026-12-24, AMD EPYC, two runs at a time, light work beside): 326-368 s;
+# seeds 8-9 (the same day, beside a bias-grid replay and tests for part): 435-490 s;
 # wall_clock_s in docs/results/data/fig7.csv.
 # With switching.detector=learned (2026-12-23, AMD EPYC, one thread, two runs at a time):
 # 290-327 s where the agent never switched, 629-689 s where it did

@@ -1,11 +1,11 @@
 # Fig. 7, the SAC-only comparison at the CPU scale: the protocol of
 # fig7_combined_cpu.yaml (same pretraining, same change) with MBPO SAC acting and
-# training throughout. Three seeds (the paper's count; seeds 3-7 as well pair it with the
-# combined agent's eight):
+# training throughout. Three seeds (the paper's count; seeds 3-9 as well pair it with the
+# combined agent's ten):
 #   fastslow sweep recipes/paper/fig7_sac_cpu.yaml --seeds 0 1 2 --threads 1 \
 #       --grid env.shifts.0.gravity=4.81,6.81,12.81,14.81
-#   (--seeds 0 1 2 3 4 5 6 7 with "switching.watch=[mbcd,learned,bias,evidence]" for the
-#   paired comparison on eight)
+#   (--seeds 0 1 2 3 4 5 6 7 8 9 with "switching.watch=[mbcd,learned,bias,evidence]" for the
+#   paired comparison on ten)
 # The learned-detector issue's other shifts, every detector watching (its detector table):
 #   fastslow sweep recipes/paper/fig7_sac_cpu.yaml --seeds 0 1 2 --threads 1 \
 #       --root runs/fig7_sac_mass 'env.shifts=[{at_step: 30000, body_mass_scale: 1.5}]' \
@@ -16,7 +16,7 @@
 # 2026-12-18, AMD EPYC) and 329-419 s (seeds 3-5, the four gravities, the same watchers,
 # 2026-12-23, AMD EPYC, after the SAC update path was made faster; beyond the paper's 3
 # seeds, for a paired comparison); 160-188 s (seeds 6-7, 2026-12-24, AMD EPYC, the same
-# watchers); wall_clock_s in docs/results/data/fig7.csv.
+# watchers) and 169-231 s (seeds 8-9, the same day); wall_clock_s in docs/results/data/fig7.csv.
 # The pretraining of each seed is kept in the repository, made small with all of its
 # D_real (docs/results/pretrained/fig5_sac_cpu-s<seed>.pt; run from the repository root).
 # Seeds without a file there: pretrain and package them first:
