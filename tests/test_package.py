@@ -128,21 +128,22 @@ def test_a_package_written_elsewhere_starts_a_planner_as_its_run_directory_does(
         load_pretrained(out / "pre-s{seed}.pt", seed=0)
 
 
-def test_the_kept_pretrainings_are_intact_and_end_where_their_committed_curves_do() -> None:
+def test_the_kept_pretrainings_are_intact_and_end_where_their_committed_curves_do(
+    root: str,
+) -> None:
     """Every file of ``docs/results/pretrained/`` (Figs. 6-8 start from them) is whole
     (its sidecar's sha256) and is the run whose curve ``pretrain_kept.csv`` holds: the
     same seed, run, commit and last evaluation."""
     import csv
     import hashlib
 
-    root = Path(__file__).resolve().parent.parent
-    with (root / "docs/results/data/pretrain_kept.csv").open() as f:
+    with Path(root, "docs/results/data/pretrain_kept.csv").open() as f:
         rows = list(csv.DictReader(f))
     last: dict[int, dict[str, str]] = {}
     for r in rows:
         if int(r["seed"]) not in last or int(r["step"]) > int(last[int(r["seed"])]["step"]):
             last[int(r["seed"])] = r
-    files = sorted((root / "docs/results/pretrained").glob("fig5_sac_cpu-s*.pt"))
+    files = sorted(Path(root, "docs/results/pretrained").glob("fig5_sac_cpu-s*.pt"))
     assert [int(p.stem.rsplit("-s", 1)[1]) for p in files] == sorted(last)
     for path in files:
         meta = json.loads(path.with_suffix(".json").read_text())
