@@ -229,6 +229,12 @@ class ModelConfig:
     logvar_penalty: float = _f(
         0.01, help="Weight of the soft log-variance bound term in the model loss.", ge=0
     )
+    precision: Literal["float32", "bfloat16"] = _f(
+        "float32",
+        help="`bfloat16`: each model-fit minibatch's hidden-layer matmuls under "
+        "torch.autocast (weights, Adam state, output layer, NLL and holdout scoring "
+        "stay float32); pays only on a CPU with bf16 units (docs/model.md).",
+    )
     propagation: Literal["random_member", "fixed_member", "mean"] = _f(
         "random_member",
         help="Rollout member choice: a random elite per step, one elite per particle, "
@@ -393,6 +399,13 @@ class SACConfig:
         "plain tensors, tested equal to it) or `torchrl` (TorchRL's SACLoss, the "
         "reference). Same parameters, initialisation and checkpoints.",
     )
+    precision: Literal["float32", "bfloat16"] = _f(
+        "float32",
+        help="`bfloat16`: the SAC update's hidden-layer matmuls under torch.autocast "
+        "(weights, Adam state, output layers and losses stay float32); 1.5-2x the "
+        "updates/s on a CPU with bf16 units, slower on one without (docs/sac.md). "
+        "Needs sac.loss: fast.",
+    )
     nan_check_every: int | None = _f(
         None,
         help="Read the SAC non-finite-loss flag every N updates (None: 1 on CPU, where "
@@ -400,6 +413,17 @@ class SACConfig:
         "update).",
         ge=1,
     )
+
+    def _check(self) -> list[tuple[str, str]]:
+        if self.precision == "bfloat16" and self.loss != "fast":
+            return [
+                (
+                    "precision",
+                    "bfloat16 needs sac.loss: fast (it keeps the output layers and "
+                    f"losses in float32); got sac.loss: {self.loss}",
+                )
+            ]
+        return []
 
 
 @dataclass

@@ -74,6 +74,7 @@ WIRING: dict[Callable[..., Any], dict[str, str]] = {
         "logvar_penalty": "model.logvar_penalty",
         "refit_steps": "model.refit_steps",
         "split": "model.holdout_split",
+        "autocast": "model.precision",
     },
     SampleWeighting: {
         "scheme": "model.weighting",
@@ -117,6 +118,7 @@ WIRING: dict[Callable[..., Any], dict[str, str]] = {
         "fused": "sac.fused",
         "compile": "sac.compile",
         "nan_check_every": "sac.nan_check_every",
+        "autocast": "sac.precision",
     },
     MBPOSchedule: {
         "batch_size": "sac.batch_size",
@@ -172,6 +174,8 @@ WIRING: dict[Callable[..., Any], dict[str, str]] = {
 #: recipe key -> how its value becomes the argument (where the types differ).
 CONVERT: dict[str, Callable[[Any], Any]] = {
     "planner.dtype": lambda v: torch.bfloat16 if v == "bfloat16" else torch.float32,
+    "sac.precision": lambda v: torch.bfloat16 if v == "bfloat16" else None,
+    "model.precision": lambda v: torch.bfloat16 if v == "bfloat16" else None,
     "switching.switch_back": list,
 }
 

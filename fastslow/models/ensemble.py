@@ -197,7 +197,13 @@ class GaussianEnsemble(nn.Module):
             if members is not None:
                 w, b = w[members], b[members]
             return torch.baddbmm(b, x, w), x.new_empty(0)
-        mean, raw = self.head(x, members).chunk(2, dim=-1)
+        if torch.is_autocast_enabled(x.device.type):
+            # a bfloat16 autocast (model.precision) runs the hidden layers only: the
+            # head's means and log-variances, hence the NLL, stay float32
+            with torch.autocast(x.device.type, enabled=False):
+                mean, raw = self.head(x.float(), members).chunk(2, dim=-1)
+        else:
+            mean, raw = self.head(x, members).chunk(2, dim=-1)
         logvar = self.max_logvar - F.softplus(self.max_logvar - raw)
         logvar = self.min_logvar + F.softplus(logvar - self.min_logvar)
         return mean, logvar

@@ -144,6 +144,10 @@ class EnsembleTrainer:
             ``min(holdout_ratio * N, max_holdout)`` rows each fit (MBPO's and this
             library's behaviour before 2026-12-15, kept for comparisons).
         split_seed: Seed of the fixed per-row holdout assignment.
+        autocast: ``torch.bfloat16`` (``model.precision: bfloat16``) runs each training
+            minibatch's forward under ``torch.autocast``: the hidden layers' GEMMs in
+            bfloat16; the weights, Adam state, the output layer, the NLL and every
+            holdout evaluation (early stopping, elites) stay float32. ``None``: float32.
 
     Examples:
         >>> from tensordict import TensorDict
@@ -176,7 +180,13 @@ class EnsembleTrainer:
         refit_steps: int | None = 500,
         split: Literal["fixed", "redrawn"] = "fixed",
         split_seed: int = 0,
+        autocast: torch.dtype | None = None,
     ) -> None:
+        if autocast not in (None, torch.bfloat16):
+            raise ValueError(
+                f"EnsembleTrainer: autocast must be None or torch.bfloat16, got {autocast}"
+            )
+        self.autocast = autocast
         if split not in ("fixed", "redrawn"):
             raise ValueError(f"EnsembleTrainer: split must be 'fixed' or 'redrawn', got {split!r}")
         self.split = split
@@ -371,7 +381,11 @@ class EnsembleTrainer:
             n_batches = 0
             for start in range(0, n_tr, bs):
                 idx = order[:, start : start + bs]
-                loss, nll, mse = self.loss(x_tr[idx], y_tr[idx], w_tr[idx])
+                if self.autocast is None:
+                    loss, nll, mse = self.loss(x_tr[idx], y_tr[idx], w_tr[idx])
+                else:
+                    with torch.autocast(device.type, dtype=self.autocast):
+                        loss, nll, mse = self.loss(x_tr[idx], y_tr[idx], w_tr[idx])
                 if not torch.isfinite(loss):
                     raise FloatingPointError(
                         f"EnsembleTrainer.fit: non-finite model loss at epoch "

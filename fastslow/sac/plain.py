@@ -24,7 +24,7 @@ from tensordict.nn import NormalParamExtractor
 from tensordict.nn.utils import biased_softplus
 from torch import Tensor, nn
 
-__all__ = ["PlainActor", "activation_fn", "linear_layers"]
+__all__ = ["PlainActor", "activation_fn", "linear_layers", "output_linear"]
 
 _ACTIVATIONS = (nn.ReLU, nn.Tanh, nn.ELU, nn.SiLU, nn.LeakyReLU)
 
@@ -120,6 +120,29 @@ def activation_fn(layer: nn.Module) -> Callable[[Tensor], Tensor]:
     return layer
 
 
+def output_linear(x: Tensor, weight: Tensor, bias: Tensor | None) -> Tensor:
+    """An output layer's ``F.linear``, in float32 also under a bfloat16 autocast.
+
+    Under ``sac.precision: bfloat16`` the update runs in ``torch.autocast``, which
+    would return the output layers' GEMMs in bfloat16 too: Q values of a few hundred
+    would then be rounded to whole units (bfloat16 keeps 8 bits of mantissa) and the
+    actor's ``loc``/``scale``, hence every log-probability, to three significant
+    digits. So the hidden layers run in bfloat16 and the output layer (256 → 1 or
+    256 → 12: under 1 % of an update's FLOPs) in float32, on the upcast activations.
+    Without autocast this is ``F.linear`` itself (bitwise the same op).
+
+    Examples:
+        >>> x, w, b = torch.randn(4, 8), torch.randn(2, 8), torch.randn(2)
+        >>> with torch.autocast("cpu", dtype=torch.bfloat16):
+        ...     output_linear(x, w, b).dtype
+        torch.float32
+    """
+    if torch.is_autocast_enabled(x.device.type):
+        with torch.autocast(x.device.type, enabled=False):
+            return nn.functional.linear(x.float(), weight, bias)
+    return nn.functional.linear(x, weight, bias)
+
+
 class PlainActor:
     """``loc, scale = actor(obs)`` without module calls, bitwise the modules' outputs.
 
@@ -174,9 +197,10 @@ class PlainActor:
             return loc, scale
         x = obs
         for layer, act in self._layers:
-            x = nn.functional.linear(x, layer.weight, layer.bias)  # type: ignore[arg-type]
-            if act is not None:
-                x = act(x)
+            if act is None:  # the output layer: float32 also under autocast
+                x = output_linear(x, layer.weight, layer.bias)  # type: ignore[arg-type]
+                break
+            x = act(nn.functional.linear(x, layer.weight, layer.bias))  # type: ignore[arg-type]
         loc, scale = x.chunk(2, -1)
         # biased_softplus, then NormalParamExtractor's lower bound, in their op order
         mapping, lb = self._mapping, self._head.scale_lb

@@ -18,10 +18,21 @@ Two things read values on the host, and both are optional per update:
   (a run's ``checkpoint.on_nan: rollback`` then restores the last checkpoint);
 - the **metrics**: ``update(batch, metrics=False)`` returns nothing and syncs nothing;
   the agents ask for metrics on the last update of each training call only.
+
+``autocast=torch.bfloat16`` (``sac.precision: bfloat16``) runs the loss's forward
+under ``torch.autocast``: the hidden layers' GEMMs (and so their backward) in
+bfloat16, while the weights, their gradients, the Adam state, the output layers and
+every loss term stay float32 (:func:`~fastslow.sac.plain.output_linear`). On a CPU
+with bfloat16 units (``avx512_bf16``, ``amx_bf16``) that is 1.5–2× more updates per
+second (``fastslow bench --only sac``, ``sac/bf16``); on one without them bfloat16
+GEMMs are emulated and slower (docs/performance.md). It changes every update's
+numerics, so it is an option, not the default, and docs/sac.md shows the learning
+curves it gives beside float32's.
 """
 
 from __future__ import annotations
 
+import contextlib
 from typing import Any, NamedTuple
 
 import torch
@@ -48,6 +59,8 @@ class SACUpdate:
         compile: ``torch.compile`` the loss computation (first calls pay the compile).
         nan_check_every: Read the non-finite flag every this many updates (``None``: 1
             on CPU, 100 on CUDA). 1 means no step is ever taken on a non-finite loss.
+        autocast: ``torch.bfloat16`` to run the hidden layers' GEMMs in bfloat16 (see
+            the module docstring; needs :class:`FastSACLoss`); ``None``: float32 only.
 
     Examples:
         >>> from tensordict import TensorDict
@@ -72,9 +85,18 @@ class SACUpdate:
         fused: bool = True,
         compile: bool = False,
         nan_check_every: int | None = None,
+        autocast: torch.dtype | None = None,
     ) -> None:
         self.sac = sac
         loss = sac.loss
+        if autocast not in (None, torch.bfloat16):
+            raise ValueError(f"SACUpdate: autocast must be None or torch.bfloat16, got {autocast}")
+        if autocast is not None and not isinstance(loss, FastSACLoss):
+            raise ValueError(
+                "SACUpdate: autocast needs FastSACLoss (sac.loss=fast), whose output layers "
+                "and losses stay float32; TorchRL's SACLoss would run them in bfloat16"
+            )
+        self.autocast = autocast
         kw: dict[str, Any] = {"lr": learning_rate}
         if fused:
             kw["fused"] = True
@@ -152,7 +174,11 @@ class SACUpdate:
         Raises:
             FloatingPointError: On a non-finite loss (see the module docstring for when).
         """
-        out = self.losses(batch)
+        if self.autocast is None:
+            out = self.losses(batch)
+        else:
+            with self._autocast():
+                out = self.losses(batch)
         total = out[LOSSES[0]] + out[LOSSES[1]] + out[LOSSES[2]]
         if self.nan_check_every == 1:
             if not torch.isfinite(total):
@@ -181,6 +207,10 @@ class SACUpdate:
             )
             for k in METRICS
         }
+
+    def _autocast(self) -> contextlib.AbstractContextManager[None]:
+        device = self.sac.loss.log_alpha.device.type
+        return torch.autocast(device, dtype=self.autocast)  # type: ignore[return-value]
 
     def _step(self) -> None:
         """The three optimizers' steps: one fused Adam call where that is the same update.
