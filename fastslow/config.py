@@ -401,10 +401,9 @@ class SACConfig:
     )
     precision: Literal["float32", "bfloat16"] = _f(
         "float32",
-        help="`bfloat16`: the SAC update's hidden-layer matmuls under torch.autocast "
-        "(weights, Adam state, output layers and losses stay float32); 1.5-2x the "
-        "updates/s on a CPU with bf16 units, slower on one without (docs/sac.md). "
-        "Needs sac.loss: fast.",
+        help="`bfloat16`: the SAC update's hidden-to-hidden matmuls under torch.autocast "
+        "(weights, Adam state, the first and last layers and the losses stay float32); "
+        "faster only on a CPU with bf16 units (docs/sac.md). Needs sac.loss: fast.",
     )
     nan_check_every: int | None = _f(
         None,
@@ -419,7 +418,7 @@ class SACConfig:
             return [
                 (
                     "precision",
-                    "bfloat16 needs sac.loss: fast (it keeps the output layers and "
+                    "bfloat16 needs sac.loss: fast (it keeps the first and last layers and "
                     f"losses in float32); got sac.loss: {self.loss}",
                 )
             ]

@@ -58,6 +58,7 @@ def test_quick_model_suite_writes_the_report(tmp_path: Path) -> None:
     names = [r["name"] for r in data["results"]]
     assert any(n.startswith("model/forward[") for n in names)
     assert any(n.startswith("model/train[") for n in names)
+    assert any(n.startswith("model/train_bf16[") for n in names)
     for r in data["results"]:
         _check_entry(r)
     assert "model/train" in format_table(report)
@@ -164,7 +165,13 @@ def test_quick_sac_group_times_ours_against_faithful_baselines(tmp_path: Path) -
 
     report = run_suite(["sac"], quick=True, out=tmp_path / "bench.json", threads=1)
     by_name = {r["name"]: r for r in report["results"]}
-    assert set(by_name) == {"sac/update", "sac/update_plain", "sac/nan_guard", "sac/plumbing"}
+    assert set(by_name) == {
+        "sac/update",
+        "sac/update_plain",
+        "sac/nan_guard",
+        "sac/bf16",
+        "sac/plumbing",
+    }
     assert all(r["ours"] > 0 and r["baseline"] > 0 for r in by_name.values())
     assert "sota" in by_name["sac/update"]["baseline_name"]
     assert "SoftUpdate" in by_name["sac/plumbing"]["baseline_name"]
@@ -395,7 +402,7 @@ def test_peers_group_trains_ours_torchrl_and_sb3_on_the_same_budget(tmp_path: Pa
         f"peers/{peer}_{what}"
         for peer in ("torchrl_sota", "sb3")
         for what in ("wall", "steps_per_s", "return")
-    } | {"peers/sb3_bound"}
+    } | {"peers/sb3_bound", "peers/sb3_bf16_wall", "peers/sb3_bf16_return"}
     # the bound: SB3's wall clock over ours' update seconds, which are part of ours' wall
     bound = by_name["peers/sb3_bound"]
     assert 0 < bound["ours"] < by_name["peers/sb3_wall"]["ours"]
@@ -414,6 +421,10 @@ def test_peers_group_trains_ours_torchrl_and_sb3_on_the_same_budget(tmp_path: Pa
     assert by_name["peers/sb3_wall"]["ours"] == by_name["peers/torchrl_sota_wall"]["ours"]
     assert by_name["peers/sb3_return"]["ours"] == by_name["peers/torchrl_sota_return"]["ours"]
     assert "peers/sb3_wall" in format_table(report)
+    # the bf16 entry: a second run of ours, against the same SB3 run
+    bf16 = by_name["peers/sb3_bf16_wall"]
+    assert bf16["baseline"] == by_name["peers/sb3_wall"]["baseline"]
+    assert bf16["ours"] != by_name["peers/sb3_wall"]["ours"] and "bfloat16" in bf16["note"]
 
 
 def test_peers_group_without_sb3_fails_before_training(monkeypatch: pytest.MonkeyPatch) -> None:

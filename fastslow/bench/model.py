@@ -104,6 +104,15 @@ def _bench(label: str, layers: int, quick: bool) -> list[Result]:
         loss.backward()
         trainer.optimizer.step()
 
+    trainer16 = EnsembleTrainer(model, autocast=torch.bfloat16)
+
+    def bf16_step() -> None:  # what EnsembleTrainer.fit runs per minibatch
+        with torch.autocast("cpu", dtype=torch.bfloat16):
+            loss, _, _ = trainer16.loss(xb, yb, wb)
+        trainer16.optimizer.zero_grad(set_to_none=True)
+        loss.backward()
+        trainer16.optimizer.step()
+
     def loop_step() -> None:
         for m, (net, opt) in enumerate(zip(nets, opts, strict=True)):
             out = net(xb[m])
@@ -121,6 +130,10 @@ def _bench(label: str, layers: int, quick: bool) -> list[Result]:
         for _ in range(20):
             loop_step()
 
+    def bf16_steps() -> None:
+        for _ in range(20):
+            bf16_step()
+
     work = model.members * bs * 20
     ours = per_second(work, ours_steps, repeat=repeat)
     base = per_second(work, loop_steps, repeat=repeat)
@@ -133,6 +146,20 @@ def _bench(label: str, layers: int, quick: bool) -> list[Result]:
             "per-member loop of nn.Sequential + Adam each",
             ours / base,
             "7 members x 256 per minibatch, forward+backward+Adam",
+        )
+    )
+    bf16 = per_second(work, bf16_steps, repeat=repeat)
+    ours = per_second(work, ours_steps, repeat=repeat)  # again, around the bf16 timing
+    results.append(
+        Result(
+            f"model/train_bf16[{label}]",
+            "samples/s",
+            bf16,
+            ours,
+            "ours in float32",
+            bf16 / ours,
+            "model.precision=bfloat16 (hidden layers under autocast; head, NLL and Adam "
+            "float32); pays only on a CPU with bf16 units (the report's cpu)",
         )
     )
     return results

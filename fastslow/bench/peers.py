@@ -26,6 +26,11 @@ SAC update per real step) and the hyperparameters they share (two hidden layers 
 - **SB3** (:func:`train_sb3`): Stable-Baselines3 ``SAC("MlpPolicy", env)`` with its
   defaults except ``learning_starts`` = :data:`RANDOM` (the shared burn-in).
 
+A fourth training, after those three, is ours again with ``sac.precision=bfloat16``
+(``peers/sb3_bf16_wall``, ``peers/sb3_bf16_return``, against the same SB3 run): the
+option pays only on a CPU with bfloat16 units (the report's ``cpu``), and changes the
+numerics, so it is reported beside the default, not instead of it.
+
 Each ratio compares timings taken in this run. The final return of the two peers is
 scored by :func:`evaluate_actions` (10 deterministic episodes of 250 steps on a fresh
 ``gymnasium`` env, seeds 10_000 + i); ours by its own final evaluation, the same
@@ -247,9 +252,20 @@ def train_sb3(
 
 
 def train_ours(
-    steps: int, random_steps: int, seed: int = 0, episodes: int = EVAL_EPISODES
+    steps: int,
+    random_steps: int,
+    seed: int = 0,
+    episodes: int = EVAL_EPISODES,
+    extra: tuple[str, ...] = (),
 ) -> PeerRun:
     """Our model-free SAC through the recipe (see the module docstring).
+
+    Args:
+        steps: Real steps.
+        random_steps: Uniform-random ones among them.
+        seed: ``run.seed``.
+        episodes: Final evaluation episodes.
+        extra: More recipe overrides (``sac.precision=bfloat16`` for ``peers/sb3_bf16_*``).
 
     Returns:
         The run's wall clock less its own evaluation, and its final return.
@@ -266,6 +282,7 @@ def train_ours(
         f"agent.eval_episodes={episodes}",
         f"run.seed={seed}",
         "checkpoint.every=0",
+        *extra,
     ]
     from fastslow.experiments.checkpoint import CheckpointStore
 
@@ -284,7 +301,10 @@ def run(*, quick: bool = False) -> list[Result]:
     """``peers/*``: wall clock, real steps/s and final return, ours vs TorchRL and SB3.
 
     Also ``peers/sb3_bound``: SB3's wall clock over ours' SAC-update seconds, the
-    ceiling of the SB3 ratio while the updates cost what they do.
+    ceiling of the SB3 ratio while the updates cost what they do; and
+    ``peers/sb3_bf16_wall`` / ``peers/sb3_bf16_return``: ours with
+    ``sac.precision=bfloat16`` (an option, not the default) against the same SB3 run,
+    trained after the other three.
     """
     try:
         import stable_baselines3  # noqa: F401
@@ -339,8 +359,36 @@ def run(*, quick: bool = False) -> list[Result]:
                 note=f"final return, {episodes} deterministic episodes of {EPISODE} steps",
             ),
         ]
+    ours16 = train_ours(steps, random_steps, episodes=episodes, extra=("sac.precision=bfloat16",))
+    sb3 = peers["sb3"]
+    note16 = (
+        f"ours with sac.precision=bfloat16 (SB3 in float32, its only precision); {steps} "
+        f"real steps ({random_steps} random), seed 0; updates: ours {ours16.updates}, "
+        f"SB3 {sb3.updates}"
+    )
+    out += [
+        Result(
+            "peers/sb3_bf16_wall",
+            "s",
+            ours16.wall_s,
+            sb3.wall_s,
+            "SB3 SAC",
+            sb3.wall_s / ours16.wall_s,
+            note=note16,
+        ),
+        Result(
+            "peers/sb3_bf16_return",
+            "return",
+            ours16.eval_return,
+            sb3.eval_return,
+            "SB3 SAC",
+            ours16.eval_return / sb3.eval_return
+            if ours16.eval_return > 0 and sb3.eval_return > 0
+            else None,
+            note=f"final return, {episodes} deterministic episodes of {EPISODE} steps",
+        ),
+    ]
     if ours.update_s:  # what bounds the SB3 ratio: ours' updates alone, loop cost zero
-        sb3 = peers["sb3"]
         out.append(
             Result(
                 "peers/sb3_bound",

@@ -208,12 +208,17 @@ def _plumbing(quick: bool) -> Result:
 
 
 def run(quick: bool = False) -> list[Result]:
-    """``sac/update`` (vs TorchRL sota), ``sac/update_plain``, ``sac/nan_guard``, plumbing."""
+    """The group's entries, timed interleaved in one process.
+
+    ``sac/update`` (vs TorchRL sota), ``sac/update_plain``, ``sac/nan_guard``,
+    ``sac/bf16`` (ours under a bfloat16 autocast vs ours in float32), ``sac/plumbing``.
+    """
     torch.manual_seed(0)
     n, rounds = (20, 3) if quick else (60, 7)
     batch = _batch()
     low, high = -torch.ones(ACT), torch.ones(ACT)
     ours = SACUpdate(make_sac(OBS, low, high), fused=True)
+    bf16 = SACUpdate(make_sac(OBS, low, high), fused=True, autocast=torch.bfloat16)
     unguarded = SACUpdate(make_sac(OBS, low, high), fused=True, nan_check_every=10**9)
     sota = _SotaUpdate(make_sac(OBS, low, high, loss="torchrl"))
     plain = _PlainSAC()
@@ -221,6 +226,7 @@ def run(quick: bool = False) -> list[Result]:
         {
             "ours": lambda: ours(batch, metrics=False),
             "ours_unguarded": lambda: unguarded(batch, metrics=False),
+            "ours_bf16": lambda: bf16(batch, metrics=False),
             "sota": lambda: sota(batch),
             "plain": lambda: plain(batch),
         },
@@ -261,5 +267,15 @@ def run(quick: bool = False) -> list[Result]:
             "ours without the per-update NaN guard",
             r["ours"] / r["ours_unguarded"],
             "the guard's cost: 1 - ratio",
+        ),
+        Result(
+            "sac/bf16",
+            "updates/s",
+            r["ours_bf16"],
+            r["ours"],
+            "ours in float32",
+            r["ours_bf16"] / r["ours"],
+            "sac.precision=bfloat16: hidden-to-hidden GEMMs under autocast, first and last "
+            "layers and losses float32; pays only on a CPU with bf16 units (the report's cpu)",
         ),
     ]

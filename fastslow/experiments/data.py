@@ -11,7 +11,9 @@ Columns (every figure): ``figure, agent, gravity, seed, step, eval_return`` — 
 a stable identifier (:func:`agent_id`: ``mbpo``/``model_free`` in ``sac50k``,
 ``sac``/``planner`` in ``fig5``, ``sac``/``planner_sac_model``/``planner_fresh_model``/
 ``sac_adjusted_planner`` in ``fig6``, ``sac``/``combined`` in ``fig7``,
-``sac_actions``/``random_actions`` in ``fig8``) — then what a replot needs and what
+``sac_actions``/``random_actions`` in ``fig8``; a ``_bf16_sac``, ``_bf16_model`` or
+``_bf16`` suffix where the run's SAC update, model fit or both ran in bfloat16,
+``sac.precision`` / ``model.precision``) — then what a replot needs and what
 makes a number traceable: ``label`` (the plot's legend), ``mode`` (the acting system at
 that evaluation), ``change_step``, ``total_steps``, ``env``, ``episode_steps``,
 ``run`` (the run directory's name), ``commit`` (the code it ran), ``wall_clock_s`` (the
@@ -66,6 +68,14 @@ def agent_id(run: RunInfo, figure: int, name: str = "") -> str:
         figure: The figure it is plotted in (5-8).
         name: The data set's name (``sac50k`` names MBPO vs model-free SAC).
     """
+    from fastslow.experiments.figures import precision_suffix
+
+    bf16 = precision_suffix(run.cfg)
+    base = _base_agent_id(run, figure, name)
+    return f"{base}_bf16" + ("" if bf16 == "both" else f"_{bf16}") if bf16 else base
+
+
+def _base_agent_id(run: RunInfo, figure: int, name: str) -> str:
     cfg = run.cfg
     kind = cfg.agent.kind
     if name == "sac50k":
@@ -201,7 +211,7 @@ def read_data(path: str | Path) -> list[RunInfo]:
         first = rows[0]
         change = int(first["change_step"]) if first["change_step"] else None
         gravity = float(first["gravity"])
-        agent = first["agent"]
+        agent, _, bf16 = first["agent"].partition("_bf16")  # see agent_id's suffixes
         if agent in ("combined", "sac_adjusted_planner"):
             kind = "fast_slow"
         elif agent.startswith("planner") or agent == "random":
@@ -220,6 +230,12 @@ def read_data(path: str | Path) -> list[RunInfo]:
             "sac": {"model_based": agent not in ("model_free", "sac_model_free")},
             "run": {"seed": int(first["seed"])},
         }
+        if first["agent"] != agent:  # "_bf16" (both), "_bf16_sac", "_bf16_model"
+            part = bf16.removeprefix("_")
+            if part in ("", "sac"):
+                spec["sac"]["precision"] = "bfloat16"
+            if part in ("", "model"):
+                spec["model"] = {"precision": "bfloat16"}
         if kind == "model_error":  # a probe names the run it measured
             spec["run"]["init_from"] = first["run"]
         if kind == "planner":  # planner-only: no SAC policy to centre on (the recipes' own)

@@ -98,7 +98,26 @@ def _agent_label(path: Path, cfg: Config) -> str:
     label = LABELS.get(core, core)
     if cfg.agent.kind == "sac" and not cfg.sac.model_based:
         label += ", model-free"
+    bf16 = precision_suffix(cfg)
+    if bf16:
+        label += ", bf16 " + {"sac": "SAC update", "model": "model fit"}.get(
+            bf16, "SAC update and model fit"
+        )
     return label
+
+
+def precision_suffix(cfg: Config) -> str:
+    """Which of the run's trainings ran in bfloat16: ``""``, ``"sac"``, ``"model"``, ``"both"``.
+
+    ``"sac"``: the SAC update (``sac.precision``); ``"model"``: the model fit
+    (``model.precision``). Only what the agent kind runs counts: model-free SAC fits no
+    model, the planner trains no SAC.
+    """
+    kind = cfg.agent.kind
+    sac = cfg.sac.precision == "bfloat16" and kind in ("sac", "fast_slow")
+    model_based = kind in ("planner", "fast_slow") or (kind == "sac" and cfg.sac.model_based)
+    model = cfg.model.precision == "bfloat16" and model_based
+    return "both" if sac and model else "sac" if sac else "model" if model else ""
 
 
 def _run_dirs(paths: Iterable[str | Path]) -> list[Path]:

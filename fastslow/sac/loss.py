@@ -39,7 +39,7 @@ from torchrl.objectives import SACLoss
 from torchrl.objectives.utils import ValueEstimators
 
 from fastslow import keys
-from fastslow.sac.plain import PlainActor, activation_fn, linear_layers, output_linear
+from fastslow.sac.plain import PlainActor, activation_fn, float32_linear, linear_layers
 
 __all__ = ["FastSACLoss", "SACLosses"]
 
@@ -168,14 +168,14 @@ class FastSACLoss(SACLoss):
         x = torch.cat([obs, act], -1)
         w, b = layers[0]
         k, out = w.shape[0], w.shape[1]
-        first = output_linear if len(layers) == 1 else nn.functional.linear
-        h = first(x, w.reshape(k * out, -1), b.reshape(k * out))
+        # raw observations in: float32 also under autocast (float32_linear)
+        h = float32_linear(x, w.reshape(k * out, -1), b.reshape(k * out))
         h = h.view(-1, k, out).transpose(0, 1)  # [K, B, out]
         last = len(self._q_acts) - 1
         for i, ((w, b), act) in enumerate(zip(layers[1:], self._q_acts, strict=True)):
             if i == last and torch.is_autocast_enabled(h.device.type):
                 # the output layer in float32 under a bfloat16 autocast (see
-                # fastslow.sac.plain.output_linear): Q values keep their precision
+                # fastslow.sac.plain.float32_linear): Q values keep their precision
                 with torch.autocast(h.device.type, enabled=False):
                     h = torch.baddbmm(b.unsqueeze(1), act(h).float(), w.transpose(1, 2))
             else:

@@ -24,7 +24,7 @@ from tensordict.nn import NormalParamExtractor
 from tensordict.nn.utils import biased_softplus
 from torch import Tensor, nn
 
-__all__ = ["PlainActor", "activation_fn", "linear_layers", "output_linear"]
+__all__ = ["PlainActor", "activation_fn", "float32_linear", "linear_layers"]
 
 _ACTIVATIONS = (nn.ReLU, nn.Tanh, nn.ELU, nn.SiLU, nn.LeakyReLU)
 
@@ -120,21 +120,26 @@ def activation_fn(layer: nn.Module) -> Callable[[Tensor], Tensor]:
     return layer
 
 
-def output_linear(x: Tensor, weight: Tensor, bias: Tensor | None) -> Tensor:
-    """An output layer's ``F.linear``, in float32 also under a bfloat16 autocast.
+def float32_linear(x: Tensor, weight: Tensor, bias: Tensor | None) -> Tensor:
+    """``F.linear`` in float32 also under a bfloat16 autocast: the first and last layers.
 
     Under ``sac.precision: bfloat16`` the update runs in ``torch.autocast``, which
-    would return the output layers' GEMMs in bfloat16 too: Q values of a few hundred
-    would then be rounded to whole units (bfloat16 keeps 8 bits of mantissa) and the
-    actor's ``loc``/``scale``, hence every log-probability, to three significant
-    digits. So the hidden layers run in bfloat16 and the output layer (256 → 1 or
-    256 → 12: under 1 % of an update's FLOPs) in float32, on the upcast activations.
+    would run every layer's GEMM in bfloat16 (8 bits of mantissa). Two layers must not:
+
+    - the **first** reads raw observations: HalfCheetah's joint velocities reach 25,
+      where bfloat16's spacing is 0.125, and that input rounding was most of the Q
+      error of a trained critic (0.037 of 0.045 mean absolute, Q values to 100);
+    - the **last** writes Q values (rounded to whole units above 256) and the actor's
+      ``loc``/``scale``, hence every log-probability.
+
+    So only the hidden-to-hidden GEMMs (256 × 256: 91 % of an update's GEMM FLOPs at
+    HalfCheetah's sizes) run in bfloat16, and these two in float32 on upcast inputs.
     Without autocast this is ``F.linear`` itself (bitwise the same op).
 
     Examples:
         >>> x, w, b = torch.randn(4, 8), torch.randn(2, 8), torch.randn(2)
         >>> with torch.autocast("cpu", dtype=torch.bfloat16):
-        ...     output_linear(x, w, b).dtype
+        ...     float32_linear(x, w, b).dtype
         torch.float32
     """
     if torch.is_autocast_enabled(x.device.type):
@@ -196,11 +201,13 @@ class PlainActor:
             loc, scale = self.net(obs)
             return loc, scale
         x = obs
-        for layer, act in self._layers:
-            if act is None:  # the output layer: float32 also under autocast
-                x = output_linear(x, layer.weight, layer.bias)  # type: ignore[arg-type]
-                break
-            x = act(nn.functional.linear(x, layer.weight, layer.bias))  # type: ignore[arg-type]
+        last = len(self._layers) - 1
+        for i, (layer, act) in enumerate(self._layers):
+            # the first and last layers in float32 also under autocast (float32_linear)
+            linear = float32_linear if i in (0, last) else nn.functional.linear
+            x = linear(x, layer.weight, layer.bias)  # type: ignore[arg-type]
+            if act is not None:
+                x = act(x)
         loc, scale = x.chunk(2, -1)
         # biased_softplus, then NormalParamExtractor's lower bound, in their op order
         mapping, lb = self._mapping, self._head.scale_lb

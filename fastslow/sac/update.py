@@ -20,14 +20,14 @@ Two things read values on the host, and both are optional per update:
   the agents ask for metrics on the last update of each training call only.
 
 ``autocast=torch.bfloat16`` (``sac.precision: bfloat16``) runs the loss's forward
-under ``torch.autocast``: the hidden layers' GEMMs (and so their backward) in
-bfloat16, while the weights, their gradients, the Adam state, the output layers and
-every loss term stay float32 (:func:`~fastslow.sac.plain.output_linear`). On a CPU
-with bfloat16 units (``avx512_bf16``, ``amx_bf16``) that is 1.5–2× more updates per
-second (``fastslow bench --only sac``, ``sac/bf16``); on one without them bfloat16
-GEMMs are emulated and slower (docs/performance.md). It changes every update's
-numerics, so it is an option, not the default, and docs/sac.md shows the learning
-curves it gives beside float32's.
+under ``torch.autocast`` with the networks' first and last layers in float32
+(:func:`~fastslow.sac.plain.float32_linear`): only the hidden-to-hidden GEMMs (and so
+their backward) run in bfloat16, while the weights, their gradients, the Adam state
+and every loss term stay float32. On a CPU with bfloat16 units (``avx512_bf16``,
+``amx_bf16``) that is more updates per second (``fastslow bench --only sac``,
+``sac/bf16``); on one without them bfloat16 GEMMs are emulated and slower. It changes
+every update's numerics, so it is an option, not the default; docs/sac.md shows the
+learning curves it gives beside float32's.
 """
 
 from __future__ import annotations
@@ -59,7 +59,7 @@ class SACUpdate:
         compile: ``torch.compile`` the loss computation (first calls pay the compile).
         nan_check_every: Read the non-finite flag every this many updates (``None``: 1
             on CPU, 100 on CUDA). 1 means no step is ever taken on a non-finite loss.
-        autocast: ``torch.bfloat16`` to run the hidden layers' GEMMs in bfloat16 (see
+        autocast: ``torch.bfloat16`` to run the hidden-to-hidden GEMMs in bfloat16 (see
             the module docstring; needs :class:`FastSACLoss`); ``None``: float32 only.
 
     Examples:
@@ -93,8 +93,8 @@ class SACUpdate:
             raise ValueError(f"SACUpdate: autocast must be None or torch.bfloat16, got {autocast}")
         if autocast is not None and not isinstance(loss, FastSACLoss):
             raise ValueError(
-                "SACUpdate: autocast needs FastSACLoss (sac.loss=fast), whose output layers "
-                "and losses stay float32; TorchRL's SACLoss would run them in bfloat16"
+                "SACUpdate: autocast needs FastSACLoss (sac.loss=fast), whose first and last "
+                "layers and losses stay float32; TorchRL's SACLoss would run them in bfloat16"
             )
         self.autocast = autocast
         kw: dict[str, Any] = {"lr": learning_rate}

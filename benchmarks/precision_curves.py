@@ -1,0 +1,165 @@
+"""bfloat16 against float32 training, learning curve by learning curve, from run dirs.
+
+    python benchmarks/precision_curves.py RUN_DIR_OR_SWEEP ... \
+        --data docs/results/data/precision_cpu.csv \
+        --runs docs/results/data/precision_cpu_runs.csv \
+        --reference docs/results/data/sample_efficiency_cpu.csv
+
+Each run is named by its agent id (``sac`` in float32, ``sac_bf16_sac`` with the SAC
+update in bfloat16, ``sac_bf16_model`` with the model fit in bfloat16, ``sac_bf16`` with
+both; :func:`fastslow.experiments.data.agent_id`). With run directories it writes their
+evaluations (``--data``, the figure data CSV that ``fastslow plot --from-data`` replots)
+and one summary row per run (``--runs``: wall clock, the SAC-update and model-fit
+seconds the run logged, commit); with ``--data`` alone it reads them back. It prints,
+per agent and evaluated step, the mean over seeds, the seeds' range and the IQM with
+its 95 % bootstrap interval, and where a bfloat16 agent's mean lies against the
+float32 seeds' range (the criterion of the SAC-speed issue, item 5: "mean within the
+seeds' spread"). ``--reference`` adds the float32 agent of another data file (its
+``sac`` rows, e.g. the kept 10-seed pretraining curves) as a wider spread.
+"""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import json
+from collections import defaultdict
+from pathlib import Path
+
+from fastslow.experiments.stats import aggregate
+
+RUN_COLUMNS = [
+    "run",
+    "agent",
+    "seed",
+    "steps",
+    "wall_clock_s",
+    "sac_update_s",
+    "model_fit_s",
+    "started",
+    "ended",
+    "commit",
+    "overrides",
+]
+
+
+def _summaries(paths: list[str]) -> list[dict[str, object]]:
+    from fastslow.experiments.data import agent_id
+    from fastslow.experiments.figures import collect_runs
+
+    rows = []
+    for run in collect_runs(paths, 5, echo=lambda _: None):
+        info = json.loads((run.path / "run.json").read_text())
+        last: dict[str, float] = {}
+        with (run.path / "metrics.jsonl").open() as fh:
+            for line in fh:
+                rec = json.loads(line)
+                for k in ("time", "time/sac_update_s", "time/model_fit_s"):
+                    if k in rec:
+                        last[k] = rec[k]
+        rows.append(
+            {
+                "run": f"{run.path.parent.name}/{run.path.name}",
+                "agent": agent_id(run, 5),
+                "seed": run.cfg.run.seed,
+                "steps": info.get("steps"),
+                "wall_clock_s": round(last.get("time", float("nan")), 1),
+                "sac_update_s": round(last.get("time/sac_update_s", float("nan")), 1),
+                "model_fit_s": round(last.get("time/model_fit_s", float("nan")), 1),
+                "started": info.get("started"),
+                "ended": info.get("ended"),
+                "commit": (info.get("source") or {}).get("commit"),
+                "overrides": " ".join(info.get("overrides", [])),
+            }
+        )
+    return sorted(rows, key=lambda r: (str(r["agent"]), int(r["seed"])))  # type: ignore[call-overload]
+
+
+def _curves(path: str, only: str | None = None) -> dict[str, dict[int, dict[int, float]]]:
+    curves: dict[str, dict[int, dict[int, float]]] = defaultdict(lambda: defaultdict(dict))
+    with open(path) as fh:
+        for r in csv.DictReader(fh):
+            if only is None or r["agent"] == only:
+                curves[r["agent"]][int(r["seed"])][int(r["step"])] = float(r["eval_return"])
+    return curves
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap.add_argument("runs_or_sweeps", nargs="*")
+    ap.add_argument("--data", required=True)
+    ap.add_argument("--runs")
+    ap.add_argument("--reference")
+    ap.add_argument("--steps", type=int, nargs="+", default=[10_000, 15_000, 17_500, 20_000])
+    args = ap.parse_args()
+    if args.runs_or_sweeps:
+        from fastslow.experiments.data import write_data
+        from fastslow.experiments.figures import collect_runs
+
+        runs = collect_runs(args.runs_or_sweeps, 5, echo=lambda _: None)
+        write_data(runs, 5, args.data, name=Path(args.data).stem)
+        if args.runs:
+            rows = _summaries(args.runs_or_sweeps)
+            with open(args.runs, "w", newline="") as fh:
+                w = csv.DictWriter(fh, RUN_COLUMNS)
+                w.writeheader()
+                w.writerows(rows)
+    curves = _curves(args.data)
+    if args.reference:
+        ref = _curves(args.reference, only="sac")["sac"]
+        curves["sac (reference)"] = ref
+    fp32 = curves.get("sac", {})
+    print("| agent | seeds | step | mean | seeds' range | IQM [95 % CI] | per seed |")
+    print("| --- | --- | --- | --- | --- | --- | --- |")
+    for agent, seeds in sorted(curves.items()):
+        for step in args.steps:
+            vals = [c[step] for _, c in sorted(seeds.items()) if step in c]
+            if not vals:
+                continue
+            agg = aggregate(vals)
+            mean = sum(vals) / len(vals)
+            print(
+                f"| {agent} | {len(vals)} | {step:,} | {mean:.1f} | {min(vals):.1f} to "
+                f"{max(vals):.1f} | {agg.iqm:.1f} [{agg.low:.1f}, {agg.high:.1f}] "
+                f"| {', '.join(f'{v:.1f}' for v in vals)} |"
+            )
+    print()
+    for agent in sorted(a for a in curves if a.startswith("sac_bf16")):
+        for name, ref in (
+            ("float32, same run", fp32),
+            ("float32 reference", curves.get("sac (reference)", {})),
+        ):
+            if not ref:
+                continue
+            cells = []
+            for step in args.steps:
+                vals = [c[step] for c in curves[agent].values() if step in c]
+                base = [c[step] for c in ref.values() if step in c]
+                if not vals or not base:
+                    continue
+                mean = sum(vals) / len(vals)
+                inside = min(base) <= mean <= max(base)
+                where = "in" if inside else "OUTSIDE"
+                cells.append(
+                    f"{step:,}: {mean:.1f} {where} [{min(base):.1f}, {max(base):.1f}] "
+                    f"(n={len(base)})"
+                )
+            print(f"{agent} mean vs {name}: " + "; ".join(cells))
+    if args.runs and Path(args.runs).is_file():
+        print()
+        print("| agent | seeds | wall clock s (mean) | SAC update s | model fit s |")
+        print("| --- | --- | --- | --- | --- |")
+        by: dict[str, list[dict[str, str]]] = defaultdict(list)
+        with open(args.runs) as fh:
+            for r in csv.DictReader(fh):
+                by[r["agent"]].append(r)
+        for agent, rs in sorted(by.items()):
+            cols = [
+                sum(float(r[k]) for r in rs) / len(rs)
+                for k in ("wall_clock_s", "sac_update_s", "model_fit_s")
+            ]
+            print(f"| {agent} | {len(rs)} | {cols[0]:.0f} | {cols[1]:.0f} | {cols[2]:.0f} |")
+
+
+if __name__ == "__main__":
+    main()
