@@ -76,11 +76,23 @@ def _summaries(paths: list[str]) -> list[dict[str, object]]:
 
 
 def _curves(path: str, only: str | None = None) -> dict[str, dict[int, dict[int, float]]]:
+    """``agent -> seed -> step -> return``; one code version per agent of ``path``.
+
+    Two variants of an option can share an agent id (``sac_bf16_sac`` before and after
+    the first layer went float32): their commits tell them apart, so an agent whose
+    runs name different commits is refused (``--reference`` data is exempt: it spans
+    commits whose float32 path is the same, per the identity guard).
+    """
     curves: dict[str, dict[int, dict[int, float]]] = defaultdict(lambda: defaultdict(dict))
+    commits: dict[str, set[str]] = defaultdict(set)
     with open(path) as fh:
         for r in csv.DictReader(fh):
             if only is None or r["agent"] == only:
                 curves[r["agent"]][int(r["seed"])][int(r["step"])] = float(r["eval_return"])
+                commits[r["agent"]].add(r["commit"])
+    mixed = {a: sorted(c) for a, c in commits.items() if len(c) > 1}
+    if mixed and only is None:
+        raise SystemExit(f"{path}: agents with runs at more than one commit: {mixed}")
     return curves
 
 

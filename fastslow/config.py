@@ -231,9 +231,10 @@ class ModelConfig:
     )
     precision: Literal["float32", "bfloat16"] = _f(
         "float32",
-        help="`bfloat16`: each model-fit minibatch's hidden-layer matmuls under "
-        "torch.autocast (weights, Adam state, output layer, NLL and holdout scoring "
-        "stay float32); pays only on a CPU with bf16 units (docs/model.md).",
+        help="`bfloat16`: each model-fit minibatch's matmuls under torch.autocast, the "
+        "input layer (normalised inputs) included; weights, Adam state, the output "
+        "layer, NLL and holdout scoring stay float32. Pays only on a CPU with bf16 "
+        "units (docs/model.md).",
     )
     propagation: Literal["random_member", "fixed_member", "mean"] = _f(
         "random_member",
@@ -420,6 +421,14 @@ class SACConfig:
                     "precision",
                     "bfloat16 needs sac.loss: fast (it keeps the first and last layers and "
                     f"losses in float32); got sac.loss: {self.loss}",
+                )
+            ]
+        if self.precision == "bfloat16" and self.hidden_layers < 2:
+            return [
+                (
+                    "precision",
+                    "bfloat16 runs only the hidden-to-hidden matmuls in bfloat16, and "
+                    f"sac.hidden_layers: {self.hidden_layers} has none; needs >= 2",
                 )
             ]
         return []

@@ -3,8 +3,7 @@
 What must hold: the output layers and every loss stay float32; the bfloat16 losses and
 gradients track float32's on the same parameters and batch; a model still fits a known
 system; SAC still learns Pendulum and MBPO still beats random on the point mass, at the
-float32 tests' thresholds; the option fails at config time where it cannot apply. The
-learning curves on HalfCheetah are in docs/sac.md (3 seeds each).
+float32 tests' thresholds; the option fails at config time where it cannot apply.
 """
 
 from pathlib import Path
@@ -18,6 +17,7 @@ from fastslow import keys
 from fastslow.bench.sac import ACT, OBS, _batch
 from fastslow.config import ConfigError, load_config
 from fastslow.experiments import read_metrics, run_experiment
+from fastslow.models import GaussianEnsemble
 from fastslow.sac import SACUpdate, make_sac
 from fastslow.sac.plain import float32_linear
 
@@ -61,6 +61,54 @@ def test_bf16_sac_losses_and_gradients_track_float32_and_outputs_stay_float32() 
         assert cos > 0.99, (name, float(cos))  # measured >= 0.998
 
 
+def _mixed(x: torch.Tensor, layers, act=torch.relu) -> torch.Tensor:
+    """A plain MLP by hand: first and last layers float32, the ones between bfloat16."""
+    for i, (w, b) in enumerate(layers):
+        edge = i in (0, len(layers) - 1)
+        x = x.float() if edge else x.bfloat16()
+        x = torch.nn.functional.linear(x, w if edge else w.bfloat16(), b if edge else b.bfloat16())
+        if i < len(layers) - 1:
+            x = act(x)
+    return x
+
+
+def test_bf16_runs_exactly_the_hidden_to_hidden_layers_in_bfloat16() -> None:
+    torch.manual_seed(0)
+    sac = make_sac(OBS, -torch.ones(ACT), torch.ones(ACT), hidden_size=64)
+    loss, obs, act = sac.loss, torch.randn(32, OBS) * 20, torch.rand(32, ACT) * 2 - 1
+    with torch.no_grad():
+        critics = loss._critics(loss.qvalue_network_params)
+        with BF16:
+            q = loss._q(critics, obs, act)
+            loc, scale = loss._actor_fn(obs)
+        for k in range(2):  # each critic by hand
+            ref = _mixed(torch.cat([obs, act], -1), [(w[k], b[k]) for w, b in critics])
+            torch.testing.assert_close(q[k], ref.squeeze(-1), rtol=0, atol=1e-4)
+        mlp = loss._actor_net[0]
+        linears = [m for m in mlp if isinstance(m, torch.nn.Linear)]
+        ref = _mixed(obs, [(m.weight, m.bias) for m in linears])
+        torch.testing.assert_close(loc, ref.chunk(2, -1)[0], rtol=0, atol=1e-4)
+        # and they are not the float32 values: the hidden layer did run in bfloat16
+        assert not torch.allclose(q, loss._q(critics, obs, act), rtol=0, atol=1e-6)
+    assert q.dtype == loc.dtype == scale.dtype == torch.float32
+
+
+def test_a_non_plain_actor_runs_in_float32_under_autocast() -> None:
+    torch.manual_seed(0)
+    sac = make_sac(OBS, -torch.ones(ACT), torch.ones(ACT), hidden_size=32)
+    actor = sac.loss._actor_fn
+    handle = actor.net.register_forward_hook(lambda *_: None)  # off the plain path
+    try:
+        obs = torch.randn(8, OBS)
+        with BF16:
+            loc, scale = actor(obs)
+        ref_loc, ref_scale = actor.net(obs)
+        assert loc.dtype == torch.float32 and torch.equal(loc, ref_loc)
+        assert torch.equal(scale, ref_scale)
+    finally:
+        handle.remove()
+
+
 def test_float32_linear_is_f_linear_without_autocast_and_float32_under_it() -> None:
     x, w, b = torch.randn(5, 8), torch.randn(3, 8), torch.randn(3)
     assert torch.equal(float32_linear(x, w, b), torch.nn.functional.linear(x, w, b))
@@ -92,10 +140,31 @@ def test_bf16_refuses_the_torchrl_loss_and_other_dtypes(root: str) -> None:
         )
     with pytest.raises(ConfigError, match=r"model\.precision.*'float32', 'bfloat16'"):
         load_config(f"{root}/recipes/quickstart.yaml", ["model.precision=float16"])
+    # one hidden layer: no hidden-to-hidden GEMM, so the option would do nothing
+    with pytest.raises(ConfigError, match=r"sac\.precision.*sac\.hidden_layers: 1"):
+        load_config(
+            f"{root}/recipes/quickstart.yaml", ["sac.precision=bfloat16", "sac.hidden_layers=1"]
+        )
+    shallow = make_sac(OBS, -torch.ones(ACT), torch.ones(ACT), hidden_size=16, hidden_layers=1)
+    with pytest.raises(ValueError, match="at least 3 each"):
+        SACUpdate(shallow, autocast=torch.bfloat16)
 
 
-def test_bf16_model_fit_fits_a_known_linear_system() -> None:
+def test_bf16_model_fit_trains_under_autocast_and_fits_a_known_linear_system(
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    seen: list[tuple[bool, bool]] = []  # (grad enabled, autocast enabled) per forward
+    forward = GaussianEnsemble.forward
+
+    def spy(self, x, *args, **kw):
+        seen.append((torch.is_grad_enabled(), torch.is_autocast_enabled("cpu")))
+        return forward(self, x, *args, **kw)
+
+    monkeypatch.setattr(GaussianEnsemble, "forward", spy)
     model, _ = fit(linear(4000), autocast=torch.bfloat16)
+    monkeypatch.undo()
+    # every training minibatch under the autocast, every holdout score in float32
+    assert {a for g, a in seen if g} == {True} and {a for g, a in seen if not g} == {False}
     test = linear(1000, seed=1)
     nxt, rew = model.predict(test[keys.OBSERVATION], test[keys.ACTION], mode="mean")
     state_rmse = (nxt - test[keys.NEXT, keys.OBSERVATION]).pow(2).mean().sqrt()

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import copy
+
 import torch
 from torch import nn
 
@@ -104,11 +106,10 @@ def _bench(label: str, layers: int, quick: bool) -> list[Result]:
         loss.backward()
         trainer.optimizer.step()
 
-    trainer16 = EnsembleTrainer(model, autocast=torch.bfloat16)
+    trainer16 = EnsembleTrainer(copy.deepcopy(model), autocast=torch.bfloat16)
 
     def bf16_step() -> None:  # what EnsembleTrainer.fit runs per minibatch
-        with torch.autocast("cpu", dtype=torch.bfloat16):
-            loss, _, _ = trainer16.loss(xb, yb, wb)
+        loss, _, _ = trainer16.minibatch_loss(xb, yb, wb)
         trainer16.optimizer.zero_grad(set_to_none=True)
         loss.backward()
         trainer16.optimizer.step()

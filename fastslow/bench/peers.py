@@ -271,6 +271,7 @@ def train_ours(
         The run's wall clock less its own evaluation, and its final return.
     """
     from fastslow.bench.e2e import _run_recipe, profile, recipes_dir
+    from fastslow.config import load_config
     from fastslow.experiments import read_metrics
 
     overrides = [
@@ -291,9 +292,14 @@ def train_ours(
         prof = profile(run_dir)
         final = [r["eval/return_mean"] for r in read_metrics(run_dir) if "eval/return_mean" in r]
         updates = CheckpointStore(run_dir / "checkpoints").load_latest()["parts"]["learner"]
+        precision = load_config(run_dir / "config.yaml").sac.precision
     wall = prof["wall_s"] - prof["seconds"]["eval"]
     return PeerRun(
-        wall, float(final[-1]), int(updates["sac_updates"]), prof["seconds"]["sac_updates"]
+        wall,
+        float(final[-1]),
+        int(updates["sac_updates"]),
+        prof["seconds"]["sac_updates"],
+        precision,
     )
 
 
@@ -362,7 +368,7 @@ def run(*, quick: bool = False) -> list[Result]:
     ours16 = train_ours(steps, random_steps, episodes=episodes, extra=("sac.precision=bfloat16",))
     sb3 = peers["sb3"]
     note16 = (
-        f"ours with sac.precision=bfloat16 (SB3 in float32, its only precision); {steps} "
+        f"ours with sac.precision={ours16.precision} (SB3 in float32, its only precision); {steps} "
         f"real steps ({random_steps} random), seed 0; updates: ours {ours16.updates}, "
         f"SB3 {sb3.updates}"
     )

@@ -232,6 +232,11 @@ def read_data(path: str | Path) -> list[RunInfo]:
         }
         if first["agent"] != agent:  # "_bf16" (both), "_bf16_sac", "_bf16_model"
             part = bf16.removeprefix("_")
+            if part not in ("", "sac", "model"):
+                raise PlotError(
+                    f"{path}: agent {first['agent']!r}: unknown precision suffix "
+                    f"'_bf16{bf16}' (expected _bf16, _bf16_sac or _bf16_model)"
+                )
             if part in ("", "sac"):
                 spec["sac"]["precision"] = "bfloat16"
             if part in ("", "model"):

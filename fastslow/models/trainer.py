@@ -145,9 +145,11 @@ class EnsembleTrainer:
             library's behaviour before 2026-12-15, kept for comparisons).
         split_seed: Seed of the fixed per-row holdout assignment.
         autocast: ``torch.bfloat16`` (``model.precision: bfloat16``) runs each training
-            minibatch's forward under ``torch.autocast``: the hidden layers' GEMMs in
-            bfloat16; the weights, Adam state, the output layer, the NLL and every
-            holdout evaluation (early stopping, elites) stay float32. ``None``: float32.
+            minibatch's forward under ``torch.autocast``: the GEMMs of the input and
+            hidden layers in bfloat16 (the inputs are normalised to unit scale, unlike
+            SAC's raw observations); the weights, Adam state, the output layer, the NLL
+            and every holdout evaluation (early stopping, elites) stay float32.
+            ``None``: float32.
 
     Examples:
         >>> from tensordict import TensorDict
@@ -185,6 +187,11 @@ class EnsembleTrainer:
         if autocast not in (None, torch.bfloat16):
             raise ValueError(
                 f"EnsembleTrainer: autocast must be None or torch.bfloat16, got {autocast}"
+            )
+        device = model.in_mean.device
+        if autocast is not None and device.type == "cuda" and not torch.cuda.is_bf16_supported():
+            raise ValueError(
+                f"EnsembleTrainer: {device} has no bfloat16 support; use model.precision=float32"
             )
         self.autocast = autocast
         if split not in ("fixed", "redrawn"):
@@ -273,6 +280,13 @@ class EnsembleTrainer:
         m = self.model
         penalty = self.logvar_penalty * (m.max_logvar.sum() - m.min_logvar.sum())
         return nll + penalty, nll.detach(), mse.detach()
+
+    def minibatch_loss(self, x: Tensor, y: Tensor, w: Tensor) -> tuple[Tensor, Tensor, Tensor]:
+        """:meth:`loss` as :meth:`fit` computes it per minibatch: under the autocast, if any."""
+        if self.autocast is None:
+            return self.loss(x, y, w)
+        with torch.autocast(x.device.type, dtype=self.autocast):
+            return self.loss(x, y, w)
 
     @torch.no_grad()
     def evaluate(self, x: Tensor, y: Tensor, w: Tensor | None = None) -> tuple[Tensor, Tensor]:
@@ -381,11 +395,7 @@ class EnsembleTrainer:
             n_batches = 0
             for start in range(0, n_tr, bs):
                 idx = order[:, start : start + bs]
-                if self.autocast is None:
-                    loss, nll, mse = self.loss(x_tr[idx], y_tr[idx], w_tr[idx])
-                else:
-                    with torch.autocast(device.type, dtype=self.autocast):
-                        loss, nll, mse = self.loss(x_tr[idx], y_tr[idx], w_tr[idx])
+                loss, nll, mse = self.minibatch_loss(x_tr[idx], y_tr[idx], w_tr[idx])
                 if not torch.isfinite(loss):
                     raise FloatingPointError(
                         f"EnsembleTrainer.fit: non-finite model loss at epoch "

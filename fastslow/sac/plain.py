@@ -126,14 +126,17 @@ def float32_linear(x: Tensor, weight: Tensor, bias: Tensor | None) -> Tensor:
     Under ``sac.precision: bfloat16`` the update runs in ``torch.autocast``, which
     would run every layer's GEMM in bfloat16 (8 bits of mantissa). Two layers must not:
 
-    - the **first** reads raw observations: HalfCheetah's joint velocities reach 25,
-      where bfloat16's spacing is 0.125, and that input rounding was most of the Q
-      error of a trained critic (0.037 of 0.045 mean absolute, Q values to 100);
+    - the **first** reads raw observations: HalfCheetah's reach 29.7 in the kept
+      pretrainings, where bfloat16's spacing is 0.125;
     - the **last** writes Q values (rounded to whole units above 256) and the actor's
       ``loc``/``scale``, hence every log-probability.
 
-    So only the hidden-to-hidden GEMMs (256 × 256: 91 % of an update's GEMM FLOPs at
-    HalfCheetah's sizes) run in bfloat16, and these two in float32 on upcast inputs.
+    On the critics of three kept pretrainings (``benchmarks/bf16_qerror.py``, report
+    ``benchmarks/results/bf16-qerror.txt``) the mean absolute Q error against float32
+    is 0.046–0.055 with these two layers in float32, 0.059–0.111 with only the last,
+    0.100–0.265 with none. The hidden-to-hidden GEMM left in bfloat16 is most of the
+    arithmetic: per row, 256 · 256 of a critic's (17 + 6) · 256 + 256 · 256 + 256 · 1
+    multiply-adds (91 %), 256 · 256 of the actor's 17 · 256 + 256 · 256 + 256 · 12 (90 %).
     Without autocast this is ``F.linear`` itself (bitwise the same op).
 
     Examples:
@@ -197,14 +200,20 @@ class PlainActor:
 
     def __call__(self, obs: Tensor) -> tuple[Tensor, Tensor]:
         """``(loc, scale)`` for observations ``[..., obs_dim]``."""
+        autocast = torch.is_autocast_enabled(obs.device.type)
         if not self.plain or any(self._hook_dicts):
-            loc, scale = self.net(obs)
+            if autocast:  # a network we cannot split by layer: all of it in float32
+                with torch.autocast(obs.device.type, enabled=False):
+                    loc, scale = self.net(obs.float())
+            else:
+                loc, scale = self.net(obs)
             return loc, scale
         x = obs
         last = len(self._layers) - 1
         for i, (layer, act) in enumerate(self._layers):
             # the first and last layers in float32 also under autocast (float32_linear)
-            linear = float32_linear if i in (0, last) else nn.functional.linear
+            edge = autocast and i in (0, last)
+            linear = float32_linear if edge else nn.functional.linear
             x = linear(x, layer.weight, layer.bias)  # type: ignore[arg-type]
             if act is not None:
                 x = act(x)

@@ -91,11 +91,8 @@ class SACUpdate:
         loss = sac.loss
         if autocast not in (None, torch.bfloat16):
             raise ValueError(f"SACUpdate: autocast must be None or torch.bfloat16, got {autocast}")
-        if autocast is not None and not isinstance(loss, FastSACLoss):
-            raise ValueError(
-                "SACUpdate: autocast needs FastSACLoss (sac.loss=fast), whose first and last "
-                "layers and losses stay float32; TorchRL's SACLoss would run them in bfloat16"
-            )
+        if autocast is not None:
+            _check_autocast(loss)
         self.autocast = autocast
         kw: dict[str, Any] = {"lr": learning_rate}
         if fused:
@@ -270,6 +267,26 @@ class SACUpdate:
     def _raise(self, out: dict[str, torch.Tensor], where: str) -> None:
         bad = [k for k in LOSSES if not torch.isfinite(out[k])]
         raise FloatingPointError(f"SACUpdate: non-finite {', '.join(bad)} {where}")
+
+
+def _check_autocast(loss: object) -> None:
+    """Refuse a bfloat16 autocast where it would not run as documented."""
+    if not isinstance(loss, FastSACLoss):
+        raise ValueError(
+            "SACUpdate: autocast needs FastSACLoss (sac.loss=fast), whose first and last "
+            "layers and losses stay float32; TorchRL's SACLoss would run them in bfloat16"
+        )
+    actor = loss._actor_fn
+    layers = len(actor._layers) if actor.plain else 0
+    if layers < 3 or len(loss._q_keys) < 3:
+        raise ValueError(
+            "SACUpdate: autocast runs only the hidden-to-hidden GEMMs in bfloat16; the "
+            f"actor ({layers or 'not a plain MLP'} Linear layers) and critics "
+            f"({len(loss._q_keys)}) need at least 3 each (sac.hidden_layers >= 2)"
+        )
+    device = loss.log_alpha.device
+    if device.type == "cuda" and not torch.cuda.is_bf16_supported():
+        raise ValueError(f"SACUpdate: {device} has no bfloat16 support; use sac.precision=float32")
 
 
 _HYPER = ("lr", "betas", "eps", "weight_decay")
