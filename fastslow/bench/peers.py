@@ -79,12 +79,14 @@ class PeerRun:
         updates: SAC updates made (``None`` where the trainer does not count them).
         update_s: Seconds spent in SAC updates, batch draws included (ours only: its
             ``time/sac_update_s``).
+        precision: The SAC update's precision (ours: its resolved ``sac.precision``).
     """
 
     wall_s: float
     eval_return: float
     updates: int | None
     update_s: float | None = None
+    precision: str = "float32"
 
 
 def evaluate_actions(
