@@ -14,8 +14,9 @@ seconds the run logged, commit); with ``--data`` alone it reads them back. It pr
 per agent and evaluated step, the mean over seeds, the seeds' range and the IQM with
 its 95 % bootstrap interval, and where a bfloat16 agent's mean lies against the
 float32 seeds' range (the criterion of the SAC-speed issue, item 5: "mean within the
-seeds' spread"). ``--reference`` adds the float32 agent of another data file (its
-``sac`` rows, e.g. the kept 10-seed pretraining curves) as a wider spread.
+seeds' spread"). ``--reference LABEL=CSV[:AGENT]`` adds another file's curves (its
+``sac`` rows by default, e.g. the kept 10-seed pretraining curves) under LABEL: a
+float32 spread, or, with a LABEL starting ``bf16``, one more candidate.
 """
 
 from __future__ import annotations
@@ -101,7 +102,13 @@ def main() -> None:
     ap.add_argument("runs_or_sweeps", nargs="*")
     ap.add_argument("--data", required=True)
     ap.add_argument("--runs")
-    ap.add_argument("--reference")
+    ap.add_argument(
+        "--reference",
+        action="append",
+        default=[],
+        metavar="LABEL=CSV[:AGENT]",
+        help="more curves: AGENT's rows (default sac) of CSV, shown as LABEL (repeat)",
+    )
     ap.add_argument("--steps", type=int, nargs="+", default=[10_000, 15_000, 17_500, 20_000])
     args = ap.parse_args()
     if args.runs_or_sweeps:
@@ -117,10 +124,17 @@ def main() -> None:
                 w.writeheader()
                 w.writerows(rows)
     curves = _curves(args.data)
-    if args.reference:
-        ref = _curves(args.reference, only="sac")["sac"]
-        curves["sac (reference)"] = ref
+    references = []
+    for spec in args.reference:
+        label, _, rest = spec.partition("=")
+        path, _, agent = rest.partition(":")
+        curves[label] = _curves(path, only=agent or "sac")[agent or "sac"]
+        references.append(label)
     fp32 = curves.get("sac", {})
+    spreads = [("float32, this file", fp32)] + [
+        (r, curves[r]) for r in references if not r.startswith("bf16")
+    ]
+    candidates = [a for a in curves if a.startswith(("sac_bf16", "bf16"))]
     print("| agent | seeds | step | mean | seeds' range | IQM [95 % CI] | per seed |")
     print("| --- | --- | --- | --- | --- | --- | --- |")
     for agent, seeds in sorted(curves.items()):
@@ -136,11 +150,8 @@ def main() -> None:
                 f"| {', '.join(f'{v:.1f}' for v in vals)} |"
             )
     print()
-    for agent in sorted(a for a in curves if a.startswith("sac_bf16")):
-        for name, ref in (
-            ("float32, same run", fp32),
-            ("float32 reference", curves.get("sac (reference)", {})),
-        ):
+    for agent in sorted(candidates):
+        for name, ref in spreads:
             if not ref:
                 continue
             cells = []
