@@ -9,8 +9,11 @@ Each run is named by its agent id (``sac`` in float32, ``sac_bf16_sac`` with the
 update in bfloat16, ``sac_bf16_model`` with the model fit in bfloat16, ``sac_bf16`` with
 both; :func:`fastslow.experiments.data.agent_id`). With run directories it writes their
 evaluations (``--data``, the figure data CSV that ``fastslow plot --from-data`` replots)
-and one summary row per run (``--runs``: wall clock, the SAC-update and model-fit
-seconds the run logged, commit); with ``--data`` alone it reads them back. It prints,
+and one summary row per run (``--runs``, ``--append`` to add to it, ``--note`` for
+what the run dirs do not record, such as ``ATEN_CPU_CAPABILITY``: wall clock, the
+SAC-update and model-fit seconds the run logged, the critic loss's largest value and
+last-ten-episode mean, the model's mean episode error, commit); with ``--data`` alone
+it reads them back. It prints,
 per agent and evaluated step, the mean over seeds, the seeds' range and the IQM with
 its 95 % bootstrap interval, and where a bfloat16 agent's mean lies against the
 float32 seeds' range (the criterion of the SAC-speed issue, item 5: "mean within the
@@ -37,14 +40,18 @@ RUN_COLUMNS = [
     "wall_clock_s",
     "sac_update_s",
     "model_fit_s",
+    "loss_qvalue_max",
+    "loss_qvalue_last10",
+    "episode_error_mean",
     "started",
     "ended",
     "commit",
     "overrides",
+    "note",
 ]
 
 
-def _summaries(paths: list[str]) -> list[dict[str, object]]:
+def _summaries(paths: list[str], note: str = "") -> list[dict[str, object]]:
     from fastslow.experiments.data import agent_id
     from fastslow.experiments.figures import collect_runs
 
@@ -52,12 +59,18 @@ def _summaries(paths: list[str]) -> list[dict[str, object]]:
     for run in collect_runs(paths, 5, echo=lambda _: None):
         info = json.loads((run.path / "run.json").read_text())
         last: dict[str, float] = {}
+        qloss: list[float] = []
+        errors: list[float] = []
         with (run.path / "metrics.jsonl").open() as fh:
             for line in fh:
                 rec = json.loads(line)
                 for k in ("time", "time/sac_update_s", "time/model_fit_s"):
                     if k in rec:
                         last[k] = rec[k]
+                if "sac/loss_qvalue" in rec:
+                    qloss.append(rec["sac/loss_qvalue"])
+                if "model/episode_error" in rec:
+                    errors.append(rec["model/episode_error"])
         rows.append(
             {
                 "run": f"{run.path.parent.name}/{run.path.name}",
@@ -67,10 +80,19 @@ def _summaries(paths: list[str]) -> list[dict[str, object]]:
                 "wall_clock_s": round(last.get("time", float("nan")), 1),
                 "sac_update_s": round(last.get("time/sac_update_s", float("nan")), 1),
                 "model_fit_s": round(last.get("time/model_fit_s", float("nan")), 1),
+                # the critic's loss, logged once per episode: its largest value and the
+                # mean of the last ten episodes (a diverging critic shows here first)
+                "loss_qvalue_max": round(max(qloss), 2) if qloss else None,
+                "loss_qvalue_last10": round(sum(qloss[-10:]) / len(qloss[-10:]), 2)
+                if qloss
+                else None,
+                # the model's one-step error on each new episode before its refit
+                "episode_error_mean": round(sum(errors) / len(errors), 5) if errors else None,
                 "started": info.get("started"),
                 "ended": info.get("ended"),
                 "commit": (info.get("source") or {}).get("commit"),
                 "overrides": " ".join(info.get("overrides", [])),
+                "note": note,
             }
         )
     return sorted(rows, key=lambda r: (str(r["agent"]), int(r["seed"])))  # type: ignore[call-overload]
@@ -102,6 +124,8 @@ def main() -> None:
     ap.add_argument("runs_or_sweeps", nargs="*")
     ap.add_argument("--data", required=True)
     ap.add_argument("--runs")
+    ap.add_argument("--append", action="store_true", help="add to --runs, keep its rows")
+    ap.add_argument("--note", default="", help="the runs' note column (e.g. the kernels)")
     ap.add_argument(
         "--reference",
         action="append",
@@ -118,11 +142,15 @@ def main() -> None:
         runs = collect_runs(args.runs_or_sweeps, 5, echo=lambda _: None)
         write_data(runs, 5, args.data, name=Path(args.data).stem)
         if args.runs:
-            rows = _summaries(args.runs_or_sweeps)
+            rows = _summaries(args.runs_or_sweeps, args.note)
+            keep = []
+            if args.append and Path(args.runs).is_file():
+                with open(args.runs, newline="") as fh:
+                    keep = list(csv.DictReader(fh))
             with open(args.runs, "w", newline="") as fh:
                 w = csv.DictWriter(fh, RUN_COLUMNS)
                 w.writeheader()
-                w.writerows(rows)
+                w.writerows(keep + rows)
     curves = _curves(args.data)
     references = []
     for spec in args.reference:
@@ -170,18 +198,25 @@ def main() -> None:
             print(f"{agent} mean vs {name}: " + "; ".join(cells))
     if args.runs and Path(args.runs).is_file():
         print()
-        print("| agent | seeds | wall clock s (mean) | SAC update s | model fit s |")
-        print("| --- | --- | --- | --- | --- |")
-        by: dict[str, list[dict[str, str]]] = defaultdict(list)
+        print(
+            "| agent | note | seeds | wall clock s | SAC update s | model fit s | critic "
+            "loss, last 10 episodes | model episode error |"
+        )
+        print("| --- | --- | --- | --- | --- | --- | --- | --- |")
+        by: dict[tuple[str, str], list[dict[str, str]]] = defaultdict(list)
         with open(args.runs) as fh:
             for r in csv.DictReader(fh):
-                by[r["agent"]].append(r)
-        for agent, rs in sorted(by.items()):
+                by[(r["agent"], r["note"])].append(r)
+        for (agent, note), rs in sorted(by.items()):
             cols = [
                 sum(float(r[k]) for r in rs) / len(rs)
-                for k in ("wall_clock_s", "sac_update_s", "model_fit_s")
+                for k in ("wall_clock_s", "sac_update_s", "model_fit_s", "episode_error_mean")
             ]
-            print(f"| {agent} | {len(rs)} | {cols[0]:.0f} | {cols[1]:.0f} | {cols[2]:.0f} |")
+            q = ", ".join(f"{float(r['loss_qvalue_last10']):.1f}" for r in rs)
+            print(
+                f"| {agent} | {note} | {len(rs)} | {cols[0]:.0f} | {cols[1]:.0f} | "
+                f"{cols[2]:.0f} | {q} | {cols[3]:.4f} |"
+            )
 
 
 if __name__ == "__main__":

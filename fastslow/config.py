@@ -234,7 +234,8 @@ class ModelConfig:
         help="`bfloat16`: each model-fit minibatch's matmuls under torch.autocast, the "
         "input layer (normalised inputs) included; weights, Adam state, the output "
         "layer, NLL and holdout scoring stay float32. Pays only on a CPU with bf16 "
-        "units (docs/model.md).",
+        "units. Measured, not adopted: as accurate a model, lower returns at three "
+        "seeds (docs/model.md).",
     )
     propagation: Literal["random_member", "fixed_member", "mean"] = _f(
         "random_member",
@@ -404,7 +405,9 @@ class SACConfig:
         "float32",
         help="`bfloat16`: the SAC update's hidden-to-hidden matmuls under torch.autocast "
         "(weights, Adam state, the first and last layers and the losses stay float32); "
-        "faster only on a CPU with bf16 units (docs/sac.md). Needs sac.loss: fast.",
+        "faster only on a CPU with bf16 units. Measured, not adopted: on MBPO "
+        "HalfCheetah its critic diverged on one of three seeds (docs/sac.md). Needs "
+        "sac.loss: fast.",
     )
     nan_check_every: int | None = _f(
         None,

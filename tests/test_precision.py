@@ -11,7 +11,7 @@ from pathlib import Path
 import pytest
 import torch
 from test_models import fit, linear
-from test_sac import PENDULUM, POINT_MASS
+from test_sac import POINT_MASS, learn_pendulum
 
 from fastslow import keys
 from fastslow.bench.sac import ACT, OBS, _batch
@@ -178,22 +178,7 @@ def test_bf16_model_fit_trains_under_autocast_and_fits_a_known_linear_system(
 
 
 def test_model_free_sac_learns_pendulum_in_bfloat16(root: str, tmp_path: Path) -> None:
-    cfg = load_config(
-        f"{root}/recipes/quickstart_scratch.yaml",
-        [
-            *PENDULUM,
-            "env.shifts=[]",
-            "agent.total_steps=4000",
-            "agent.eval_every=1000",
-            "sac.model_based=false",
-            "sac.updates_per_step=1",
-            "sac.precision=bfloat16",
-            f"logging.root_dir={tmp_path}",
-            "logging.progress=false",
-        ],
-    )
-    rows = read_metrics(run_experiment(cfg, recipe="sac.yaml").run_dir.path)
-    evals = [r["eval/return_mean"] for r in rows if "eval/return_mean" in r]
+    evals = learn_pendulum(root, tmp_path, "sac.precision=bfloat16")
     # the float32 test's thresholds (test_sac.test_model_free_sac_learns_pendulum)
     assert evals[-1] > -800, evals
     assert evals[-1] > evals[0] + 400

@@ -24,7 +24,8 @@ PENDULUM = [
 ]
 
 
-def test_model_free_sac_learns_pendulum(root: str, tmp_path: Path) -> None:
+def learn_pendulum(root: str, tmp_path: Path, *extra: str) -> list[float]:
+    """Model-free SAC on Pendulum-v1 for 4,000 steps: its evaluation returns."""
     cfg = load_config(
         f"{root}/recipes/quickstart_scratch.yaml",
         [
@@ -36,12 +37,17 @@ def test_model_free_sac_learns_pendulum(root: str, tmp_path: Path) -> None:
             "sac.updates_per_step=1",
             f"logging.root_dir={tmp_path}",
             "logging.progress=false",
+            *extra,
         ],
     )
     result = run_experiment(cfg, recipe="sac.yaml")
-    evals = [
+    return [
         r["eval/return_mean"] for r in read_metrics(result.run_dir.path) if "eval/return_mean" in r
     ]
+
+
+def test_model_free_sac_learns_pendulum(root: str, tmp_path: Path) -> None:
+    evals = learn_pendulum(root, tmp_path)
     # measured: -1272 at the start, -475 after 4,000 steps; random actions -1082 +- 214
     assert evals[-1] > -800, evals
     assert evals[-1] > evals[0] + 400
