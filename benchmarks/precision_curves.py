@@ -16,9 +16,10 @@ last-ten-episode mean, the model's mean episode error, commit); with ``--data`` 
 it reads them back. It prints,
 per agent and evaluated step, the mean over seeds, the seeds' range and the IQM with
 its 95 % bootstrap interval, and where a bfloat16 agent's mean lies against the
-float32 seeds' range (the criterion of the SAC-speed issue, item 5: "mean within the
-seeds' spread"). ``--reference LABEL=CSV[:AGENT]`` adds another file's curves (its
-``sac`` rows by default, e.g. the kept 10-seed pretraining curves) under LABEL: a
+float32 seeds' range, both on the seeds they share (the criterion of the SAC-speed
+issue, item 5: "mean within the seeds' spread"). ``--reference LABEL=CSV[:AGENT]``
+adds another file's curves (its ``sac`` rows by default, e.g. the kept 10-seed
+pretraining curves) under LABEL: a
 float32 spread, or, with a LABEL starting ``bf16``, one more candidate.
 """
 
@@ -183,9 +184,12 @@ def main() -> None:
             if not ref:
                 continue
             cells = []
+            common = sorted(set(curves[agent]) & set(ref))  # compare on the same seeds
+            if not common:
+                continue
             for step in args.steps:
-                vals = [c[step] for c in curves[agent].values() if step in c]
-                base = [c[step] for c in ref.values() if step in c]
+                vals = [curves[agent][k][step] for k in common if step in curves[agent][k]]
+                base = [ref[k][step] for k in common if step in ref[k]]
                 if not vals or not base:
                     continue
                 mean = sum(vals) / len(vals)
@@ -195,7 +199,7 @@ def main() -> None:
                     f"{step:,}: {mean:.1f} {where} [{min(base):.1f}, {max(base):.1f}] "
                     f"(n={len(base)})"
                 )
-            print(f"{agent} mean vs {name}: " + "; ".join(cells))
+            print(f"{agent} mean vs {name}, seeds {common}: " + "; ".join(cells))
     if args.runs and Path(args.runs).is_file():
         print()
         print(

@@ -406,7 +406,7 @@ class SACConfig:
         help="`bfloat16`: the SAC update's hidden-to-hidden matmuls under torch.autocast "
         "(weights, Adam state, the first and last layers and the losses stay float32); "
         "faster only on a CPU with bf16 units. Measured, not adopted: on MBPO "
-        "HalfCheetah its critic diverged on one of three seeds (docs/sac.md). Needs "
+        "HalfCheetah its critic diverged on one of four seeds (docs/sac.md). Needs "
         "sac.loss: fast.",
     )
     nan_check_every: int | None = _f(

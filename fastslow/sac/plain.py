@@ -128,12 +128,12 @@ def float32_linear(x: Tensor, weight: Tensor, bias: Tensor | None) -> Tensor:
 
     - the **first** reads raw observations: HalfCheetah's reach 29.7 in the kept
       pretrainings, where bfloat16's spacing is 0.125;
-    - the **last** writes Q values (rounded to whole units above 256) and the actor's
+    - the **last** writes Q values (bfloat16 spacing: 1 from 128, 2 from 256) and the actor's
       ``loc``/``scale``, hence every log-probability.
 
     On the critics of three kept pretrainings (``benchmarks/bf16_qerror.py``, report
     ``benchmarks/results/bf16-qerror.txt``) the mean absolute Q error against float32
-    is 0.046–0.055 with these two layers in float32, 0.059–0.111 with only the last,
+    is 0.046–0.055 with these two layers in float32, 0.060–0.111 with only the last,
     0.100–0.265 with none. The hidden-to-hidden GEMM left in bfloat16 is most of the
     arithmetic: per row, 256 · 256 of a critic's (17 + 6) · 256 + 256 · 256 + 256 · 1
     multiply-adds (91 %), 256 · 256 of the actor's 17 · 256 + 256 · 256 + 256 · 12 (90 %).
