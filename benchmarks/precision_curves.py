@@ -17,10 +17,11 @@ it reads them back. It prints,
 per agent and evaluated step, the mean over seeds, the seeds' range and the IQM with
 its 95 % bootstrap interval, and where a bfloat16 agent's mean lies against the
 float32 seeds' range, both on the seeds they share (the criterion of the SAC-speed
-issue, item 5: "mean within the seeds' spread"). ``--reference LABEL=CSV[:AGENT]``
-adds another file's curves (its ``sac`` rows by default, e.g. the kept 10-seed
-pretraining curves) under LABEL: a
-float32 spread, or, with a LABEL starting ``bf16``, one more candidate.
+issue, item 5: "mean within the seeds' spread"), with the IQM of the seed-by-seed gaps
+(bfloat16 minus float32) and its 95 % bootstrap interval where three or more pair.
+``--reference LABEL=CSV[:AGENT]`` adds another file's curves (its ``sac`` rows by
+default, e.g. the kept 10-seed pretraining curves) under LABEL: a float32 spread, or,
+with a LABEL starting ``bf16``, one more candidate.
 """
 
 from __future__ import annotations
@@ -195,9 +196,14 @@ def main() -> None:
                 mean = sum(vals) / len(vals)
                 inside = min(base) <= mean <= max(base)
                 where = "in" if inside else "OUTSIDE"
+                paired = ""
+                if len(vals) == len(base) >= 3:  # bfloat16 minus float32, seed by seed
+                    d = aggregate([v - b for v, b in zip(vals, base, strict=True)])
+                    below = sum(v < b for v, b in zip(vals, base, strict=True))
+                    paired = f", paired gap {d.iqm:.1f} [{d.low:.1f}, {d.high:.1f}], {below} below"
                 cells.append(
                     f"{step:,}: {mean:.1f} {where} [{min(base):.1f}, {max(base):.1f}] "
-                    f"(n={len(base)})"
+                    f"(n={len(base)}{paired})"
                 )
             print(f"{agent} mean vs {name}, seeds {common}: " + "; ".join(cells))
     if args.runs and Path(args.runs).is_file():

@@ -234,8 +234,8 @@ class ModelConfig:
         help="`bfloat16`: each model-fit minibatch's matmuls under torch.autocast, the "
         "input layer (normalised inputs) included; weights, Adam state, the output "
         "layer, NLL and holdout scoring stay float32. Pays only on a CPU with bf16 "
-        "units. Measured, not adopted: as accurate a model, lower returns at three "
-        "seeds (docs/model.md).",
+        "units; as accurate a model, learning curves within float32's at 10 seeds, "
+        "below them at 3 (docs/model.md).",
     )
     propagation: Literal["random_member", "fixed_member", "mean"] = _f(
         "random_member",
