@@ -45,6 +45,7 @@ plugins:
             show_signature_annotations: true
 markdown_extensions:
   - admonition
+  - def_list
   - tables
   - toc:
       permalink: true

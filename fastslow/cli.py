@@ -24,7 +24,7 @@ examples:
   fastslow run recipes/quickstart.yaml run.seed=3 agent.total_steps=35000
   fastslow run recipes/quickstart_scratch.yaml 'env.shifts=[{at_step: 1000, gravity: 5.0}]'
   fastslow run --resume runs/quickstart-s0-20261212-101500-000
-  fastslow run recipes/paper/fig6_sac_reduced.yaml --init-from runs/fig5_sac_reduced-s0
+  fastslow run recipes/paper/fig6_sac_reduced.yaml --init-from runs/fig5_sac_reduced/s0
   fastslow run --resume runs/quickstart-s0-20261212-101500-000 agent.total_steps=40000
   fastslow config recipes/quickstart.yaml logging.wandb.enabled=true
   fastslow reference > keys.md
@@ -76,7 +76,10 @@ def _parser() -> argparse.ArgumentParser:
         help="print the resolved config of a recipe",
         description="Load RECIPE, apply overrides, validate, and print the resolved "
         "config as YAML (every key, defaults filled in). Runs nothing.",
-        epilog=EPILOG,
+        epilog="examples:\n"
+        "  fastslow config recipes/quickstart.yaml\n"
+        "  fastslow config recipes/quickstart.yaml logging.wandb.enabled=true run.seed=3\n"
+        "  fastslow config recipes/paper/fig7_combined_cpu.yaml env.shifts.0.gravity=4.81\n",
         formatter_class=argparse.RawDescriptionHelpFormatter,
     )
     config.add_argument("recipe", metavar="RECIPE", help="recipe YAML file")
@@ -100,14 +103,16 @@ def _parser() -> argparse.ArgumentParser:
     sweep.add_argument("recipe", metavar="RECIPE", help="recipe YAML file")
     sweep.add_argument("overrides", nargs="*", metavar="KEY=VALUE", help="overrides for all runs")
     # strings, split in main(): KEY=VALUE overrides may follow the seeds
-    sweep.add_argument("--seeds", nargs="+", default=["0"], help="run.seed values")
+    sweep.add_argument("--seeds", nargs="+", default=["0"], help="run.seed values (default: 0)")
     sweep.add_argument(
         "--grid", action="append", default=[], metavar="KEY=V1,V2", help="a grid axis (repeat)"
     )
     sweep.add_argument("--root", help="directory of the runs (default <root_dir>/<recipe stem>)")
-    sweep.add_argument("--launcher", choices=["local", "ray"], default="local")
+    sweep.add_argument(
+        "--launcher", choices=["local", "ray"], default="local", help="(default: local)"
+    )
     sweep.add_argument("--jobs", type=int, help="local: runs at once (default: cores // --threads)")
-    sweep.add_argument("--threads", type=int, default=1, help="torch threads per run")
+    sweep.add_argument("--threads", type=int, default=1, help="torch threads per run (default: 1)")
     sweep.add_argument("--address", help="ray: address of a running cluster (default: local)")
     sweep.add_argument(
         "--retry-failed", action="store_true", help="start failed runs again (kept aside)"
@@ -156,9 +161,10 @@ def _parser() -> argparse.ArgumentParser:
         nargs="+",
         metavar="GROUP",
         help="groups to run: model planner sac collect e2e (the default set), e2e_paper "
-        "(every reduced paper recipe end to end: hours) and peers (model-free SAC on "
-        "HalfCheetah, ours vs TorchRL's sota loop and SB3: minutes; pip install "
-        "'fastslow[peers]')",
+        "(every reduced paper recipe end to end: hours), peers (model-free SAC on "
+        "HalfCheetah, ours vs TorchRL's sota loop and SB3: minutes; pip install -e "
+        "'.[peers]') and device (CUDA correctness and timings on a GPU; without one, a "
+        "single failed entry says so)",
     )
     bench.add_argument("--out", default="fastslow-bench.json", help="JSON report path")
     bench.add_argument(
@@ -185,7 +191,11 @@ def _parser() -> argparse.ArgumentParser:
     pkg.add_argument("run_dir", help="the pretraining run directory (model-based SAC)")
     pkg.add_argument("name", help="the package name, e.g. halfcheetah-mbpo-30k")
     pkg.add_argument(
-        "--keep-real", type=int, default=10_000, metavar="N", help="newest D_real rows kept"
+        "--keep-real",
+        type=int,
+        default=10_000,
+        metavar="N",
+        help="newest D_real rows kept (default: 10000)",
     )
     pkg.add_argument(
         "--out",

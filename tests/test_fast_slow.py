@@ -2,6 +2,7 @@
 
 from pathlib import Path
 
+import pytest
 import torch
 from tensordict import TensorDict
 from tensordict.nn import TensorDictModule
@@ -13,7 +14,13 @@ from fastslow import keys
 from fastslow.config import load_config
 from fastslow.envs import DynamicsShift, Shift
 from fastslow.experiments import read_metrics, run_experiment
-from fastslow.switching import FastSlowPolicy, OracleDetector, SlowPhase, should_switch_back
+from fastslow.switching import (
+    FastSlowPolicy,
+    OracleDetector,
+    SlowPhase,
+    SwitchBack,
+    should_switch_back,
+)
 
 CHEAP = [
     "env.name=Pendulum-v1",
@@ -194,3 +201,13 @@ def test_learned_detector_switches_the_agent_on_a_real_shift(root: str, tmp_path
     assert len(detected) == 1 and 1500 < detected[0] <= 1800, detected
     assert slow and min(slow) > detected[0]  # slow only after the detection
     assert any(r.get("agent/mode") == "fast" and r["step"] > max(slow) for r in rows)
+
+
+def test_switch_back_rule_refuses_unknown_criteria_and_combine_when_made() -> None:
+    with pytest.raises(ValueError, match="criteria must be one or more of"):
+        SwitchBack(["budgte"])
+    with pytest.raises(ValueError, match="criteria must be one or more of"):
+        SwitchBack([])
+    with pytest.raises(ValueError, match="combine must be 'any' or 'all', got 'al'"):
+        SwitchBack(["budget", "return"], combine="al")
+    assert SwitchBack(["budget", "model_error"], combine="all").combine == "all"

@@ -7,7 +7,7 @@ raw gymnasium loop), ``e2e`` (the quickstart recipe: steps/s and where the time 
 ``e2e_paper`` (every reduced paper recipe: hours, so only when asked for by name
 with ``--only e2e_paper``) and ``peers`` (model-free SAC on HalfCheetah end to end:
 ours vs TorchRL's sota-implementations loop and Stable-Baselines3; ``--only peers``,
-``pip install 'fastslow[peers]'``) and ``device`` (the model, SAC and planner on a GPU
+``pip install -e '.[peers]'``) and ``device`` (the model, SAC and planner on a GPU
 against the CPU: equal results and speed; ``--only device``, where CUDA is). The result
 is written as JSON (``{"machine":
 {date, source, cpu, threads, …}, "command": …, "results": [{name, unit, ours,

@@ -1,7 +1,7 @@
 """End-to-end peers: model-free SAC on HalfCheetah-v5, ours vs TorchRL's and SB3's loops.
 
-Opt-in group (``fastslow bench --only peers``; its packages: ``pip install
-'fastslow[peers]'``). Three trainings of model-free SAC on HalfCheetah-v5 with
+Opt-in group (``fastslow bench --only peers``; its packages, from a clone: ``pip install
+-e '.[peers]'``). Three trainings of model-free SAC on HalfCheetah-v5 with
 250-step episodes, one after the other in one process at the suite's thread count,
 the same budget (:data:`STEPS` real steps: :data:`RANDOM` uniform-random ones, then one
 SAC update per real step) and the hyperparameters they share (two hidden layers of
@@ -318,7 +318,7 @@ def run(*, quick: bool = False) -> list[Result]:
         import stable_baselines3  # noqa: F401
     except ImportError as exc:  # before any training, not after ten minutes of it
         raise ValueError(
-            "benchmark group 'peers' needs Stable-Baselines3: pip install 'fastslow[peers]'"
+            "benchmark group 'peers' needs Stable-Baselines3: pip install -e '.[peers]'"
         ) from exc
     steps, random_steps = (QUICK_STEPS, QUICK_RANDOM) if quick else (STEPS, RANDOM)
     episodes = QUICK_EVAL_EPISODES if quick else EVAL_EPISODES

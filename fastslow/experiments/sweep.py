@@ -302,7 +302,7 @@ class RayLauncher:
     """Runs commands as Ray tasks: a local Ray instance, or an existing cluster.
 
     Each task reserves ``threads`` CPUs, so Ray runs as many at once as the cluster's
-    CPUs allow. Needs the ``ray`` extra (``pip install "fastslow[ray]"``); paths must be
+    CPUs allow. Needs the ``ray`` extra (``pip install -e ".[ray]"``); paths must be
     valid on every node (a shared file system).
 
     Args:
@@ -318,7 +318,7 @@ class RayLauncher:
         try:
             import ray  # noqa: F401
         except ImportError as exc:
-            raise SweepError('--launcher ray needs Ray: pip install "fastslow[ray]"') from exc
+            raise SweepError('--launcher ray needs Ray: pip install -e ".[ray]"') from exc
         self.address, self.threads, self.num_cpus = address, threads, num_cpus
 
     def launch(self, jobs: list[tuple[list[str], Path]], done: JobDone) -> None:

@@ -57,6 +57,10 @@ def _return_recovered(phase: SlowPhase, fraction: float) -> bool:
     return phase.planner_return >= ref - (1 - fraction) * abs(ref)
 
 
+#: The switch-back criteria :func:`should_switch_back` knows.
+_CRITERIA = ("budget", "return", "model_error")
+
+
 def should_switch_back(
     phase: SlowPhase,
     criteria: Sequence[str],
@@ -77,6 +81,8 @@ def should_switch_back(
         ...                    planner_steps=5000)
         False
     """
+    if combine not in ("any", "all"):
+        raise ValueError(f"should_switch_back: combine must be 'any' or 'all', got {combine!r}")
     checks = []
     for name in criteria:
         if name == "budget":
@@ -120,6 +126,17 @@ class SwitchBack:
     planner_steps: int = 10_000
     return_fraction: float = 0.9
     error_tolerance: float = 0.2
+
+    def __post_init__(self) -> None:
+        # a bad rule fails where it is made, not at the first switch-back hours later
+        unknown = [c for c in self.criteria if c not in _CRITERIA]
+        if unknown or not self.criteria:
+            raise ValueError(
+                f"SwitchBack: criteria must be one or more of {list(_CRITERIA)}, got "
+                f"{list(self.criteria)!r}"
+            )
+        if self.combine not in ("any", "all"):
+            raise ValueError(f"SwitchBack: combine must be 'any' or 'all', got {self.combine!r}")
 
     def __call__(self, phase: SlowPhase) -> bool:
         """Whether the slow phase is over."""
