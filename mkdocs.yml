@@ -1,6 +1,5 @@
 site_name: fastslow
 site_description: TorchRL components for agents that think fast (model-based SAC) and slow (CEM planning).
-repo_url: https://example.invalid/fastslow
 docs_dir: docs
 strict: true
 not_in_nav: |
