@@ -130,7 +130,7 @@ def test_recipe_reference_in_docs_matches_the_dataclasses() -> None:
     match = re.search(r"<!-- reference:start[^>]*-->\n(.*)<!-- reference:end -->", text, re.S)
     assert match, "docs/recipes.md lost its reference markers"
     assert match.group(1) == reference_markdown(), (
-        "docs/recipes.md is out of step with fastslow/config.py: run "
+        "docs/recipes.md is out of step with fastslow/config/: run "
         "`fastslow reference --update docs/recipes.md`"
     )
 

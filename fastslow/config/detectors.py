@@ -1,0 +1,198 @@
+"""The ``switching`` section and its detectors' subsections (``mbcd``, ``learned``, ``bias``)."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Literal
+
+from fastslow.config.fields import _f
+
+
+@dataclass
+class MBCDConfig:
+    """MBCD's change detector (fastslow.switching.MBCDDetector; Alegre et al. 2021)."""
+
+    threshold: float = _f(100.0, help="CUSUM threshold (MBCD on HalfCheetah: 100).", gt=0)
+    num_stds: float = _f(
+        2.0, help="The alternative's mean shift, in predictive standard deviations.", gt=0
+    )
+    max_std: float = _f(
+        0.5,
+        help="Novelty gate: evidence counts only where the members' predicted means "
+        "disagree by less than this (norm of their std, env units).",
+        gt=0,
+    )
+    min_steps: int = _f(
+        5000, help="Evidence counts only after this many steps of the current context.", ge=0
+    )
+
+
+@dataclass
+class LearnedDetectorConfig:
+    """The episode-surprise CUSUM detector (fastslow.switching.EpisodeErrorDetector)."""
+
+    drift: float = _f(
+        0.5, help="CUSUM drift, in calibration standard deviations of episode means.", ge=0
+    )
+    min_threshold: float = _f(8.0, help="Lower bound of the CUSUM threshold.", gt=0)
+    margin: float = _f(
+        1.5,
+        help="The threshold is margin x the largest excursion of the calibration episodes "
+        "(or min_threshold if larger).",
+        gt=0,
+    )
+    clip: float = _f(3.0, help="The most one episode adds to the statistic.", gt=0)
+
+
+@dataclass
+class BiasDetectorConfig:
+    """The residual-bias CUSUM detector (fastslow.switching.BiasDetector)."""
+
+    calibration_episodes: int = _f(
+        10,
+        help="Scored episodes that make the reference level: those before the newest "
+        "`lag` earlier ones (so the first decision comes after calibration_episodes + lag "
+        "scored episodes, and after each alarm again).",
+        ge=2,
+    )
+    lag: int = _f(
+        5,
+        help="The newest earlier episodes kept out of the reference: it follows a learning "
+        "agent's slow drift while a change, faster, accumulates.",
+        ge=0,
+    )
+    gate: float = _f(
+        1.0,
+        help="A transition counts where the elites' disagreement over the noise they "
+        "predict (mean epistemic / aleatoric variance) is below this.",
+        gt=0,
+    )
+    min_share: float = _f(
+        0.5, help="Episodes with a smaller share of gated transitions are skipped.", ge=0, le=1
+    )
+    drift: float = _f(
+        2.0,
+        help="CUSUM drift, in calibration standard deviations (chosen on the logged "
+        "HalfCheetah evidence: benchmarks/bias_grid.py, docs/fast_slow.md).",
+        ge=0,
+    )
+    min_threshold: float = _f(10.0, help="Lower bound of the CUSUM threshold.", gt=0)
+    margin: float = _f(
+        1.5,
+        help="The threshold is margin x the largest excursion of the calibration episodes "
+        "(or min_threshold if larger).",
+        gt=0,
+    )
+    clip: float = _f(
+        9.0,
+        help="The most one episode adds to a CUSUM is clip - drift: with the defaults "
+        "one episode never crosses min_threshold, two saturated ones do.",
+        gt=0,
+    )
+
+
+@dataclass
+class SwitchingConfig:
+    """When to switch from fast to slow and back (Algorithm 1)."""
+
+    detector: Literal["oracle", "learned", "mbcd", "bias"] = _f(
+        "oracle",
+        help="Change detector: `oracle` reads the env.shifts schedule (the paper's "
+        "setting); `learned` runs a CUSUM on the model's mean surprise per episode "
+        "(beyond the paper; fastslow.switching.EpisodeErrorDetector); `mbcd` is MBCD's "
+        "likelihood-ratio CUSUM behind a novelty gate (fastslow.switching.MBCDDetector, "
+        "the published baseline; its keys: switching.mbcd); `bias` runs per-dimension "
+        "CUSUMs on each episode's novelty-gated mean signed residual (beyond the paper; "
+        "fastslow.switching.BiasDetector; its keys: switching.bias).",
+        paper="Sec. IV-D (oracle); Sec. VI names detection as open",
+    )
+    watch: list[Literal["learned", "mbcd", "bias", "evidence"]] = _f(
+        factory=list,
+        help="Detectors that only watch the training env, beside the agent's own, on any "
+        "model-based agent: each scores every real transition with the agent's model, "
+        "acts on nothing and logs watch/<name>/alarms, alarm_at and score per episode "
+        "(fastslow.switching.DetectorWatch; how detectors are measured, "
+        "docs/fast_slow.md). Each kind's settings are its own section's (switching.mbcd, "
+        "switching.learned with switching.calibration_episodes, switching.bias). "
+        "`evidence` never alarms: it logs each episode's mean signed residuals, novelty "
+        "and surprise (fastslow.switching.EvidenceRecorder), to design detectors on.",
+    )
+    warm_start: bool = _f(
+        True,
+        help="A run that starts from another run's checkpoint (run.init_from) calibrates "
+        "its learned detectors (the agent's and the watching ones; those it does not "
+        "continue, switching.continue_detectors) on the held-out "
+        "transitions of the restored D_real's last episodes, scored by the restored "
+        "model, instead of on its own first episodes (which, in the Figs. 6-7 protocol, "
+        "already follow the change). Needs model.holdout_split: fixed "
+        "(fastslow.switching.warm; docs/fast_slow.md).",
+    )
+    continue_detectors: bool = _f(
+        True,
+        help="A run from run.init_from whose checkpoint holds a watching detector "
+        "(the pretraining ran with switching.watch) continues it where it stood: the "
+        "watcher of the same name, and the agent's own detector of the same kind, "
+        "instead of a warm start; only where the detector's settings are the "
+        "pretraining's (docs/fast_slow.md).",
+    )
+    mbcd: MBCDConfig = _f(factory=MBCDConfig, help="MBCD detector (switching.detector: mbcd).")
+    bias: BiasDetectorConfig = _f(
+        factory=BiasDetectorConfig, help="Residual-bias detector (switching.detector: bias)."
+    )
+    learned: LearnedDetectorConfig = _f(
+        factory=LearnedDetectorConfig,
+        help="Learned detector (switching.detector: learned); its calibration length is "
+        "switching.calibration_episodes.",
+    )
+    calibration_episodes: int = _f(
+        30,
+        help="Learned detector: fast-mode episodes after the first model fit (and after "
+        "each detected change) that calibrate the stationary surprise level; no "
+        "change is flagged during them. A run from run.init_from continues the "
+        "pretraining's calibrated detector of the same kind where it watched "
+        "(switching.continue_detectors), else calibrates on the restored D_real's "
+        "held-out past (switching.warm_start).",
+        ge=2,
+    )
+    planner_steps: int = _f(
+        10_000,
+        help="Real steps the planner acts after a change (fixed budget).",
+        paper="Sec. IV-D: 10,000",
+        ge=0,
+    )
+    sac_burn_in: int = _f(
+        2_500,
+        help="Real steps after a change before SAC training resumes.",
+        paper="Sec. IV-B/IV-D: 2,500",
+        ge=0,
+    )
+    switch_back: list[Literal["budget", "return", "model_error"]] = _f(
+        factory=lambda: ["budget"],
+        help="Criteria for returning to fast: `budget` (planner_steps taken), `return` "
+        "(planner eval return >= return_fraction x the pre-change return), `model_error` "
+        "(one-step model error within error_tolerance of its pre-change level).",
+        paper="Sec. III / IV-D",
+    )
+    combine: Literal["any", "all"] = _f(
+        "any", help="Switch back when any (or all) of the switch_back criteria hold."
+    )
+    return_fraction: float = _f(
+        0.9,
+        help="Share of the pre-change eval return the planner must reach (`return`).",
+        gt=0,
+        le=2,
+    )
+    error_tolerance: float = _f(
+        0.2,
+        help="Relative excess over the pre-change model error still accepted (`model_error`).",
+        ge=0,
+    )
+
+    def _check(self) -> list[tuple[str, str]]:
+        if len(set(self.watch)) != len(self.watch):
+            return [("watch", f"detectors repeat: {self.watch}")]
+        if not self.switch_back:
+            return [("switch_back", "name at least one criterion: budget, return, model_error")]
+        if len(set(self.switch_back)) != len(self.switch_back):
+            return [("switch_back", f"criteria repeat: {self.switch_back}")]
+        return []
