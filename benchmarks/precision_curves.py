@@ -7,7 +7,8 @@
 
 Each run is named by its agent id (``sac`` in float32, ``sac_bf16_sac`` with the SAC
 update in bfloat16, ``sac_bf16_model`` with the model fit in bfloat16, ``sac_bf16`` with
-both; :func:`fastslow.experiments.data.agent_id`). With run directories it writes their
+both, ``sac_model_free_bf16_sac`` for model-free SAC;
+:func:`fastslow.experiments.data.agent_id`). With run directories it writes their
 evaluations (``--data``, the figure data CSV that ``fastslow plot --from-data`` replots)
 and one summary row per run (``--runs``, ``--append`` to add to it, ``--note`` for
 what the run dirs do not record, such as ``ATEN_CPU_CAPABILITY``: wall clock, the
@@ -164,7 +165,8 @@ def main() -> None:
     spreads = [("float32, this file", fp32)] + [
         (r, curves[r]) for r in references if not r.startswith("bf16")
     ]
-    candidates = [a for a in curves if a.startswith(("sac_bf16", "bf16"))]
+    # sac_bf16_sac, sac_model_free_bf16_sac, ...: any agent id with a bfloat16 suffix
+    candidates = [a for a in curves if "_bf16" in a or a.startswith("bf16")]
     print("| agent | seeds | step | mean | seeds' range | IQM [95 % CI] | per seed |")
     print("| --- | --- | --- | --- | --- | --- | --- |")
     for agent, seeds in sorted(curves.items()):

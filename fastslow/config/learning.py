@@ -225,9 +225,9 @@ class SACConfig:
         "float32",
         help="`bfloat16`: the SAC update's hidden-to-hidden matmuls under torch.autocast "
         "(weights, Adam state, the first and last layers and the losses stay float32); "
-        "faster only on a CPU with bf16 units. Measured, not adopted: on MBPO "
-        "HalfCheetah its critic diverged on one of four seeds (docs/sac.md). Needs "
-        "sac.loss: fast.",
+        "faster only on a CPU with bf16 units. An option, off by default: MBPO "
+        "HalfCheetah learning curves within float32's at 10 seeds, below them at 3, "
+        "one critic of 10 diverged (docs/sac.md). Needs sac.loss: fast.",
     )
     nan_check_every: int | None = _f(
         None,
