@@ -220,15 +220,27 @@ def main() -> None:
             for r in csv.DictReader(fh):
                 by[(r["agent"], r["note"])].append(r)
         for (agent, note), rs in sorted(by.items()):
+            # model-free runs fit no model: their model columns are empty ("—")
             cols = [
-                sum(float(r[k]) for r in rs) / len(rs)
+                _mean([r[k] for r in rs])
                 for k in ("wall_clock_s", "sac_update_s", "model_fit_s", "episode_error_mean")
             ]
             q = ", ".join(f"{float(r['loss_qvalue_last10']):.1f}" for r in rs)
             print(
-                f"| {agent} | {note} | {len(rs)} | {cols[0]:.0f} | {cols[1]:.0f} | "
-                f"{cols[2]:.0f} | {q} | {cols[3]:.4f} |"
+                f"| {agent} | {note} | {len(rs)} | {_fmt(cols[0], '.0f')} | "
+                f"{_fmt(cols[1], '.0f')} | {_fmt(cols[2], '.0f')} | {q} | "
+                f"{_fmt(cols[3], '.4f')} |"
             )
+
+
+def _mean(cells: list[str]) -> float | None:
+    """The mean of a column's numbers, ``None`` where a cell is empty or not a number."""
+    values = [float(c) for c in cells if c not in ("", "nan")]
+    return sum(values) / len(values) if values and len(values) == len(cells) else None
+
+
+def _fmt(value: float | None, spec: str) -> str:
+    return "—" if value is None else format(value, spec)
 
 
 if __name__ == "__main__":
