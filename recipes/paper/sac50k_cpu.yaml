@@ -9,8 +9,9 @@
 # 20,000 stationary steps of a learning agent count the detectors' false alarms
 # (benchmarks/detector_table.py; the learned-detector issue).
 # Measured wall clock on the 2-core dev machine, one thread: 6,060 s for seed 0's 20,000 steps
-# (2026-12-18, AMD EPYC, beside one to three other processes; wall_clock_s in
-# docs/results/data/sac50k.csv; docs/results.md, SAC to 50,000 steps).
+# (2026-12-18, AMD EPYC, beside one to three other processes) and 753-757 s for seeds 1-2
+# (2026-12-24, AMD EPYC with bf16 units, the two at once; the faster SAC path); wall_clock_s
+# in docs/results/data/sac50k.csv; docs/results.md, SAC to 50,000 steps.
 env:
   name: HalfCheetah-v5
   max_episode_steps: 250
