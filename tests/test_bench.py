@@ -431,5 +431,5 @@ def test_peers_group_without_sb3_fails_before_training(monkeypatch: pytest.Monke
     import sys
 
     monkeypatch.setitem(sys.modules, "stable_baselines3", None)  # import raises ImportError
-    with pytest.raises(ValueError, match=r"pip install 'fastslow\[peers\]'"):
+    with pytest.raises(ValueError, match=r"pip install -e '\.\[peers\]'"):
         run_suite(["peers"], quick=True)
