@@ -144,7 +144,7 @@ def test_the_kept_pretrainings_are_intact_and_end_where_their_committed_curves_d
         if int(r["seed"]) not in last or int(r["step"]) > int(last[int(r["seed"])]["step"]):
             last[int(r["seed"])] = r
     files = sorted(Path(root, "docs/results/pretrained").glob("fig5_sac_cpu-s*.pt"))
-    assert [int(p.stem.rsplit("-s", 1)[1]) for p in files] == sorted(last)
+    assert sorted(int(p.stem.rsplit("-s", 1)[1]) for p in files) == sorted(last)
     for path in files:
         meta = json.loads(path.with_suffix(".json").read_text())
         assert hashlib.sha256(path.read_bytes()).hexdigest() == meta["sha256"], path.name
