@@ -61,6 +61,11 @@ def _return_recovered(phase: SlowPhase, fraction: float) -> bool:
 _CRITERIA = ("budget", "return", "model_error")
 
 
+def _check_combine(combine: str, who: str) -> None:
+    if combine not in ("any", "all"):
+        raise ValueError(f"{who}: combine must be 'any' or 'all', got {combine!r}")
+
+
 def should_switch_back(
     phase: SlowPhase,
     criteria: Sequence[str],
@@ -81,8 +86,7 @@ def should_switch_back(
         ...                    planner_steps=5000)
         False
     """
-    if combine not in ("any", "all"):
-        raise ValueError(f"should_switch_back: combine must be 'any' or 'all', got {combine!r}")
+    _check_combine(combine, "should_switch_back")
     checks = []
     for name in criteria:
         if name == "budget":
@@ -97,8 +101,7 @@ def should_switch_back(
             )
         else:
             raise ValueError(
-                f"should_switch_back: unknown criterion {name!r}; expected 'budget', "
-                "'return' or 'model_error'"
+                f"should_switch_back: unknown criterion {name!r}; expected one of {list(_CRITERIA)}"
             )
     return all(checks) if combine == "all" else any(checks)
 
@@ -135,8 +138,7 @@ class SwitchBack:
                 f"SwitchBack: criteria must be one or more of {list(_CRITERIA)}, got "
                 f"{list(self.criteria)!r}"
             )
-        if self.combine not in ("any", "all"):
-            raise ValueError(f"SwitchBack: combine must be 'any' or 'all', got {self.combine!r}")
+        _check_combine(self.combine, "SwitchBack")
 
     def __call__(self, phase: SlowPhase) -> bool:
         """Whether the slow phase is over."""
