@@ -3,8 +3,8 @@
 # episodes per seed.
 #   fastslow sweep recipes/paper/fig8_model_error_cpu.yaml --seeds 0 1 2 --threads 1
 # Measured wall clock (one thread): 8-9 s per seed after the pretraining, seeds 0-2
-# (wall_clock_s in docs/results/data/fig8.csv); 12-14 s from the kept pretraining
-# (docs/results/data/fig8_kept.csv).
+# (wall_clock_s in docs/results/data/fig8.csv); 2.5-2.7 s from the kept pretraining, seeds 0-11
+# (2026-12-24, AMD EPYC, two at a time; docs/results/data/fig8_kept.csv, fig8_heldout.csv).
 # The pretraining of each seed is kept in the repository, made small with all of its
 # D_real (docs/results/pretrained/fig5_sac_cpu-s<seed>.pt; run from the repository root).
 # Seeds without a file there: pretrain and package them first:
