@@ -208,6 +208,15 @@ def test_matched_steps_script_tables_iqm_per_agent_and_steps_to_a_return(
     assert f"| a | 3 | {a.iqm:.1f} [{a.low:.1f}, {a.high:.1f}] (100, 300, 200) |" in out
     assert "| b | 1 | 42.0 [42.0, 42.0] (42) | — |" in out
     assert "a: first evaluation >= 600 per seed: never, 7,500, 7,500" in out
+    paired_args = ["--steps", "5000", "--paired", "a", "b"]
+    paired = subprocess.run(
+        [sys.executable, f"{root}/benchmarks/matched_steps.py", str(data), *paired_args],
+        capture_output=True,
+        text=True,
+        check=True,
+    ).stdout
+    # only seed 0 has both agents at 5,000: one gap, 100 - 42
+    assert "5,000: 58.0 [58.0, 58.0], 1 of 1 above zero (seeds 0: +58.0)" in paired
 
 
 def test_detector_table_reads_finished_runs_and_merges_into_its_csv(
