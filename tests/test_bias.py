@@ -211,3 +211,49 @@ def test_evidence_dims_names_the_dimension_a_change_moves(root: str) -> None:
         return [line for line in text.splitlines() if not line.startswith("#")]
 
     assert body(committed) == body(out) and len(body(out)) > 40
+
+
+def test_evidence_energy_is_the_detectors_u_summed_and_the_report_is_current(root: str) -> None:
+    """``benchmarks/evidence_energy.py``: each episode's energy is the sum over the 18
+    dimensions of the detector's standardised residual squared (its reference, its
+    skipped episodes), a change that moves three dimensions by 4 standard deviations
+    lifts the window above the stationary maximum, and the committed report is what the
+    script prints today."""
+    import random
+
+    import numpy as np
+
+    sys.path.insert(0, f"{root}/benchmarks")
+    try:
+        from evidence_energy import energies
+    finally:
+        sys.path.pop(0)
+    rng = random.Random(1)
+    rows = []
+    for step in range(250, 12501, 250):
+        rg = [rng.gauss(0.0, 1.0) for _ in range(18)]
+        if step > 10000:
+            for d in (13, 14, 15):  # three joint velocities, a few standard deviations each
+                rg[d] += 4.0
+        residuals = {f"rg{d}": str(v) for d, v in enumerate(rg)}
+        rows.append({"step": str(step), "gated": "1.0", **residuals})
+    rows[3].update(gated="0.2")  # below the gated share: not scored, not in the reference
+    series = energies(rows)
+    scored = [r for r in rows if r["gated"] == "1.0"]
+    assert len(series) == len(scored) - 15
+    ref = np.array([[float(r[f"rg{d}"]) for d in range(18)] for r in scored[:10]])
+    m = np.array([float(scored[15][f"rg{d}"]) for d in range(18)])
+    u = (m - ref.mean(0)) / ref.std(0, ddof=1)
+    assert series[0] == (int(scored[15]["step"]), pytest.approx(float((u**2).sum())))
+    before = [e for s, e in series if s <= 10000]
+    after = [e for s, e in series if s > 10000][:4]
+    assert np.mean(after) > np.convolve(before, np.ones(4) / 4, "valid").max()
+
+    out = subprocess.run(
+        [sys.executable, f"{root}/benchmarks/evidence_energy.py"],
+        cwd=root, capture_output=True, text=True, check=True,
+    ).stdout  # fmt: skip
+    committed = Path(f"{root}/benchmarks/results/evidence-energy-cpu.txt").read_text()
+    body = [line for line in committed.splitlines() if not line.startswith("#")]
+    assert body == [line for line in out.splitlines() if not line.startswith("#")]
+    assert "from the kept pretraining, friction=0.5" in out
