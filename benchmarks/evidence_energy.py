@@ -1,28 +1,27 @@
-"""Does a change move the residual evidence out of its stationary range, summed over dimensions?
+"""Does a change lift the residual evidence, summed over dimensions, above its recent range?
 
-    python benchmarks/evidence_energy.py [--evidence CSV] [--window 4]
+    python benchmarks/evidence_energy.py [--evidence CSV] [--window 4] [--trailing 40]
 
 The bias detector (:class:`~fastslow.switching.BiasDetector`) runs one CUSUM per
 dimension, so a change that moves several dimensions a little each (friction ×0.5 moves
 the front leg's joint velocities, `docs/fast_slow.md`) can stay under every threshold
-while the evidence, summed over the dimensions, has moved. This script asks whether any
-statistic of that evidence could flag such a change: per episode the *energy*
-``E = sum_d u_d**2``, where ``u_d`` is the standardised gated mean residual exactly as the
-detector computes it (reference: the 10 scored episodes before the newest 5, mean and
-unbiased standard deviation clamped at 1e-3; episodes with a gated share below 0.5 or a
-non-finite residual skipped). Without recalibration: this is a property of the evidence,
-not a detector.
+while the evidence, summed over the dimensions, has moved. This script measures one
+statistic of that summed evidence. Per scored episode, the *energy* ``E = sum_d u_d**2``,
+where ``u_d`` is the detector's own standardised gated mean residual
+(``BiasDetector._standardised`` with the detector's default reference and lag and its
+minimum gated share; no alarms, no recalibration: a property of the evidence, not a
+detector). Then the mean energy of ``--window`` consecutive scored episodes, and its
+*ratio* to the largest such mean over the ``--trailing`` windows before it (the recent
+range: with 250-step episodes, 40 windows are the last 10,000 steps).
 
 For every run of the committed evidence table (default
-``docs/results/data/evidence_cpu.csv``) with a change and at least 20 scored
-episodes before it, it prints the mean energy of the first ``--window`` scored episodes
-after the change (``after``) against the stationary range before it: the largest and the
-95th percentile of the same rolling mean over the scored episodes before the change
-(``before max``, ``before p95``). Where ``after`` is below ``before max``, a rule that
-flagged a window as high as this one would have flagged the stationary part of the
-same run already: no statistic of the summed evidence separates that change from the
-run's own stationary fluctuation. Then, per protocol and shift, how many runs have
-``after`` above ``before max``.
+``docs/results/data/evidence_cpu.csv``) with a change and at least ``window + trailing``
+energies before it, it prints the ratio of the first ``window`` scored episodes after the
+change. Against that, the ratio of every window of stationary evidence (the episodes of
+runs without a change and before each change; a pretraining whose evidence several runs
+carry is counted once): its quantiles, and how many stationary windows reach each
+shift's smallest and largest ratio. A shift whose ratios stationary windows reach as
+often as once in a hundred cannot be flagged by this statistic without false alarms.
 """
 
 from __future__ import annotations
@@ -35,66 +34,91 @@ from pathlib import Path
 
 import numpy as np
 
-CALIBRATION, LAG, MIN_SHARE, DIMS = 10, 5, 0.5, 18
+from fastslow.switching import BiasDetector
+
+DIMS = 18  # 17 state dimensions and the reward
 
 
 def energies(rows: list[dict[str, str]]) -> list[tuple[int, float]]:
-    """``(step, E)`` per scored episode after the first reference window, in step order."""
+    """``(step, E)`` per scored episode once the detector's reference exists, in step order."""
+    det = BiasDetector()
+    calibration, keep = det.calibration_episodes, det.calibration_episodes + det.lag
     history: list[list[float]] = []
     out = []
     for r in sorted(rows, key=lambda r: int(r["step"])):
         share = float(r["gated"]) if r["gated"] else math.nan
         m = [float(r[f"rg{d}"]) if r[f"rg{d}"] else math.nan for d in range(DIMS)]
-        if not share >= MIN_SHARE or not all(math.isfinite(v) for v in m):
-            continue
-        ready = len(history) >= CALIBRATION + LAG
-        reference = history[:CALIBRATION]
-        history = [*history, m][-(CALIBRATION + LAG) :]
-        if not ready:
-            continue
-        t = np.array(reference)
-        u = (np.array(m) - t.mean(0)) / np.maximum(t.std(0, ddof=1), 1e-3)
-        out.append((int(r["step"]), float((u**2).sum())))
+        if not share >= det.min_share or not all(math.isfinite(v) for v in m):
+            continue  # the detector scores no evidence from this episode
+        ready = len(history) >= keep
+        reference = history[:calibration]
+        history = [*history, m][-keep:]
+        if ready:
+            u = det._standardised(reference, m)
+            out.append((int(r["step"]), float(sum(v * v for v in u))))
     return out
 
 
-def protocol(run: str) -> str:
-    """The protocol a run's name says: from scratch (change at 15,000) or continued."""
-    return "from scratch" if run.startswith("detector_shift") else "from the kept pretraining"
+def ratios(values: list[float], window: int, trailing: int) -> list[float]:
+    """Each window's mean over the largest of the ``trailing`` window means before it."""
+    means = np.convolve(values, np.ones(window) / window, "valid")
+    return [float(means[k] / means[k - trailing : k].max()) for k in range(trailing, len(means))]
 
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--evidence", type=Path, default=Path("docs/results/data/evidence_cpu.csv"))
     ap.add_argument("--window", type=int, default=4)
+    ap.add_argument("--trailing", type=int, default=40)
     args = ap.parse_args()
+    w, t = args.window, args.trailing
     runs: dict[str, list[dict[str, str]]] = defaultdict(list)
     with args.evidence.open() as f:
         for r in csv.DictReader(f):
             runs[r["run"]].append(r)
-    w = args.window
-    print(f"# {args.evidence}; energy E = sum over {DIMS} dimensions of u_d^2; window {w}")
-    print(f"{'run':44s} {'after':>7s} {'before max':>10s} {'before p95':>10s} {'episodes':>8s}")
-    tally: dict[tuple[str, str], list[bool]] = defaultdict(list)
+    stationary: dict[tuple[str, int], list[float]] = {}  # (seed, first step) -> energies
+    shifted: dict[str, list[tuple[str, float, float, float]]] = defaultdict(list)
     for name, rows in sorted(runs.items()):
-        change = rows[0]["change_step"]
-        if not change:
-            continue
+        change = int(float(rows[0]["change_step"])) if rows[0]["change_step"] else None
         series = energies(rows)
-        before = [e for s, e in series if s <= int(float(change))]
-        after = [e for s, e in series if s > int(float(change))][:w]
-        if len(before) < 20 or len(after) < w:
+        before = [e for s, e in series if change is None or s <= change]
+        if len(before) >= w + t:
+            key = (rows[0]["seed"], series[0][0])
+            if len(before) > len(stationary.get(key, [])):  # the longest copy of it
+                stationary[key] = before
+        if change is None or len(before) < w + t:
             continue
-        rolling = np.convolve(before, np.ones(w) / w, "valid")
-        a = float(np.mean(after))
-        print(
-            f"{name:44s} {a:7.1f} {rolling.max():10.1f} {np.percentile(rolling, 95):10.1f} "
-            f"{len(before):8d}"
-        )
-        tally[(protocol(name), rows[0]["shift"])].append(a > rolling.max())
-    print(f"\nruns whose first {w} episodes after the change are above the stationary maximum:")
-    for (proto, shift), above in sorted(tally.items()):
-        print(f"  {proto}, {shift}: {sum(above)} of {len(above)}")
+        after = [e for s, e in series if s > change][:w]
+        if len(after) < w:
+            continue
+        recent = np.convolve(before, np.ones(w) / w, "valid")[-t:].max()
+        ratio = float(np.mean(after) / recent)
+        shifted[rows[0]["shift"]].append((name, float(np.mean(after)), float(recent), ratio))
+    null = np.array([r for values in stationary.values() for r in ratios(values, w, t)])
+    print(
+        f"# {args.evidence}; energy E = sum over {DIMS} dimensions of u_d^2 (BiasDetector's "
+        f"u); window {w} scored episodes; recent range: the {t} windows before"
+    )
+    print(
+        f"\nstationary: {len(null)} windows of {len(stationary)} runs' evidence "
+        "(without a change, or before it), ratio to the recent range's largest mean:"
+    )
+    qs = (0.5, 0.9, 0.99, 1.0)
+    print("  " + ", ".join(f"q{q:g} {np.quantile(null, q):.2f}" for q in qs))
+    print(
+        f"\nthe first {w} scored episodes after each change: their mean E, the recent range's "
+        f"largest mean, the ratio, and the stationary windows whose ratio is at least it"
+    )
+    for _shift, rows in sorted(shifted.items()):
+        for name, after, recent, ratio in rows:
+            print(
+                f"  {name:44s} {after:7.1f} {recent:7.1f} {ratio:6.2f} "
+                f"{int((null >= ratio).sum()):4d} of {len(null)}"
+            )
+    print("\nper shift: its ratios, lowest to highest")
+    for shift, rows in sorted(shifted.items()):
+        rs = sorted(r for *_, r in rows)
+        print(f"  {shift}: {len(rs)} runs: " + ", ".join(f"{r:.2f}" for r in rs))
 
 
 if __name__ == "__main__":

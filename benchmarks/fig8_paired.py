@@ -4,8 +4,9 @@
 
 Reads Fig. 8's committed probe rows (``fastslow plot --figure 8 --save-data`` format: one
 row per seed and action source, ``rmse_<dim>`` and ``bias_<dim>`` columns). Per seed it
-prints each source's RMSE (the mean over the dimensions of each dimension's one-step RMSE,
-as ``fastslow plot``'s table) and mean absolute bias; then, over the seeds, each source's
+prints each source's RMSE (the mean, over the 17 state dimensions and the reward, of
+each one's one-step RMSE, as ``fastslow plot``'s table) and mean absolute bias (the same
+18 columns); then, over the seeds, each source's
 IQM with its 95 % bootstrap interval (``fastslow.experiments.stats.aggregate``) and the
 paired gap random − SAC (one gap per seed). The paper's C4 says the gap is positive:
 random actions give the larger error and the larger bias.
@@ -46,6 +47,9 @@ def main() -> None:
     parser.add_argument("--seeds", type=int, nargs="*", help="only these seeds (default: all)")
     args = parser.parse_args()
     data = per_seed(args.data)
+    unknown = sorted(set(args.seeds or ()) - set(data))
+    if unknown:
+        raise SystemExit(f"{args.data}: no rows for seeds {unknown}; it has {sorted(data)}")
     seeds = sorted(s for s in data if args.seeds is None or s in args.seeds)
     missing = [s for s in seeds if set(data[s]) != set(SOURCES)]
     if missing:

@@ -215,39 +215,49 @@ def test_evidence_dims_names_the_dimension_a_change_moves(root: str) -> None:
 
 def test_evidence_energy_is_the_detectors_u_summed_and_the_report_is_current(root: str) -> None:
     """``benchmarks/evidence_energy.py``: each episode's energy is the sum over the 18
-    dimensions of the detector's standardised residual squared (its reference, its
-    skipped episodes), a change that moves three dimensions by 4 standard deviations
-    lifts the window above the stationary maximum, and the committed report is what the
-    script prints today."""
+    dimensions of the detector's standardised residual squared, on the detector's own
+    sliding reference (the 10 scored episodes before the newest 5, episodes below the
+    gated share skipped), the ratio of a window to the largest of the windows before it,
+    a change that moves three dimensions by 4 standard deviations lifted above every
+    stationary ratio, and the committed report what the script prints today."""
     import random
-
-    import numpy as np
+    import statistics
 
     sys.path.insert(0, f"{root}/benchmarks")
     try:
-        from evidence_energy import energies
+        from evidence_energy import energies, ratios
     finally:
         sys.path.pop(0)
     rng = random.Random(1)
     rows = []
-    for step in range(250, 12501, 250):
+    for step in range(250, 15001, 250):
         rg = [rng.gauss(0.0, 1.0) for _ in range(18)]
-        if step > 10000:
+        if step > 12500:
             for d in (13, 14, 15):  # three joint velocities, a few standard deviations each
                 rg[d] += 4.0
         residuals = {f"rg{d}": str(v) for d, v in enumerate(rg)}
         rows.append({"step": str(step), "gated": "1.0", **residuals})
-    rows[3].update(gated="0.2")  # below the gated share: not scored, not in the reference
+    rows[3].update(gated="0.2")  # below the gated share: not scored, not in any reference
     series = energies(rows)
-    scored = [r for r in rows if r["gated"] == "1.0"]
+    scored = [[float(r[f"rg{d}"]) for d in range(18)] for r in rows if r["gated"] == "1.0"]
     assert len(series) == len(scored) - 15
-    ref = np.array([[float(r[f"rg{d}"]) for d in range(18)] for r in scored[:10]])
-    m = np.array([float(scored[15][f"rg{d}"]) for d in range(18)])
-    u = (m - ref.mean(0)) / ref.std(0, ddof=1)
-    assert series[0] == (int(scored[15]["step"]), pytest.approx(float((u**2).sum())))
-    before = [e for s, e in series if s <= 10000]
-    after = [e for s, e in series if s > 10000][:4]
-    assert np.mean(after) > np.convolve(before, np.ones(4) / 4, "valid").max()
+    for k in (0, 7, 30):  # the reference slides: scored episodes k .. k+9 for episode k+15
+        ref = scored[k : k + 10]
+        u = [
+            (scored[k + 15][d] - statistics.fmean(c[d] for c in ref))
+            / statistics.stdev(c[d] for c in ref)
+            for d in range(18)
+        ]
+        assert series[k][1] == pytest.approx(sum(v * v for v in u))
+    # window means 1, 1.5, 2, 3, 4: each over the larger of the two before it
+    assert ratios([1, 1, 2, 2, 4, 4], 2, 2) == pytest.approx([2 / 1.5, 3 / 2, 4 / 3])
+    before = [e for s, e in series if s <= 12500]
+    after = [e for s, e in series if s > 12500][:4]
+    stationary = ratios(before, 4, 20)
+    recent = max(
+        statistics.fmean(before[k : k + 4]) for k in range(len(before) - 23, len(before) - 3)
+    )
+    assert statistics.fmean(after) / recent > max(stationary)
 
     out = subprocess.run(
         [sys.executable, f"{root}/benchmarks/evidence_energy.py"],
@@ -256,4 +266,4 @@ def test_evidence_energy_is_the_detectors_u_summed_and_the_report_is_current(roo
     committed = Path(f"{root}/benchmarks/results/evidence-energy-cpu.txt").read_text()
     body = [line for line in committed.splitlines() if not line.startswith("#")]
     assert body == [line for line in out.splitlines() if not line.startswith("#")]
-    assert "from the kept pretraining, friction=0.5" in out
+    assert "friction=0.5: 5 runs" in out

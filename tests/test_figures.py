@@ -197,6 +197,7 @@ def test_matched_steps_script_tables_iqm_per_agent_and_steps_to_a_return(
             for step, v in zip([2500, 5000, 7500], values, strict=True):
                 w.writerow(["a", seed, step, v])
         w.writerow(["b", 0, 5000, 42])
+        w.writerow(["b", 2, 7500, 500])
     args = ["--steps", "5000", "7500", "--reach", "600"]
     out = subprocess.run(
         [sys.executable, f"{root}/benchmarks/matched_steps.py", str(data), *args],
@@ -206,17 +207,20 @@ def test_matched_steps_script_tables_iqm_per_agent_and_steps_to_a_return(
     ).stdout
     a = aggregate([100, 300, 200])
     assert f"| a | 3 | {a.iqm:.1f} [{a.low:.1f}, {a.high:.1f}] (100, 300, 200) |" in out
-    assert "| b | 1 | 42.0 [42.0, 42.0] (42) | — |" in out
+    assert "| b | 2 | 42.0 [42.0, 42.0] (42) | 500.0 [500.0, 500.0] (500) |" in out
     assert "a: first evaluation >= 600 per seed: never, 7,500, 7,500" in out
-    paired_args = ["--steps", "5000", "--paired", "a", "b"]
+    paired_args = ["--steps", "2500", "5000", "7500", "--paired", "a", "b"]
     paired = subprocess.run(
         [sys.executable, f"{root}/benchmarks/matched_steps.py", str(data), *paired_args],
         capture_output=True,
         text=True,
         check=True,
     ).stdout
-    # only seed 0 has both agents at 5,000: one gap, 100 - 42
+    # paired by seed, not by position: at 5,000 only seed 0 has both (100 - 42), at 7,500
+    # only seed 2 (700 - 500), at 2,500 none
     assert "5,000: 58.0 [58.0, 58.0], 1 of 1 above zero (seeds 0: +58.0)" in paired
+    assert "7,500: 200.0 [200.0, 200.0], 1 of 1 above zero (seeds 2: +200.0)" in paired
+    assert "2,500: no seed has both" in paired
 
 
 def test_detector_table_reads_finished_runs_and_merges_into_its_csv(
@@ -330,3 +334,51 @@ def test_a_reference_curve_sits_beside_ours_in_the_figure_and_its_table(
     with pytest.raises(PlotError, match=r"Fig\. 5 only"):
         plot_figure([tmp_path / "SAC"], 7, tmp_path / "p2", reference=ref)
     assert not (tmp_path / "p2").exists()  # nothing written on an error
+
+
+def test_fig8_paired_script_gaps_per_seed_and_the_report_is_current(
+    root: str, tmp_path: Path
+) -> None:
+    """``benchmarks/fig8_paired.py``: each source's RMSE is the mean of its ``rmse_*``
+    columns and its bias the mean absolute ``bias_*``, the gap random - SAC is paired by
+    seed, unknown seeds are an error, and the committed report is what it prints today."""
+    import subprocess
+    import sys
+
+    data = tmp_path / "f8.csv"
+    with data.open("w", newline="") as fh:
+        w = csv.writer(fh)
+        w.writerow(["agent", "seed", "rmse_s0", "rmse_reward", "bias_s0", "bias_reward"])
+        w.writerow(["random_actions", 1, 0.2, 0.4, -0.1, 0.3])  # rmse 0.3, |bias| 0.2
+        w.writerow(["sac_actions", 0, 0.5, 0.5, 0.0, 0.0])
+        w.writerow(["sac_actions", 1, 0.1, 0.1, 0.05, -0.05])  # rmse 0.1, |bias| 0.05
+        w.writerow(["random_actions", 0, 0.4, 0.4, 0.2, 0.0])
+    script = f"{root}/benchmarks/fig8_paired.py"
+    out = subprocess.run(
+        [sys.executable, script, "--data", str(data)], capture_output=True, text=True, check=True
+    ).stdout
+    assert "seed  0: 0.500 / 0.400 (-0.100)" in out and "seed  1: 0.100 / 0.300 (+0.200)" in out
+    assert "seed  1: 0.050 / 0.200 (+0.150)" in out
+    bad = subprocess.run(
+        [sys.executable, script, "--data", str(data), "--seeds", "0", "7"],
+        capture_output=True,
+        text=True,
+    )
+    assert bad.returncode != 0 and "no rows for seeds [7]" in bad.stderr
+
+    committed = Path(root, "benchmarks/results/fig8-paired.txt").read_text()
+    runs = [
+        [],
+        ["--data", "docs/results/data/fig8_heldout.csv"],
+        ["--seeds", "0", "1", "2"],
+    ]
+    outs = [
+        subprocess.run(
+            [sys.executable, script, *a], cwd=root, capture_output=True, text=True, check=True
+        ).stdout
+        for a in runs
+    ]
+    body = [line for line in committed.splitlines() if line and not line.startswith("#")]
+    assert body == [
+        line for o in outs for line in o.splitlines() if line and not line.startswith("#")
+    ]

@@ -1,0 +1,163 @@
+"""Where fast-mode collection's time goes, unprofiled: one layer added at a time.
+
+    python benchmarks/collect_ladder.py [ROUNDS] [STEPS]
+
+``collect/fast_mode`` (``fastslow bench --only collect``) compares the whole fast-mode
+pipeline with a raw gymnasium loop. A profiler splits that pipeline's time, but it adds
+its own cost to every Python call, most to the smallest, so it misstates the share of
+the many small TensorDict operations a key adds. This script measures instead: the same
+actor (the SAC actor of a fresh agent, 256x256, ``FastActor``), HalfCheetah-v5 with
+250-step episodes, one thread, and at each rung one more layer than at the rung before:
+
+- ``raw``: the hand-written gymnasium loop of ``collect/fast_mode``;
+- ``GymEnv.rollout``: TorchRL's ``GymEnv`` (device-less, as ``make_env`` builds it),
+  random actions, no transforms, no collector;
+- ``Collector + DoubleToFloat``: a TorchRL ``Collector`` driving the actor on
+  ``GymEnv`` with the one transform the actor needs (float32 observations);
+- ``+ StepCounter``, ``+ RewardSum``, ``+ InitTracker``: TorchRL's transforms of
+  ``make_env``, in its order;
+- ``+ DynamicsShift``: ours, the last transform of ``make_env`` (the ``dynamics`` keys);
+- ``+ OracleDetector``: ours (``change``, ``change_score``);
+- ``pipeline``: ``collect/fast_mode``'s own side (``FastSlowPolicy``, every batch into
+  ``D_real``, one metrics line per episode).
+
+The rungs run in turn, ``ROUNDS`` times (default 3), ``STEPS`` steps each (default
+3,000); it prints each round and the medians: steps/s, the ratio to ``raw`` of the same
+round, and what each layer adds per step (µs) over the rung before it.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import statistics
+import sys
+import time
+from collections.abc import Callable
+
+import torch
+from torchrl.collectors import Collector
+from torchrl.envs import (
+    Compose,
+    DoubleToFloat,
+    GymEnv,
+    InitTracker,
+    RewardSum,
+    StepCounter,
+    Transform,
+    TransformedEnv,
+)
+
+from fastslow.bench import collect as bench_collect
+from fastslow.config import Config, EnvConfig
+from fastslow.envs.make import dynamics_shift
+from fastslow.experiments.build import make_learner
+from fastslow.experiments.loop import RealEnvs
+from fastslow.sac import FastActor
+from fastslow.switching import OracleDetector
+
+EPISODE = 250
+
+
+def config(steps: int) -> Config:
+    """The config ``collect/fast_mode`` measures with (HalfCheetah-v5, 250-step episodes)."""
+    cfg = Config(env=EnvConfig(name="HalfCheetah-v5", max_episode_steps=EPISODE))
+    return dataclasses.replace(
+        cfg,
+        agent=dataclasses.replace(cfg.agent, total_steps=steps, buffer_size=steps),
+        logging=dataclasses.replace(cfg.logging, progress=False),
+    )
+
+
+def floor(steps: int) -> float:
+    """``GymEnv.rollout`` alone, random actions, device-less: steps/s."""
+    env = GymEnv("HalfCheetah-v5", device=None, max_episode_steps=EPISODE)
+    env.set_seed(0)
+    env.rollout(EPISODE, break_when_any_done=False)
+    start = time.perf_counter()
+    env.rollout(steps, break_when_any_done=False)
+    return steps / (time.perf_counter() - start)
+
+
+def collected(actor: FastActor, transforms: list[Transform], steps: int) -> float:
+    """A ``Collector`` driving ``actor`` on ``GymEnv`` + ``transforms``: steps/s."""
+    env = TransformedEnv(GymEnv("HalfCheetah-v5", device=None), Compose(*transforms))
+    env.set_seed(0)
+    collector = Collector(env, actor, frames_per_batch=EPISODE, total_frames=steps + EPISODE)
+    batches = iter(collector)
+    next(batches)  # warm-up: the first batch builds the collector's buffers
+    start = time.perf_counter()
+    for _ in batches:
+        pass
+    rate = steps / (time.perf_counter() - start)
+    collector.shutdown()
+    return rate
+
+
+def rungs(cfg: Config, actor: FastActor, steps: int) -> dict[str, Callable[[], float]]:
+    """Each rung's measurement, in order."""
+
+    def stack(k: int, oracle: bool = False) -> Callable[[], float]:
+        def run() -> float:
+            ts: list[Transform] = [
+                StepCounter(max_steps=EPISODE),
+                DoubleToFloat(),
+                RewardSum(),
+                InitTracker(),
+                dynamics_shift(cfg.env),
+            ][:k]
+            if k == 0:
+                ts = [DoubleToFloat()]
+            if oracle:
+                ts.append(OracleDetector())
+            return collected(actor, ts, steps)
+
+        return run
+
+    return {
+        "raw": lambda: bench_collect._raw(actor, steps, EPISODE),
+        "GymEnv.rollout": lambda: floor(steps),
+        "Collector + DoubleToFloat": stack(0),
+        "+ StepCounter": stack(2),
+        "+ RewardSum": stack(3),
+        "+ InitTracker": stack(4),
+        "+ DynamicsShift (ours)": stack(5),
+        "+ OracleDetector (ours)": stack(5, oracle=True),
+        "pipeline (ours)": lambda: bench_collect._ours(cfg, steps)[0],
+    }
+
+
+def main() -> None:
+    rounds = int(sys.argv[1]) if len(sys.argv) > 1 else 3
+    steps = int(sys.argv[2]) if len(sys.argv) > 2 else 3_000
+    torch.set_num_threads(1)
+    cfg = config(steps)
+    envs = RealEnvs.make(cfg)
+    actor = make_learner(cfg, envs, model_based=True).sac.fast_actor
+    measure = rungs(cfg, actor, steps)
+    rates: dict[str, list[float]] = {name: [] for name in measure}
+    ratios: dict[str, list[float]] = {name: [] for name in measure}
+    for r in range(rounds):
+        line = []
+        for name, fn in measure.items():
+            rates[name].append(fn())
+        for name in measure:
+            ratios[name].append(rates[name][-1] / rates["raw"][-1])
+            line.append(f"{name} {rates[name][-1]:,.0f} ({ratios[name][-1]:.2f})")
+        print(f"round {r + 1}: " + "; ".join(line), flush=True)
+    print(f"\nmedians over {rounds} rounds, {steps:,} steps per rung:")
+    print("| rung | steps/s | of raw | µs per step | added by this layer, µs |")
+    print("| --- | --- | --- | --- | --- |")
+    previous = None
+    for name in measure:
+        rate = statistics.median(rates[name])
+        us = 1e6 / rate
+        added = "—" if previous is None or name == "GymEnv.rollout" else f"{us - previous:+.0f}"
+        print(
+            f"| {name} | {rate:,.0f} | {statistics.median(ratios[name]):.2f} | {us:.0f} | {added} |"
+        )
+        if name != "GymEnv.rollout":
+            previous = us
+
+
+if __name__ == "__main__":
+    main()
