@@ -13,11 +13,15 @@ actor (the SAC actor of a fresh agent, 256x256, ``FastActor``), HalfCheetah-v5 w
 - ``GymEnv.rollout``: TorchRL's ``GymEnv`` (device-less, as ``make_env`` builds it),
   random actions, no transforms, no collector;
 - ``Collector + DoubleToFloat``: a TorchRL ``Collector`` driving the actor on
-  ``GymEnv`` with the one transform the actor needs (float32 observations);
+  ``GymEnv`` with the one transform the actor needs (float32 observations), built as
+  ``RealEnvs.collector`` builds it (``track_traj_ids=False``; so are the rungs after it);
 - ``+ StepCounter``, ``+ RewardSum``, ``+ InitTracker``: TorchRL's transforms of
   ``make_env``, in its order;
 - ``+ DynamicsShift``: ours, the last transform of ``make_env`` (the ``dynamics`` keys);
 - ``+ OracleDetector``: ours (``change``, ``change_score``);
+- ``the same, track_traj_ids=True``: that stack with the ``Collector``'s default, which
+  copies and updates ``("collector", "traj_ids")`` on every step (before 2026-12-24,
+  ours);
 - ``pipeline``: ``collect/fast_mode``'s own side (``FastSlowPolicy``, every batch into
   ``D_real``, one metrics line per episode).
 
@@ -78,11 +82,19 @@ def floor(steps: int) -> float:
     return steps / (time.perf_counter() - start)
 
 
-def collected(actor: FastActor, transforms: list[Transform], steps: int) -> float:
+def collected(
+    actor: FastActor, transforms: list[Transform], steps: int, track_traj_ids: bool = False
+) -> float:
     """A ``Collector`` driving ``actor`` on ``GymEnv`` + ``transforms``: steps/s."""
     env = TransformedEnv(GymEnv("HalfCheetah-v5", device=None), Compose(*transforms))
     env.set_seed(0)
-    collector = Collector(env, actor, frames_per_batch=EPISODE, total_frames=steps + EPISODE)
+    collector = Collector(
+        env,
+        actor,
+        frames_per_batch=EPISODE,
+        total_frames=steps + EPISODE,
+        track_traj_ids=track_traj_ids,
+    )
     batches = iter(collector)
     next(batches)  # warm-up: the first batch builds the collector's buffers
     start = time.perf_counter()
@@ -96,7 +108,7 @@ def collected(actor: FastActor, transforms: list[Transform], steps: int) -> floa
 def rungs(cfg: Config, actor: FastActor, steps: int) -> dict[str, Callable[[], float]]:
     """Each rung's measurement, in order."""
 
-    def stack(k: int, oracle: bool = False) -> Callable[[], float]:
+    def stack(k: int, oracle: bool = False, track: bool = False) -> Callable[[], float]:
         def run() -> float:
             ts: list[Transform] = [
                 StepCounter(max_steps=EPISODE),
@@ -109,7 +121,7 @@ def rungs(cfg: Config, actor: FastActor, steps: int) -> dict[str, Callable[[], f
                 ts = [DoubleToFloat()]
             if oracle:
                 ts.append(OracleDetector())
-            return collected(actor, ts, steps)
+            return collected(actor, ts, steps, track_traj_ids=track)
 
         return run
 
@@ -122,6 +134,7 @@ def rungs(cfg: Config, actor: FastActor, steps: int) -> dict[str, Callable[[], f
         "+ InitTracker": stack(4),
         "+ DynamicsShift (ours)": stack(5),
         "+ OracleDetector (ours)": stack(5, oracle=True),
+        "the same, track_traj_ids=True": stack(5, oracle=True, track=True),
         "pipeline (ours)": lambda: bench_collect._ours(cfg, steps)[0],
     }
 
@@ -151,11 +164,12 @@ def main() -> None:
     for name in measure:
         rate = statistics.median(rates[name])
         us = 1e6 / rate
-        added = "—" if previous is None or name == "GymEnv.rollout" else f"{us - previous:+.0f}"
+        skip = previous is None or name in ("GymEnv.rollout", "the same, track_traj_ids=True")
+        added = "—" if skip else f"{us - previous:+.0f}"
         print(
             f"| {name} | {rate:,.0f} | {statistics.median(ratios[name]):.2f} | {us:.0f} | {added} |"
         )
-        if name != "GymEnv.rollout":
+        if name not in ("GymEnv.rollout", "the same, track_traj_ids=True"):
             previous = us
 
 

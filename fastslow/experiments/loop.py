@@ -102,6 +102,12 @@ class RealEnvs:
     def collector(self, cfg: Config, policy: Policy, random_steps: int | None) -> Collector:
         """A TorchRL collector on the training env: one episode per batch.
 
+        Built with ``track_traj_ids=False``: nothing here reads the collector's
+        ``("collector", "traj_ids")`` (``D_real`` keeps the transition keys only, and a
+        checkpoint keeps the collector's frame count), and tracking them costs a copy
+        and an update of that entry on every step, carried through every batch
+        (``benchmarks/collect_ladder.py``). The batches are otherwise the same.
+
         Args:
             cfg: The resolved config.
             policy: The acting policy.
@@ -113,6 +119,7 @@ class RealEnvs:
             frames_per_batch=min(cfg.env.max_episode_steps, cfg.agent.total_steps),
             total_frames=cfg.agent.total_steps,
             init_random_frames=random_steps,
+            track_traj_ids=False,
         )
 
     def start_at(
@@ -405,6 +412,7 @@ def _run_probe(ctx: RunContext, envs: RealEnvs, agent: ModelErrorProbe) -> dict[
         on_device(agent.policy, ctx.device),
         frames_per_batch=steps,
         total_frames=agent.probe_episodes * steps,
+        track_traj_ids=False,  # as RealEnvs.collector: nothing reads them
     )
     try:
         for batch in collector:
