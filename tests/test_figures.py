@@ -382,3 +382,39 @@ def test_fig8_paired_script_gaps_per_seed_and_the_report_is_current(
     assert body == [
         line for o in outs for line in o.splitlines() if line and not line.startswith("#")
     ]
+
+
+def test_figure_rows_script_takes_each_run_from_one_source(root: str, tmp_path: Path) -> None:
+    """``benchmarks/figure_rows.py``: rows chosen by agent and seed, ``figure`` renamed,
+    every other column kept, sorted; a seed a source lacks, or one run from two sources,
+    is an error."""
+    import subprocess
+    import sys
+
+    a, b = tmp_path / "a.csv", tmp_path / "b.csv"
+    a.write_text(
+        "figure,agent,seed,step,eval_return\nx,sac,0,250,1\nx,sac,1,250,2\nx,cem,0,250,3\n"
+    )
+    b.write_text(
+        "figure,agent,seed,step,eval_return,commit\ny,cem,1,2500,5,abc\ny,cem,1,250,4,abc\n"
+    )
+    out = tmp_path / "o.csv"
+    script = f"{root}/benchmarks/figure_rows.py"
+
+    def run(*sources: str) -> subprocess.CompletedProcess[str]:
+        cmd = [sys.executable, script, "--figure", "f", "--out", str(out), *sources]
+        return subprocess.run(cmd, capture_output=True, text=True)
+
+    assert run(f"{a}:sac:0-1", f"{b}:cem:1").returncode == 0
+    with out.open() as f:
+        rows = list(csv.DictReader(f))
+    assert [(r["figure"], r["agent"], r["seed"], r["step"], r["commit"]) for r in rows] == [
+        ("f", "cem", "1", "250", "abc"),
+        ("f", "cem", "1", "2500", "abc"),
+        ("f", "sac", "0", "250", ""),
+        ("f", "sac", "1", "250", ""),
+    ]
+    missing = run(f"{a}:sac:0-2")
+    assert missing.returncode != 0 and "no 'sac' rows for seed 2" in missing.stderr
+    twice = run(f"{a}:cem:0", f"{b}:cem:0,1")  # seed 0 from a, then again from b
+    assert twice.returncode != 0 and "cem seed 0 already from" in twice.stderr
