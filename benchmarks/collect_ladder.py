@@ -15,6 +15,9 @@ actor (the SAC actor of a fresh agent, 256x256, ``FastActor``), HalfCheetah-v5 w
 - ``Collector + DoubleToFloat``: a TorchRL ``Collector`` driving the actor on
   ``GymEnv`` with the one transform the actor needs (float32 observations), built as
   ``RealEnvs.collector`` builds it (``track_traj_ids=False``; so are the rungs after it);
+  its episodes end at gymnasium's own 1,000-step limit, those of the later rungs at
+  ``StepCounter``'s 250; the collector rungs leave their first batch (which builds the
+  collector's buffers) out of the time;
 - ``+ StepCounter``, ``+ RewardSum``, ``+ InitTracker``: TorchRL's transforms of
   ``make_env``, in its order;
 - ``+ DynamicsShift``: ours, the last transform of ``make_env`` (the ``dynamics`` keys);
@@ -23,7 +26,8 @@ actor (the SAC actor of a fresh agent, 256x256, ``FastActor``), HalfCheetah-v5 w
   copies and updates ``("collector", "traj_ids")`` on every step (before 2026-12-24,
   ours);
 - ``pipeline``: ``collect/fast_mode``'s own side (``FastSlowPolicy``, every batch into
-  ``D_real``, one metrics line per episode).
+  ``D_real``, one metrics line per episode), timed as that entry times it (its first
+  batch included).
 
 The rungs run in turn, ``ROUNDS`` times (default 3), ``STEPS`` steps each (default
 3,000); it prints each round and the medians: steps/s, the ratio to ``raw`` of the same
