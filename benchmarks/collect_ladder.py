@@ -29,9 +29,13 @@ actor (the SAC actor of a fresh agent, 256x256, ``FastActor``), HalfCheetah-v5 w
   ``D_real``, one metrics line per episode), timed as that entry times it (its first
   batch included).
 
-The rungs run in turn, ``ROUNDS`` times (default 3), ``STEPS`` steps each (default
-3,000); it prints each round and the medians: steps/s, the ratio to ``raw`` of the same
-round, and what each layer adds per step (µs) over the rung before it.
+The rungs run in turn, ``ROUNDS`` times (default 3; every other round in reverse order),
+``STEPS`` steps each (default 3,000); it prints each round, then per rung the median
+steps/s, the median of its per-round ratio to that round's ``raw``, and what the layer
+adds per step (µs) over the rung it is added to (:data:`BASE`): the median over rounds
+of the two rungs' difference within a round, with the smallest and largest. The
+pipeline rung has no such column (timed with its first batch, the collector rungs
+without).
 """
 
 from __future__ import annotations
@@ -143,6 +147,19 @@ def rungs(cfg: Config, actor: FastActor, steps: int) -> dict[str, Callable[[], f
     }
 
 
+#: The rung each rung's "added" column is measured over (none: not a layer of the stack
+#: above it; the pipeline is timed with its first batch, the collector rungs without).
+BASE = {
+    "Collector + DoubleToFloat": "raw",
+    "+ StepCounter": "Collector + DoubleToFloat",
+    "+ RewardSum": "+ StepCounter",
+    "+ InitTracker": "+ RewardSum",
+    "+ DynamicsShift (ours)": "+ InitTracker",
+    "+ OracleDetector (ours)": "+ DynamicsShift (ours)",
+    "the same, track_traj_ids=True": "+ OracleDetector (ours)",
+}
+
+
 def main() -> None:
     rounds = int(sys.argv[1]) if len(sys.argv) > 1 else 3
     steps = int(sys.argv[2]) if len(sys.argv) > 2 else 3_000
@@ -152,29 +169,34 @@ def main() -> None:
     actor = make_learner(cfg, envs, model_based=True).sac.fast_actor
     measure = rungs(cfg, actor, steps)
     rates: dict[str, list[float]] = {name: [] for name in measure}
-    ratios: dict[str, list[float]] = {name: [] for name in measure}
     for r in range(rounds):
-        line = []
-        for name, fn in measure.items():
-            rates[name].append(fn())
-        for name in measure:
-            ratios[name].append(rates[name][-1] / rates["raw"][-1])
-            line.append(f"{name} {rates[name][-1]:,.0f} ({ratios[name][-1]:.2f})")
-        print(f"round {r + 1}: " + "; ".join(line), flush=True)
-    print(f"\nmedians over {rounds} rounds, {steps:,} steps per rung:")
-    print("| rung | steps/s | of raw | µs per step | added by this layer, µs |")
-    print("| --- | --- | --- | --- | --- |")
-    previous = None
+        # every other round in reverse, so that a drift within a round is not charged to
+        # the later rungs alone
+        order = list(measure) if r % 2 == 0 else list(reversed(measure))
+        for name in order:
+            rates[name].append(measure[name]())
+        line = [f"{n} {rates[n][-1]:,.0f} ({rates[n][-1] / rates['raw'][-1]:.2f})" for n in measure]
+        print(f"round {r + 1} ({'forward' if r % 2 == 0 else 'reverse'}): " + "; ".join(line))
+    us = {n: [1e6 / v for v in vs] for n, vs in rates.items()}
+    print(
+        f"\nover {rounds} rounds, {steps:,} steps per rung: the median steps/s; of raw, the "
+        "median of each round's rate over that round's raw loop; µs per step, the median; "
+        "added, the median over rounds of the rung's µs per step minus its base rung's in "
+        "the same round [smallest, largest]"
+    )
+    print("| rung | steps/s | of raw | µs per step | added over | added, µs |")
+    print("| --- | --- | --- | --- | --- | --- |")
     for name in measure:
-        rate = statistics.median(rates[name])
-        us = 1e6 / rate
-        skip = previous is None or name in ("GymEnv.rollout", "the same, track_traj_ids=True")
-        added = "—" if skip else f"{us - previous:+.0f}"
+        share = statistics.median(a / b for a, b in zip(rates[name], rates["raw"], strict=True))
+        base = BASE.get(name)
+        added = "—"
+        if base is not None:
+            d = [a - b for a, b in zip(us[name], us[base], strict=True)]
+            added = f"{statistics.median(d):+.0f} [{min(d):+.0f}, {max(d):+.0f}]"
         print(
-            f"| {name} | {rate:,.0f} | {statistics.median(ratios[name]):.2f} | {us:.0f} | {added} |"
+            f"| {name} | {statistics.median(rates[name]):,.0f} | {share:.2f} | "
+            f"{statistics.median(us[name]):.0f} | {base or '—'} | {added} |"
         )
-        if name not in ("GymEnv.rollout", "the same, track_traj_ids=True"):
-            previous = us
 
 
 if __name__ == "__main__":

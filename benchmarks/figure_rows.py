@@ -8,7 +8,8 @@ Each source is ``PATH:AGENT:SEEDS`` (``SEEDS`` as ``0-9``, ``1,2`` or both, ``3-
 the rows of ``PATH`` whose ``agent`` is ``AGENT`` and whose seed is one of ``SEEDS``,
 every column kept as it is (each row's ``run``, ``commit`` and ``wall_clock_s`` say
 where it was measured) except ``figure``, set to ``--figure``. A source that lacks a
-seed it names, or a seed and agent given by two sources, is an error: each run comes
+seed it names, a seed and agent given by two sources, or a source whose rows for one
+seed and agent come from several runs (its ``run`` column), is an error: each run comes
 from exactly one place. The columns are the union of the sources', in the order first
 seen; the rows are sorted by agent, seed and step.
 """
@@ -50,6 +51,9 @@ def main() -> None:
             mine = [r for r in found if int(r["seed"]) == seed]
             if not mine:
                 raise SystemExit(f"{path}: no {agent!r} rows for seed {seed}")
+            runs = sorted({r.get("run", "") for r in mine})
+            if len(runs) > 1:
+                raise SystemExit(f"{path}: {agent!r} seed {seed} has rows of several runs {runs}")
             taken[agent, seed] = path
             rows += [{**r, "figure": args.figure} for r in mine]
     rows.sort(key=lambda r: (r["agent"], int(r["seed"]), int(r["step"] or 0)))

@@ -386,8 +386,8 @@ def test_fig8_paired_script_gaps_per_seed_and_the_report_is_current(
 
 def test_figure_rows_script_takes_each_run_from_one_source(root: str, tmp_path: Path) -> None:
     """``benchmarks/figure_rows.py``: rows chosen by agent and seed, ``figure`` renamed,
-    every other column kept, sorted; a seed a source lacks, or one run from two sources,
-    is an error."""
+    every other column kept, sorted by step as a number; a seed a source lacks, one run
+    from two sources, or two runs under one seed of a source, is an error."""
     import subprocess
     import sys
 
@@ -396,7 +396,7 @@ def test_figure_rows_script_takes_each_run_from_one_source(root: str, tmp_path: 
         "figure,agent,seed,step,eval_return\nx,sac,0,250,1\nx,sac,1,250,2\nx,cem,0,250,3\n"
     )
     b.write_text(
-        "figure,agent,seed,step,eval_return,commit\ny,cem,1,2500,5,abc\ny,cem,1,250,4,abc\n"
+        "figure,agent,seed,step,eval_return,commit\ny,cem,1,2500,5,abc\ny,cem,1,500,4,abc\n"
     )
     out = tmp_path / "o.csv"
     script = f"{root}/benchmarks/figure_rows.py"
@@ -409,7 +409,7 @@ def test_figure_rows_script_takes_each_run_from_one_source(root: str, tmp_path: 
     with out.open() as f:
         rows = list(csv.DictReader(f))
     assert [(r["figure"], r["agent"], r["seed"], r["step"], r["commit"]) for r in rows] == [
-        ("f", "cem", "1", "250", "abc"),
+        ("f", "cem", "1", "500", "abc"),  # by step as a number, not as text
         ("f", "cem", "1", "2500", "abc"),
         ("f", "sac", "0", "250", ""),
         ("f", "sac", "1", "250", ""),
@@ -418,3 +418,9 @@ def test_figure_rows_script_takes_each_run_from_one_source(root: str, tmp_path: 
     assert missing.returncode != 0 and "no 'sac' rows for seed 2" in missing.stderr
     twice = run(f"{a}:cem:0", f"{b}:cem:0,1")  # seed 0 from a, then again from b
     assert twice.returncode != 0 and "cem seed 0 already from" in twice.stderr
+    two = tmp_path / "two.csv"
+    two.write_text(
+        "figure,agent,seed,step,eval_return,run\nz,sac,0,250,1,r/s0\nz,sac,0,500,2,q/s0\n"
+    )
+    merged = run(f"{two}:sac:0")
+    assert merged.returncode != 0 and "rows of several runs ['q/s0', 'r/s0']" in merged.stderr

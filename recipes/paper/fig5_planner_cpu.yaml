@@ -9,7 +9,7 @@
 # paper's 100 epochs with early stopping for the first fit, refits bounded by
 # model.refit_steps; 10 evaluation episodes every 2,500 steps as in the paper.
 # Measured wall clock (2-core dev machine, one thread, two runs at a time): 1,002-1,283 s
-# per seed, seeds 0-2 (wall_clock_s in docs/results/data/fig5.csv); 733-1,010 s, seeds 3-9
+# per seed, seeds 0-2 (wall_clock_s in docs/results/data/fig5.csv); 729-1,006 s, seeds 3-9
 # (2026-12-24, AMD EPYC; docs/results/data/fig5_kept.csv).
 env:
   name: HalfCheetah-v5
