@@ -424,3 +424,80 @@ def test_figure_rows_script_takes_each_run_from_one_source(root: str, tmp_path: 
     )
     merged = run(f"{two}:sac:0")
     assert merged.returncode != 0 and "rows of several runs ['q/s0', 'r/s0']" in merged.stderr
+
+
+def test_fig6_paired_script_pairs_each_claim_by_seed_and_the_report_is_current(
+    root: str, tmp_path: Path
+) -> None:
+    """``benchmarks/fig6_paired.py``: first evaluation and window come from the evaluations
+    after the change, each claim's gap is one per seed (its mean over the gravities both
+    agents have), the seeds whose pretrained SAC runs are split off, and the committed
+    report is what it prints today."""
+    import subprocess
+    import sys
+
+    prefixes = {
+        "sac": "fig6_sac_cpu",
+        "planner_sac_model": "fig6_planner_pretrained_cpu",
+        "planner_fresh_model": "fig6_planner_fresh_cpu",
+        "sac_adjusted_planner": "fig6_sac_planner_cpu",
+    }
+    # (agent, gravity, seed) -> returns at the two evaluations after the change
+    after = {
+        ("sac", "6.81", 0): (800, 900),
+        ("sac", "12.81", 0): (600, 700),
+        ("sac", "6.81", 1): (100, 100),
+        ("planner_sac_model", "6.81", 0): (0, 50),
+        ("planner_sac_model", "12.81", 0): (10, 70),
+        ("planner_sac_model", "6.81", 1): (-20, 40),
+        ("planner_fresh_model", "6.81", 0): (-100, -60),
+        ("sac_adjusted_planner", "6.81", 0): (850, 850),
+        ("sac_adjusted_planner", "12.81", 0): (650, 690),
+        ("sac_adjusted_planner", "6.81", 1): (-10, 30),
+    }
+    data = tmp_path / "f6.csv"
+    with data.open("w", newline="") as fh:
+        w = csv.writer(fh)
+        w.writerow(["agent", "gravity", "seed", "step", "eval_return", "run", "change_step"])
+        for (agent, g, seed), values in after.items():
+            change = 0 if agent == "planner_fresh_model" else 30000
+            run = f"{prefixes[agent]}/gravity={g}-s{seed}"
+            if change:
+                w.writerow([agent, g, seed, change, 5000, run, change])  # before: not read
+            for i, v in enumerate(values):
+                w.writerow([agent, g, seed, change + 250 + 500 * i, v, run, change])
+    pretrain = tmp_path / "pre.csv"
+    pretrain.write_text("seed,step,eval_return\n0,30000,900\n1,25000,800\n1,30000,150\n")
+    script = f"{root}/benchmarks/fig6_paired.py"
+    out = subprocess.run(
+        [sys.executable, script, "--data", str(data), "--pretrain", str(pretrain)],
+        capture_output=True,
+        text=True,
+        check=True,
+    ).stdout
+    assert "s0 800.0/850.0, s1 100.0/100.0" in out  # sac at 6.81: first / window
+    lines = out.splitlines()
+
+    def gaps(claim: str, subset: str) -> str:
+        i = next(i for i, line in enumerate(lines) if claim in line and subset in line)
+        return lines[i + 1].split("per seed: ")[1]
+
+    # C2a first: s0 mean(0 - 800, 10 - 600) = -695; s1 -20 - 100 = -120
+    assert gaps("C2a", "all seeds") == "s0 -695.0, s1 -120.0"
+    assert gaps("C2a", "SAC runs") == "s0 -695.0" and gaps("C2a", "SAC does not") == "s1 -120.0"
+    assert gaps("C2b", "all seeds") == "s0 -105.0"  # only 6.81 s0: -80 - 25
+    assert gaps("SAC-adjusted - plain CEM", "all seeds") == "s0 +745.0, s1 +10.0"
+    assert gaps("SAC-adjusted - SAC", "all seeds") == "s0 +10.0, s1 -90.0"
+    bad = subprocess.run(
+        [sys.executable, script, "--data", str(data), "--seeds", "7"],
+        capture_output=True,
+        text=True,
+    )
+    assert bad.returncode != 0 and "no Fig. 6 rows for seeds [7]" in bad.stderr
+
+    committed = Path(root, "benchmarks/results/fig6-paired.txt").read_text()
+    today = subprocess.run(
+        [sys.executable, script], cwd=root, capture_output=True, text=True, check=True
+    ).stdout
+    strip = [line for line in committed.splitlines() if line and not line.startswith("# python")]
+    assert strip == [line for line in today.splitlines() if line]
