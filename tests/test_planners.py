@@ -360,3 +360,33 @@ def test_fast_slow_policy_plans_a_serial_env_of_two_per_env() -> None:
             )
             assert torch.allclose(step[keys.ACTION], one[keys.ACTION], atol=1e-5), (i, t)
     env.close()
+
+
+def test_the_policy_prior_rolls_out_on_an_elite_snapshot_equal_to_the_ensemble_mean() -> None:
+    """``PolicyPrior`` rolls out on a snapshot of the elites, not gathering their weights
+    per step: bitwise the sequence of ``predict(mode="mean")`` on the ensemble, and rebuilt
+    when the elites or the weights change."""
+    torch.manual_seed(0)
+    model = GaussianEnsemble(3, 2, members=4, elites=3, hidden_size=32)
+    model.fit_normalizers(torch.randn(50, 5) * 3 + 1, torch.randn(50, 4) * 2)
+    act = lambda o: torch.tanh(o[:, :2])  # noqa: E731
+
+    def reference(obs: torch.Tensor) -> torch.Tensor:
+        actions = []
+        for _ in range(6):
+            a = act(obs)
+            actions.append(a)
+            obs, _ = model.predict(obs, a, mode="mean")
+        return torch.stack(actions, 1)
+
+    prior = PolicyPrior(model, act, horizon=6)
+    obs = torch.randn(5, 3)
+    assert torch.equal(prior(obs), reference(obs))
+    snapshot = prior.elites()
+    assert prior.elites() is snapshot  # nothing changed: no rebuild
+    model.set_elites(torch.tensor([3, 0, 1]))
+    assert torch.equal(prior(obs), reference(obs))
+    with torch.no_grad():
+        model.layers[0].weight.mul_(1.5)
+    assert torch.equal(prior(obs[0]), reference(obs[:1])[0])
+    assert torch.equal(prior.elites().layers[0].weight, model.layers[0].weight[model.elite_idx])

@@ -266,6 +266,22 @@ class GaussianEnsemble(nn.Module):
                 module.to(dtype)
         return twin
 
+    def version(self) -> tuple[tuple[int, int], ...]:
+        """A key that changes whenever a weight or buffer (the elites among them) changes.
+
+        Each tensor's identity and in-place version counter: snapshots of the
+        ensemble (:meth:`subset`, :class:`FoldedMeanModel`) are rebuilt when it differs.
+
+        Examples:
+            >>> m = GaussianEnsemble(3, 1, members=2, elites=1, hidden_size=8)
+            >>> key = m.version()
+            >>> m.set_elites(torch.tensor([1]))
+            >>> m.version() == key
+            False
+        """
+        tensors = [*self.parameters(), *self.buffers()]
+        return tuple((id(t), t._version) for t in tensors)
+
     @property
     def elites(self) -> Tensor:
         """Indices of the elite members (best on holdout)."""

@@ -63,7 +63,7 @@ class ModelReturn:
         self.all_members, self.deterministic = all_members, deterministic
         self.terminal_value, self.dtype = terminal_value, dtype
         self._shadow: GaussianEnsemble | FoldedMeanModel | None = None
-        self._shadow_version: int | None = None
+        self._shadow_version: tuple[tuple[int, int], ...] | None = None
         self._rollout = (
             torch.compile(self._rollout_impl, dynamic=False) if compile else self._rollout_impl
         )
@@ -85,9 +85,7 @@ class ModelReturn:
         <fastslow.models.GaussianEnsemble.subset>`, either in ``dtype``. Snapshots are
         rebuilt whenever the model's weights or buffers (the elites among them) change.
         """
-        version = sum(p._version for p in self.model.parameters()) + sum(
-            b._version for b in self.model.buffers()
-        )
+        version = self.model.version()
         if self._shadow is None or version != self._shadow_version:
             members = self.members()
             self._shadow = (

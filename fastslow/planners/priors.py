@@ -62,14 +62,37 @@ class PolicyPrior:
     ) -> None:
         self.model, self.act, self.horizon = model, act, horizon
         self.sample_fn, self.num_samples = sample, num_samples
+        self._elites: GaussianEnsemble | None = None
+        self._elites_version: tuple[tuple[int, int], ...] | None = None
+
+    def elites(self) -> GaussianEnsemble:
+        """The model's elites as a snapshot (:meth:`GaussianEnsemble.subset`), rebuilt
+        when the model changes.
+
+        ``predict(mode="mean")`` on the ensemble gathers the elites' weights for every
+        layer at every call: 15 gathers of ``[7, 200, 200]`` per plan at horizon 15,
+        which cost about as much as the prior's own network passes. The snapshot gives
+        bitwise the same predictions (``tests/test_planner.py``) without them.
+        """
+        version = self.model.version()
+        if self._elites is None or version != self._elites_version:
+            self._elites = self.model.subset(self.model.elite_idx, out=self._elites)
+            self._elites_version = version
+        return self._elites
 
     @torch.no_grad()
     def _roll(self, obs: Tensor, policy: ActionFn) -> Tensor:
+        net = self.elites()
+        k = net.members
         actions = []
         for _ in range(self.horizon):
             a = policy(obs)
             actions.append(a)
-            obs, _ = self.model.predict(obs, a, mode="mean")
+            # the mean over the elites of their means: the ensemble's predict(mode="mean")
+            nxt, _ = net.step_members(
+                obs.expand(k, *obs.shape), a.expand(k, *a.shape), None, deterministic=True
+            )
+            obs = nxt.mean(0)
         return torch.stack(actions, 1)  # [N, H, A]
 
     def __call__(self, obs: Tensor) -> Tensor:
