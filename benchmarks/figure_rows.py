@@ -9,9 +9,10 @@ the rows of ``PATH`` whose ``agent`` is ``AGENT`` and whose seed is one of ``SEE
 every column kept as it is (each row's ``run``, ``commit`` and ``wall_clock_s`` say
 where it was measured) except ``figure``, set to ``--figure``. A source that lacks a
 seed it names, a seed and agent given by two sources, or a source whose rows for one
-seed and agent come from several runs (its ``run`` column), is an error: each run comes
-from exactly one place. The columns are the union of the sources', in the order first
-seen; the rows are sorted by agent, seed and step.
+seed and agent (and gravity, where the rows have a ``gravity`` column: Figs. 6 and 7 run
+one run per gravity) come from several runs (its ``run`` column), is an error: each run
+comes from exactly one place. The columns are the union of the sources', in the order
+first seen; the rows are sorted by agent, gravity, seed and step.
 """
 
 from __future__ import annotations
@@ -51,12 +52,23 @@ def main() -> None:
             mine = [r for r in found if int(r["seed"]) == seed]
             if not mine:
                 raise SystemExit(f"{path}: no {agent!r} rows for seed {seed}")
-            runs = sorted({r.get("run", "") for r in mine})
-            if len(runs) > 1:
-                raise SystemExit(f"{path}: {agent!r} seed {seed} has rows of several runs {runs}")
+            for gravity in sorted({r.get("gravity", "") for r in mine}):
+                runs = sorted({r.get("run", "") for r in mine if r.get("gravity", "") == gravity})
+                if len(runs) > 1:
+                    at = f" at gravity {gravity}" if gravity else ""
+                    raise SystemExit(
+                        f"{path}: {agent!r} seed {seed}{at} has rows of several runs {runs}"
+                    )
             taken[agent, seed] = path
             rows += [{**r, "figure": args.figure} for r in mine]
-    rows.sort(key=lambda r: (r["agent"], int(r["seed"]), int(r["step"] or 0)))
+    rows.sort(
+        key=lambda r: (
+            r["agent"],
+            float(r.get("gravity") or 0),
+            int(r["seed"]),
+            int(r["step"] or 0),
+        )
+    )
     args.out.parent.mkdir(parents=True, exist_ok=True)
     with args.out.open("w", newline="") as f:
         writer = csv.DictWriter(f, fieldnames=columns)

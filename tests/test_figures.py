@@ -424,6 +424,24 @@ def test_figure_rows_script_takes_each_run_from_one_source(root: str, tmp_path: 
     )
     merged = run(f"{two}:sac:0")
     assert merged.returncode != 0 and "rows of several runs ['q/s0', 'r/s0']" in merged.stderr
+    # with a gravity column, one run per seed and gravity (Figs. 6 and 7)
+    grid = tmp_path / "grid.csv"
+    grid.write_text(
+        "figure,agent,gravity,seed,step,eval_return,run\n"
+        "z,sac,12.81,0,250,1,g12/s0\nz,sac,6.81,0,250,2,g6/s0\nz,sac,6.81,0,500,3,g6/s0\n"
+    )
+    assert run(f"{grid}:sac:0").returncode == 0
+    with out.open() as f:
+        assert [(r["gravity"], r["step"]) for r in csv.DictReader(f)] == [
+            ("6.81", "250"),  # gravity as a number: 6.81 before 12.81
+            ("6.81", "500"),
+            ("12.81", "250"),
+        ]
+    grid.write_text(grid.read_text() + "z,sac,6.81,0,750,4,other/s0\n")
+    clash = run(f"{grid}:sac:0")
+    assert (
+        clash.returncode != 0 and "seed 0 at gravity 6.81 has rows of several runs" in clash.stderr
+    )
 
 
 def test_fig6_paired_script_pairs_each_claim_by_seed_and_the_report_is_current(
