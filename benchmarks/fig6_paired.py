@@ -9,7 +9,8 @@ change and the window's mean (every evaluation after it) per seed and as the IQM
 paper's Fig. 6 claims, the paired gap, one per seed (the mean of its gaps at the
 gravities both agents have, so that a seed counts once), over all seeds and over the
 seeds whose pretrained SAC runs and those whose does not (the pretraining's last
-evaluation above ``fig7_paired.RUNS_ABOVE``, read from ``--pretrain``):
+evaluation above ``fig7_paired.RUNS_ABOVE``, read from ``--pretrain``; a seed without a
+pretraining row is in neither):
 
 - C2a, plain CEM on the SAC-trained model minus SAC, first evaluation (the paper: CEM
   starts near zero, below SAC);
@@ -95,7 +96,7 @@ def main() -> None:
     subsets = {
         "all seeds": seeds,
         "SAC runs": runs,
-        "SAC does not": [s for s in seeds if s not in runs],
+        "SAC does not": [s for s in seeds if s in last and s not in runs],
     }
     for claim, (a, b, which) in CLAIMS.items():
         for sname, subset in subsets.items():

@@ -507,7 +507,7 @@ def test_fig6_paired_script_pairs_each_claim_by_seed_and_the_report_is_current(
     assert gaps("SAC-adjusted - plain CEM", "all seeds") == "s0 +745.0, s1 +10.0"
     assert gaps("SAC-adjusted - SAC", "all seeds") == "s0 +10.0, s1 -90.0"
     bad = subprocess.run(
-        [sys.executable, script, "--data", str(data), "--seeds", "7"],
+        [sys.executable, script, "--data", str(data), "--pretrain", str(pretrain), "--seeds", "7"],
         capture_output=True,
         text=True,
     )

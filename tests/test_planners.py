@@ -364,8 +364,8 @@ def test_fast_slow_policy_plans_a_serial_env_of_two_per_env() -> None:
 
 def test_the_policy_prior_rolls_out_on_an_elite_snapshot_equal_to_the_ensemble_mean() -> None:
     """``PolicyPrior`` rolls out on a snapshot of the elites, not gathering their weights
-    per step: bitwise the sequence of ``predict(mode="mean")`` on the ensemble, and rebuilt
-    when the elites or the weights change."""
+    per step: bitwise the sequence of ``predict(mode="mean")`` on the ensemble, kept while
+    the model is unchanged, refreshed when its elites, weights or normalisers change."""
     torch.manual_seed(0)
     model = GaussianEnsemble(3, 2, members=4, elites=3, hidden_size=32)
     model.fit_normalizers(torch.randn(50, 5) * 3 + 1, torch.randn(50, 4) * 2)
@@ -382,11 +382,19 @@ def test_the_policy_prior_rolls_out_on_an_elite_snapshot_equal_to_the_ensemble_m
     prior = PolicyPrior(model, act, horizon=6)
     obs = torch.randn(5, 3)
     assert torch.equal(prior(obs), reference(obs))
-    snapshot = prior.elites()
-    assert prior.elites() is snapshot  # nothing changed: no rebuild
+    snapshot = prior.elite_snapshot()
+    copied = snapshot.layers[0].weight._version
+    prior(obs)
+    assert prior.elite_snapshot() is snapshot  # nothing changed: not copied again
+    assert snapshot.layers[0].weight._version == copied
     model.set_elites(torch.tensor([3, 0, 1]))
     assert torch.equal(prior(obs), reference(obs))
     with torch.no_grad():
         model.layers[0].weight.mul_(1.5)
     assert torch.equal(prior(obs[0]), reference(obs[:1])[0])
-    assert torch.equal(prior.elites().layers[0].weight, model.layers[0].weight[model.elite_idx])
+    assert torch.equal(snapshot.layers[0].weight, model.layers[0].weight[model.elite_idx])
+    model.fit_normalizers(torch.randn(50, 5), torch.randn(50, 4) * 5)  # buffers only
+    assert torch.equal(prior(obs), reference(obs))
+    assert torch.equal(snapshot.out_std, model.out_std)
+    model.out_std = model.out_std * 2  # a buffer replaced, not changed in place
+    assert torch.equal(prior(obs), reference(obs))

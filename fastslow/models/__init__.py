@@ -6,6 +6,7 @@ from fastslow.models.ensemble import (
     FoldedMeanModel,
     GaussianEnsemble,
     Propagation,
+    WeightsVersion,
 )
 from fastslow.models.model_env import ModelEnv
 from fastslow.models.module import DynamicsModule
@@ -23,6 +24,7 @@ __all__ = [
     "Propagation",
     "SampleWeighting",
     "Weighting",
+    "WeightsVersion",
     "episode_error",
     "model_error_by_source",
     "plot_model_error",

@@ -24,7 +24,13 @@ from torch import Tensor, nn
 
 from fastslow.devices import randn, randperm
 
-__all__ = ["EnsembleLinear", "FoldedMeanModel", "GaussianEnsemble", "Propagation"]
+__all__ = [
+    "EnsembleLinear",
+    "FoldedMeanModel",
+    "GaussianEnsemble",
+    "Propagation",
+    "WeightsVersion",
+]
 
 #: How a rollout picks the member that predicts each particle's next step:
 #: ``random_member`` a random elite per particle and step (TS-1), ``fixed_member`` one
@@ -67,6 +73,38 @@ class EnsembleLinear(nn.Module):
         if members is None:
             return torch.baddbmm(self.bias, x, self.weight)
         return torch.baddbmm(self.bias[members], x, self.weight[members])
+
+
+class WeightsVersion:
+    """A module's tensors and their in-place version counters, taken at one moment.
+
+    :meth:`matches` holds while the module has the same tensor objects and none of them
+    was changed in place since: an optimizer step, ``copy_``, ``load_state_dict``,
+    :meth:`GaussianEnsemble.set_elites` and :meth:`GaussianEnsemble.fit_normalizers` all
+    count. The key keeps the tensors alive, so a tensor replaced by assignment cannot
+    pass its ``id`` on to the one that replaced it. A write through ``.data`` bypasses
+    PyTorch's version counters and is not seen; nothing in this library writes so.
+
+    Examples:
+        >>> layer = torch.nn.Linear(2, 2)
+        >>> key = WeightsVersion(layer)
+        >>> with torch.no_grad():
+        ...     _ = layer.weight.mul_(2)
+        >>> key.matches(layer)
+        False
+    """
+
+    def __init__(self, module: nn.Module) -> None:
+        self.tensors = [*module.parameters(), *module.buffers()]
+        self.versions = [t._version for t in self.tensors]
+
+    def matches(self, module: nn.Module) -> bool:
+        """Whether ``module`` holds the same tensors, unchanged since the key was taken."""
+        now = [*module.parameters(), *module.buffers()]
+        return len(now) == len(self.tensors) and all(
+            a is b and a._version == v
+            for a, b, v in zip(now, self.tensors, self.versions, strict=True)
+        )
 
 
 class GaussianEnsemble(nn.Module):
@@ -266,21 +304,22 @@ class GaussianEnsemble(nn.Module):
                 module.to(dtype)
         return twin
 
-    def version(self) -> tuple[tuple[int, int], ...]:
-        """A key that changes whenever a weight or buffer (the elites among them) changes.
+    def version(self) -> WeightsVersion:
+        """The ensemble's weights and buffers (the elites and normalisers among them) now.
 
-        Each tensor's identity and in-place version counter: snapshots of the
-        ensemble (:meth:`subset`, :class:`FoldedMeanModel`) are rebuilt when it differs.
+        Snapshots of the ensemble (:meth:`subset`, :class:`FoldedMeanModel`) are rebuilt
+        when it no longer :meth:`~WeightsVersion.matches` the ensemble.
 
         Examples:
             >>> m = GaussianEnsemble(3, 1, members=2, elites=1, hidden_size=8)
             >>> key = m.version()
+            >>> key.matches(m)
+            True
             >>> m.set_elites(torch.tensor([1]))
-            >>> m.version() == key
+            >>> key.matches(m)
             False
         """
-        tensors = [*self.parameters(), *self.buffers()]
-        return tuple((id(t), t._version) for t in tensors)
+        return WeightsVersion(self)
 
     @property
     def elites(self) -> Tensor:

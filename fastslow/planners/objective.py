@@ -19,7 +19,7 @@ from collections.abc import Callable
 import torch
 from torch import Tensor
 
-from fastslow.models import FoldedMeanModel, GaussianEnsemble
+from fastslow.models import FoldedMeanModel, GaussianEnsemble, WeightsVersion
 
 __all__ = ["ModelReturn"]
 
@@ -63,7 +63,7 @@ class ModelReturn:
         self.all_members, self.deterministic = all_members, deterministic
         self.terminal_value, self.dtype = terminal_value, dtype
         self._shadow: GaussianEnsemble | FoldedMeanModel | None = None
-        self._shadow_version: tuple[tuple[int, int], ...] | None = None
+        self._shadow_version: WeightsVersion | None = None
         self._rollout = (
             torch.compile(self._rollout_impl, dynamic=False) if compile else self._rollout_impl
         )
@@ -85,15 +85,15 @@ class ModelReturn:
         <fastslow.models.GaussianEnsemble.subset>`, either in ``dtype``. Snapshots are
         rebuilt whenever the model's weights or buffers (the elites among them) change.
         """
-        version = self.model.version()
-        if self._shadow is None or version != self._shadow_version:
+        version = self._shadow_version
+        if self._shadow is None or version is None or not version.matches(self.model):
             members = self.members()
             self._shadow = (
                 FoldedMeanModel(self.model, self.dtype, members=members)
                 if self.deterministic
                 else self.model.subset(members, self.dtype, out=self._ensemble_shadow())
             )
-            self._shadow_version = version
+            self._shadow_version = self.model.version()
         return self._shadow
 
     def _ensemble_shadow(self) -> GaussianEnsemble | None:

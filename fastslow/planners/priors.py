@@ -11,7 +11,7 @@ from __future__ import annotations
 import torch
 from torch import Tensor
 
-from fastslow.models import GaussianEnsemble
+from fastslow.models import GaussianEnsemble, WeightsVersion
 from fastslow.types import ActionFn
 
 __all__ = ["ActionFn", "PolicyPrior", "ZeroPrior"]
@@ -62,27 +62,30 @@ class PolicyPrior:
     ) -> None:
         self.model, self.act, self.horizon = model, act, horizon
         self.sample_fn, self.num_samples = sample, num_samples
-        self._elites: GaussianEnsemble | None = None
-        self._elites_version: tuple[tuple[int, int], ...] | None = None
+        self._snapshot: GaussianEnsemble | None = None
+        self._snapshot_version: WeightsVersion | None = None
 
-    def elites(self) -> GaussianEnsemble:
-        """The model's elites as a snapshot (:meth:`GaussianEnsemble.subset`), rebuilt
-        when the model changes.
+    def elite_snapshot(self) -> GaussianEnsemble:
+        """The model's elites as a snapshot, rebuilt whenever the model changes.
 
-        ``predict(mode="mean")`` on the ensemble gathers the elites' weights for every
-        layer at every call: 15 gathers of ``[7, 200, 200]`` per plan at horizon 15,
-        which cost about as much as the prior's own network passes. The snapshot gives
-        bitwise the same predictions (``tests/test_planner.py``) without them.
+        ``predict(mode="mean")`` on the ensemble gathers the elites' weight and bias of
+        every layer at every call (15 calls per plan at horizon 15); the rollout runs on
+        :meth:`GaussianEnsemble.subset` of the elites instead, refreshed in place when
+        the model no longer matches its :meth:`GaussianEnsemble.version`. On the CPU
+        its sequences were bitwise those of ``predict(mode="mean")`` in every case
+        tried (``tests/test_planners.py``, and the recipes' 7-member ensemble in
+        ``benchmarks/prior_snapshot.py``); on a GPU the head's different memory layout
+        may change the last bits.
         """
-        version = self.model.version()
-        if self._elites is None or version != self._elites_version:
-            self._elites = self.model.subset(self.model.elite_idx, out=self._elites)
-            self._elites_version = version
-        return self._elites
+        version = self._snapshot_version
+        if self._snapshot is None or version is None or not version.matches(self.model):
+            self._snapshot = self.model.subset(self.model.elite_idx, out=self._snapshot)
+            self._snapshot_version = self.model.version()
+        return self._snapshot
 
     @torch.no_grad()
     def _roll(self, obs: Tensor, policy: ActionFn) -> Tensor:
-        net = self.elites()
+        net = self.elite_snapshot()
         k = net.members
         actions = []
         for _ in range(self.horizon):
