@@ -20,10 +20,25 @@ import time
 
 import torch
 
+from fastslow.agents.fast_slow import FastSlowAgent
 from fastslow.config import load_config
 from fastslow.experiments.build import build_agent
 from fastslow.experiments.loop import RealEnvs
 from fastslow.experiments.pretrained import init_parts, load_pretrained
+
+
+def fig7_agent(threads: int) -> FastSlowAgent:
+    """Fig. 7's combined agent on seed 0's kept pretraining, torch at ``threads`` threads."""
+    torch.set_num_threads(threads)
+    cfg = load_config(
+        "recipes/paper/fig7_combined_cpu.yaml", ["run.seed=0", f"run.threads={threads}"]
+    )
+    agent = build_agent(cfg, RealEnvs.make(cfg))
+    if not isinstance(agent, FastSlowAgent):
+        raise SystemExit(f"fig7_combined_cpu.yaml built a {type(agent).__name__}")
+    parts = {k: v for k, v in agent.parts().items() if k not in ("envs", "log")}
+    init_parts(parts, load_pretrained(cfg.run.init_from, 0))
+    return agent
 
 
 def main(argv: list[str]) -> None:
@@ -34,13 +49,7 @@ def main(argv: list[str]) -> None:
             raise SystemExit("--threads takes a number of threads")
         threads = int(argv[i + 1])
         argv = argv[:i] + argv[i + 2 :]
-    torch.set_num_threads(threads)
-    cfg = load_config(
-        "recipes/paper/fig7_combined_cpu.yaml", ["run.seed=0", f"run.threads={threads}"]
-    )
-    agent = build_agent(cfg, RealEnvs.make(cfg))
-    parts = {k: v for k, v in agent.parts().items() if k not in ("envs", "log")}
-    init_parts(parts, load_pretrained(cfg.run.init_from, 0))
+    agent = fig7_agent(threads)
     planner = agent.eval_planner
     obs = agent.held_out_real()["observation"][:5].float()
 

@@ -22,12 +22,9 @@ import time
 from collections.abc import Callable
 
 import torch
+from planner_batch_profile import fig7_agent  # benchmarks/, beside this script
 from torch import Tensor
 
-from fastslow.config import load_config
-from fastslow.experiments.build import build_agent
-from fastslow.experiments.loop import RealEnvs
-from fastslow.experiments.pretrained import init_parts, load_pretrained
 from fastslow.planners import PolicyPrior
 from fastslow.types import ActionFn
 
@@ -59,13 +56,7 @@ def main() -> None:
     parser.add_argument("--rounds", type=int, default=4)
     parser.add_argument("--threads", type=int, default=1)
     args = parser.parse_args()
-    torch.set_num_threads(args.threads)
-    cfg = load_config(
-        "recipes/paper/fig7_combined_cpu.yaml", ["run.seed=0", f"run.threads={args.threads}"]
-    )
-    agent = build_agent(cfg, RealEnvs.make(cfg))
-    parts = {k: v for k, v in agent.parts().items() if k not in ("envs", "log")}
-    init_parts(parts, load_pretrained(cfg.run.init_from, 0))
+    agent = fig7_agent(args.threads)
     planner = agent.eval_planner
     prior = planner.prior
     if not isinstance(prior, PolicyPrior):
