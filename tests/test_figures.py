@@ -514,8 +514,11 @@ def test_fig6_paired_script_pairs_each_claim_by_seed_and_the_report_is_current(
     assert bad.returncode != 0 and "no Fig. 6 rows for seeds [7]" in bad.stderr
 
     committed = Path(root, "benchmarks/results/fig6-paired.txt").read_text()
-    today = subprocess.run(
-        [sys.executable, script], cwd=root, capture_output=True, text=True, check=True
-    ).stdout
+    outs = [  # the report: every seed, then the first three (the page's 3-seed tables)
+        subprocess.run(
+            [sys.executable, script, *a], cwd=root, capture_output=True, text=True, check=True
+        ).stdout
+        for a in ([], ["--seeds", "0", "1", "2"])
+    ]
     strip = [line for line in committed.splitlines() if line and not line.startswith("# python")]
-    assert strip == [line for line in today.splitlines() if line]
+    assert strip == [line for o in outs for line in o.splitlines() if line]
