@@ -7,7 +7,7 @@
 # (g = 6.81 seed 0, 2026-12-17, AMD EPYC) and 1,457-2,265 s (g = 12.81 seeds 0-1, 6.81
 # seeds 1-2, 2026-12-18, the same kind of host, slower that day; 4,721 s for g = 12.81
 # seed 2 beside three other processes); wall_clock_s in docs/results/data/fig6.csv.
-# Seeds 3-6 at both gravities, 2026-12-24 (AMD EPYC with avx512_bf16, two at a time, at
+# Seeds 3-9 at both gravities, 2026-12-24 (AMD EPYC with avx512_bf16, two at a time, at
 # times beside a CI run): 367-597 s per run.
 env:
   name: HalfCheetah-v5

@@ -8,7 +8,7 @@
 # per run after the pretraining (5 runs, 2026-12-17, AMD EPYC), 2,698 s (g = 12.81 seed 2,
 # 2026-12-18, beside a second run and the test suite); wall_clock_s in
 # docs/results/data/fig6.csv.
-# Seeds 3-6 at both gravities, 2026-12-24 (AMD EPYC with avx512_bf16, two at a time, at
+# Seeds 3-9 at both gravities, 2026-12-24 (AMD EPYC with avx512_bf16, two at a time, at
 # times beside a CI run): 436-703 s per run.
 # The pretraining of each seed is kept in the repository, made small with all of its
 # D_real (docs/results/pretrained/fig5_sac_cpu-s<seed>.pt; run from the repository root).

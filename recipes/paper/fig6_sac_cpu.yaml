@@ -10,8 +10,8 @@
 # per run after the pretraining (6 runs from the kept pretraining, 2026-12-17, AMD EPYC;
 # wall_clock_s in docs/results/data/fig6.csv; 542-722 s from the first pretraining on an
 # Intel Xeon, docs/results/data/archive/fig6-first-pretraining.csv).
-# Seeds 3-6 at both gravities, 2026-12-24 (AMD EPYC with avx512_bf16, two at a time, at
-# times beside a CI run): 217-238 s per run.
+# Seeds 3-9 at both gravities, 2026-12-24 (AMD EPYC with avx512_bf16, two at a time, at
+# times beside a CI run): 187-238 s per run.
 # The pretraining of each seed is kept in the repository, made small with all of its
 # D_real (docs/results/pretrained/fig5_sac_cpu-s<seed>.pt; run from the repository root).
 # Seeds without a file there: pretrain and package them first:

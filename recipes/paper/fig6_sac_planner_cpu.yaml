@@ -8,8 +8,8 @@
 # Measured wall clock on the 2-core dev machine, one thread: 3,405-4,013 s per run after
 # the pretraining (seeds 0-2 at both gravities, 2026-12-18, AMD EPYC, with two to four
 # other processes sharing the two cores; wall_clock_s in docs/results/data/fig6.csv).
-# Seeds 3-6 at both gravities, 2026-12-24 (AMD EPYC with avx512_bf16, two at a time, at
-# times beside a CI run): 457-1,060 s per run.
+# Seeds 3-9 at both gravities, 2026-12-24 (AMD EPYC with avx512_bf16, two at a time, at
+# times beside a CI run): 457-1,239 s per run.
 # The pretraining of each seed is kept in the repository, made small with all of its
 # D_real (docs/results/pretrained/fig5_sac_cpu-s<seed>.pt; run from the repository root).
 # Seeds without a file there: pretrain and package them first:
