@@ -19,6 +19,10 @@ pretraining row is in neither):
 - C2c, the SAC-adjusted planner minus plain CEM on the SAC-trained model, first
   evaluation (much higher: above zero), and minus SAC, window (comparable to SAC).
 
+Last, the same gaps at each gravity alone (one per seed, over all seeds and the seeds
+whose SAC runs): a description beside the verdicts, as Fig. 7's gaps are split by the
+direction of the change.
+
 Runs are those of Fig. 6's recipes (``run`` starting ``fig6_sac_cpu/``,
 ``fig6_planner_pretrained_cpu/``, ``fig6_planner_fresh_cpu/`` and
 ``fig6_sac_planner_cpu/``); the fresh-model runs start at the change (step 0).
@@ -56,11 +60,12 @@ def paired(
     b: dict[Key, tuple[float, float]],
     which: int,
     seeds: list[int],
+    gravities: tuple[str, ...] = GRAVITIES,
 ) -> tuple[list[int], list[float]]:
-    """Seeds both agents have at some gravity, and per seed the mean gap over those gravities."""
+    """Seeds both agents have at some of ``gravities``, and per seed the mean gap over those."""
     used, gaps = [], []
     for s in seeds:
-        gs = [g for g in GRAVITIES if (g, s) in a and (g, s) in b]
+        gs = [g for g in gravities if (g, s) in a and (g, s) in b]
         if gs:
             used.append(s)
             gaps.append(statistics.mean(a[g, s][which] - b[g, s][which] for g in gs))
@@ -100,12 +105,22 @@ def main() -> None:
     }
     for claim, (a, b, which) in CLAIMS.items():
         for sname, subset in subsets.items():
-            used, gaps = paired(agents[a], agents[b], which, subset)
-            if not used:
-                continue
-            per_seed = ", ".join(f"s{s} {v:+.1f}" for s, v in zip(used, gaps, strict=True))
-            print(f"  {claim:42} {sname:12} {fmt(gaps)}")
-            print(f"  {'':42} {'':12} per seed: {per_seed}")
+            print_gaps(claim, sname, *paired(agents[a], agents[b], which, subset))
+    for g in GRAVITIES:
+        print(f"== paired at gravity {g} alone")
+        for claim, (a, b, which) in CLAIMS.items():
+            for sname in ("all seeds", "SAC runs"):
+                used, gaps = paired(agents[a], agents[b], which, subsets[sname], (g,))
+                print_gaps(claim, sname, used, gaps)
+
+
+def print_gaps(claim: str, subset: str, used: list[int], gaps: list[float]) -> None:
+    """Two lines: the gaps' IQM and interval, then the gap of each seed (none if no seed)."""
+    if not used:
+        return
+    per_seed = ", ".join(f"s{s} {v:+.1f}" for s, v in zip(used, gaps, strict=True))
+    print(f"  {claim:42} {subset:12} {fmt(gaps)}")
+    print(f"  {'':42} {'':12} per seed: {per_seed}")
 
 
 if __name__ == "__main__":

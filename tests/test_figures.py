@@ -506,6 +506,17 @@ def test_fig6_paired_script_pairs_each_claim_by_seed_and_the_report_is_current(
     assert gaps("C2b", "all seeds") == "s0 -105.0"  # only 6.81 s0: -80 - 25
     assert gaps("SAC-adjusted - plain CEM", "all seeds") == "s0 +745.0, s1 +10.0"
     assert gaps("SAC-adjusted - SAC", "all seeds") == "s0 +10.0, s1 -90.0"
+    # the same gaps at one gravity alone: 6.81 has both seeds, 12.81 only seed 0
+    at = {g: lines[lines.index(f"== paired at gravity {g} alone") :] for g in ("6.81", "12.81")}
+
+    def gap_at(g: str, claim: str, subset: str) -> str:
+        i = next(i for i, line in enumerate(at[g]) if claim in line and subset in line)
+        return at[g][i + 1].split("per seed: ")[1]
+
+    assert gap_at("6.81", "SAC-adjusted - SAC", "all seeds") == "s0 +0.0, s1 -90.0"
+    assert gap_at("12.81", "SAC-adjusted - SAC", "all seeds") == "s0 +20.0"
+    assert gap_at("12.81", "C2a", "SAC runs") == "s0 -590.0"  # 10 - 600
+    assert not any("C2b" in line for line in at["12.81"])  # no fresh-model run at 12.81
     bad = subprocess.run(
         [sys.executable, script, "--data", str(data), "--pretrain", str(pretrain), "--seeds", "7"],
         capture_output=True,
