@@ -516,6 +516,7 @@ def test_fig6_paired_script_pairs_each_claim_by_seed_and_the_report_is_current(
     assert gap_at("6.81", "SAC-adjusted - SAC", "all seeds") == "s0 +0.0, s1 -90.0"
     assert gap_at("12.81", "SAC-adjusted - SAC", "all seeds") == "s0 +20.0"
     assert gap_at("12.81", "C2a", "SAC runs") == "s0 -590.0"  # 10 - 600
+    assert gap_at("6.81", "C2a", "SAC runs") == "s0 -800.0"  # seed 1's SAC does not run
     assert not any("C2b" in line for line in at["12.81"])  # no fresh-model run at 12.81
     bad = subprocess.run(
         [sys.executable, script, "--data", str(data), "--pretrain", str(pretrain), "--seeds", "7"],
@@ -533,3 +534,13 @@ def test_fig6_paired_script_pairs_each_claim_by_seed_and_the_report_is_current(
     ]
     strip = [line for line in committed.splitlines() if line and not line.startswith("# python")]
     assert strip == [line for o in outs for line in o.splitlines() if line]
+    heldout = Path(root, "benchmarks/results/fig6-paired-heldout.txt").read_text()
+    out = subprocess.run(
+        [sys.executable, script, "--data", "docs/results/data/fig6_heldout.csv"],
+        cwd=root,
+        capture_output=True,
+        text=True,
+        check=True,
+    ).stdout
+    strip = [line for line in heldout.splitlines() if line and not line.startswith("# python")]
+    assert strip == [line for line in out.splitlines() if line]
