@@ -544,3 +544,65 @@ def test_fig6_paired_script_pairs_each_claim_by_seed_and_the_report_is_current(
     ).stdout
     strip = [line for line in heldout.splitlines() if line and not line.startswith("# python")]
     assert strip == [line for line in out.splitlines() if line]
+
+
+def test_refit_bound_script_takes_amdahl_on_the_measured_parts(root: str, tmp_path: Path) -> None:
+    """The bounded run's best ratio is T_before / (SAC + other of the bounded run)."""
+    import subprocess
+    import sys
+
+    pair = tmp_path / "pair.csv"
+    with pair.open("w", newline="") as fh:
+        w = csv.writer(fh)
+        w.writerow(
+            [
+                "code",
+                "commit",
+                "steps",
+                "wall_s",
+                "model_fit_s",
+                "sac_updates_s",
+                "other_s",
+                "first_fit_s",
+            ]
+        )
+        w.writerow(["old", "a" * 40, 10000, 40, 10, 20, 10, 1])
+        w.writerow(["new", "b" * 40, 10000, 30, 10, 10, 10, 1])  # SAC 2x faster
+    refits = tmp_path / "refits.csv"
+    with refits.open("w", newline="") as fh:
+        w = csv.writer(fh)
+        w.writerow(["kind", "setting", "seed", "model_fit_s", "sac_update_s", "wall_clock_s"])
+        w.writerow(["refit", "new", 0, "", "", ""])
+        # seed 0: before 1000 (fits 800, SAC 100, other 100), bounded 400 (200, 100, 100)
+        w.writerow(["summary", "today", 0, 800, 100, 1000])
+        w.writerow(["summary", "new", 0, 200, 100, 400])
+        # seed 1: SAC-heavy, no bound reaches 2.5x: before 1000 (300, 600, 100)
+        w.writerow(["summary", "today", 1, 300, 600, 1000])
+        w.writerow(["summary", "new", 1, 100, 600, 800])
+    script = f"{root}/benchmarks/refit_bound.py"
+    out = subprocess.run(
+        [sys.executable, script, "report", "--pair", str(pair), "--refits", str(refits)],
+        capture_output=True,
+        text=True,
+        check=True,
+    ).stdout
+    assert "sac_updates 2.000x" in out and "model_fit 1.000x" in out
+    # seed 0 as measured: 1000 / 200 = 5x, fits may take 400 - 200 = 200 s; at the new
+    # code: before 800 + 50 + 100 = 950 -> 950 / 150 = 6.33x, 380 - 150 = 230 s
+    assert "| 5.00x / 6.33x | 200 s / 230 s" in out.splitlines()[3]
+    # seed 1: 1000 / 700 = 1.43x, 400 - 700 = -300 s; at the new code 700 / 400 = 1.75x,
+    # 280 - 400 = -120 s
+    assert "| 1.43x / 1.75x | -300 s / -120 s" in out.splitlines()[4]
+    assert out.splitlines()[-1].endswith(": 0")
+    bad = subprocess.run(
+        [sys.executable, script, "report", "--pair", str(refits), "--refits", str(refits)],
+        capture_output=True,
+        text=True,
+    )
+    assert bad.returncode == 2 and "refit_bound.py:" in bad.stderr
+
+    committed = Path(root, "benchmarks/results/refit-bound.txt").read_text()
+    now = subprocess.run(
+        [sys.executable, script, "report"], cwd=root, capture_output=True, text=True, check=True
+    ).stdout
+    assert [x for x in committed.splitlines() if not x.startswith("#")] == now.splitlines()
