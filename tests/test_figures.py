@@ -554,31 +554,28 @@ def test_refit_bound_script_takes_amdahl_on_the_measured_parts(root: str, tmp_pa
     pair = tmp_path / "pair.csv"
     with pair.open("w", newline="") as fh:
         w = csv.writer(fh)
-        w.writerow(
-            [
-                "code",
-                "commit",
-                "steps",
-                "wall_s",
-                "model_fit_s",
-                "sac_updates_s",
-                "other_s",
-                "first_fit_s",
-            ]
-        )
-        w.writerow(["old", "a" * 40, 10000, 40, 10, 20, 10, 1])
-        w.writerow(["new", "b" * 40, 10000, 30, 10, 10, 10, 1])  # SAC 2x faster
+        head = "code commit steps wall_s model_fit_s sac_updates_s other_s first_fit_s"
+        w.writerow(head.split())
+        w.writerow(["old", "a" * 40, 10000, 60, 20, 20, 20, 2])
+        # the new code: fits and SAC 2x faster, the rest 4x; its first fit takes 1 s
+        w.writerow(["new", "b" * 40, 10000, 25, 10, 10, 5, 1])
     refits = tmp_path / "refits.csv"
     with refits.open("w", newline="") as fh:
         w = csv.writer(fh)
         w.writerow(["kind", "setting", "seed", "model_fit_s", "sac_update_s", "wall_clock_s"])
         w.writerow(["refit", "new", 0, "", "", ""])
-        # seed 0: before 1000 (fits 800, SAC 100, other 100), bounded 400 (200, 100, 100)
+        # seed 0: before 1000 s (fits 800, SAC 100, other 100), bounded 400 (200, 100, 100)
         w.writerow(["summary", "today", 0, 800, 100, 1000])
         w.writerow(["summary", "new", 0, 200, 100, 400])
         # seed 1: SAC-heavy, no bound reaches 2.5x: before 1000 (300, 600, 100)
         w.writerow(["summary", "today", 1, 300, 600, 1000])
         w.writerow(["summary", "new", 1, 100, 600, 800])
+        # seed 2: scaled, the fit budget is exactly the new code's first fit (1 s)
+        w.writerow(["summary", "today", 2, 40, 20, 70])
+        w.writerow(["summary", "new", 2, 5, 20, 33])
+        # seed 3: scaled, a budget of 0.5 s, above zero but below the first fit
+        w.writerow(["summary", "today", 3, 37.5, 20, 67.5])
+        w.writerow(["summary", "new", 3, 5, 20, 33])
     script = f"{root}/benchmarks/refit_bound.py"
     out = subprocess.run(
         [sys.executable, script, "report", "--pair", str(pair), "--refits", str(refits)],
@@ -586,14 +583,20 @@ def test_refit_bound_script_takes_amdahl_on_the_measured_parts(root: str, tmp_pa
         text=True,
         check=True,
     ).stdout
-    assert "sac_updates 2.000x" in out and "model_fit 1.000x" in out
+    lines = out.splitlines()
+    assert "model_fit 2.000x, sac_updates 2.000x, other 4.000x" in lines[0]
+    assert "takes 1.0 s at the new code" in lines[1]
     # seed 0 as measured: 1000 / 200 = 5x, fits may take 400 - 200 = 200 s; at the new
-    # code: before 800 + 50 + 100 = 950 -> 950 / 150 = 6.33x, 380 - 150 = 230 s
-    assert "| 5.00x / 6.33x | 200 s / 230 s" in out.splitlines()[3]
-    # seed 1: 1000 / 700 = 1.43x, 400 - 700 = -300 s; at the new code 700 / 400 = 1.75x,
-    # 280 - 400 = -120 s
-    assert "| 1.43x / 1.75x | -300 s / -120 s" in out.splitlines()[4]
-    assert out.splitlines()[-1].endswith(": 0")
+    # code: before 400 + 50 + 25 = 475 -> 475 / (50 + 25) = 6.33x, 190 - 75 = 115 s
+    assert lines[3].endswith("| 5.00x / 6.33x | 200 s / 115 s")
+    # seed 1: 1000 / 700 = 1.43x, 400 - 700 = -300 s; at the new code before
+    # 150 + 300 + 25 = 475, 475 / 325 = 1.46x, 190 - 325 = -135 s
+    assert lines[4].endswith("| 1.43x / 1.46x | -300 s / -135 s")
+    # seed 2: 70 / 28 = 2.50x, 28 - 28 = 0 s; scaled 32.5 / 12 = 2.71x, 13 - 12 = 1 s
+    assert lines[5].endswith("| 2.50x / 2.71x | 0 s / 1 s")
+    # seed 3: scaled 31.25 / 12 = 2.60x, 12.5 - 12 = 0.5 s: below the 1 s first fit
+    assert lines[6].endswith("| 2.41x / 2.60x | -1 s / 0 s")
+    assert lines[7].endswith(": 0, 2")
     bad = subprocess.run(
         [sys.executable, script, "report", "--pair", str(refits), "--refits", str(refits)],
         capture_output=True,
