@@ -34,8 +34,11 @@ PAIR_COLUMNS = ["code", "commit", "steps", *(f"{p}_s" for p in PARTS), "first_fi
 
 def pair_rows(old: Path, new: Path) -> list[dict[str, object]]:
     """The parts (seconds) of two runs of one recipe at two commits."""
+    from fastslow.bench.e2e import PARTS as METRIC_PARTS
     from fastslow.bench.e2e import profile
     from fastslow.experiments import read_metrics
+
+    (fit_key,) = METRIC_PARTS["model_fit"]  # the cumulative model-fit seconds
 
     rows = []
     for code, run in (("old", old), ("new", new)):
@@ -53,9 +56,7 @@ def pair_rows(old: Path, new: Path) -> list[dict[str, object]]:
                 "other_s": p["wall_s"] - fit - sac,
                 # the first fit (before any refit): what no refit bound shortens
                 "first_fit_s": next(
-                    float(m["time/model_fit_s"])
-                    for m in read_metrics(run)
-                    if float(m.get("time/model_fit_s", 0.0)) > 0
+                    float(m[fit_key]) for m in read_metrics(run) if float(m.get(fit_key, 0.0)) > 0
                 ),
             }
         )
@@ -72,7 +73,9 @@ def factors(pair: list[dict[str, str]]) -> dict[str, float]:
     return {p: float(by["old"][f"{p}_s"]) / float(by["new"][f"{p}_s"]) for p in PARTS[1:]}
 
 
-def bound(before: dict[str, float], new: dict[str, float], f: dict[str, float], goal: float):
+def bound(
+    before: dict[str, float], new: dict[str, float], f: dict[str, float], goal: float
+) -> tuple[float, float]:
     """``(fastest ratio, fit seconds a goal-times-faster run may spend)`` of one seed.
 
     ``before`` and ``new``: ``wall``, ``model_fit`` and ``sac_updates`` seconds of the
