@@ -41,10 +41,22 @@ DIMS = 18  # 17 state dimensions and the reward
 
 def energies(rows: list[dict[str, str]]) -> list[tuple[int, float]]:
     """``(step, E)`` per scored episode once the detector's reference exists, in step order."""
-    det = BiasDetector()
+    return [(step, float(sum(v * v for v in u))) for step, u in standardised(rows)]
+
+
+def standardised(
+    rows: list[dict[str, str]], calibration_episodes: int = 10, lag: int = 5
+) -> list[tuple[int, list[float]]]:
+    """``(step, u)`` per scored episode once the detector's reference exists, in step order.
+
+    ``u`` is the episode's gated mean residual standardised per dimension exactly as
+    :class:`~fastslow.switching.BiasDetector` (with this reference and lag, its defaults,
+    and its minimum share) standardises it, without alarms or recalibration.
+    """
+    det = BiasDetector(calibration_episodes=calibration_episodes, lag=lag)
     calibration, keep = det.calibration_episodes, det.calibration_episodes + det.lag
     history: list[list[float]] = []
-    out = []
+    out: list[tuple[int, list[float]]] = []
     for r in sorted(rows, key=lambda r: int(r["step"])):
         share = float(r["gated"]) if r["gated"] else math.nan
         m = [float(r[f"rg{d}"]) if r[f"rg{d}"] else math.nan for d in range(DIMS)]
@@ -54,8 +66,7 @@ def energies(rows: list[dict[str, str]]) -> list[tuple[int, float]]:
         reference = history[:calibration]
         history = [*history, m][-keep:]
         if ready:
-            u = det._standardised(reference, m)
-            out.append((int(r["step"]), float(sum(v * v for v in u))))
+            out.append((int(r["step"]), det._standardised(reference, m)))
     return out
 
 
@@ -109,15 +120,15 @@ def main() -> None:
         f"\nthe first {w} scored episodes after each change: their mean E, the recent range's "
         f"largest mean, the ratio, and the stationary windows whose ratio is at least it"
     )
-    for _shift, rows in sorted(shifted.items()):
-        for name, after, recent, ratio in rows:
+    for _shift, entries in sorted(shifted.items()):
+        for name, after_mean, recent_max, ratio in entries:
             print(
-                f"  {name:44s} {after:7.1f} {recent:7.1f} {ratio:6.2f} "
+                f"  {name:44s} {after_mean:7.1f} {recent_max:7.1f} {ratio:6.2f} "
                 f"{int((null >= ratio).sum()):4d} of {len(null)}"
             )
     print("\nper shift: its ratios, lowest to highest")
-    for shift, rows in sorted(shifted.items()):
-        rs = sorted(r for *_, r in rows)
+    for shift, entries in sorted(shifted.items()):
+        rs = sorted(r for *_, r in entries)
         print(f"  {shift}: {len(rs)} runs: " + ", ".join(f"{r:.2f}" for r in rs))
 
 

@@ -267,3 +267,45 @@ def test_evidence_energy_is_the_detectors_u_summed_and_the_report_is_current(roo
     body = [line for line in committed.splitlines() if not line.startswith("#")]
     assert body == [line for line in out.splitlines() if not line.startswith("#")]
     assert "friction=0.5: 5 runs" in out
+
+
+def test_bias_separation_sums_two_episodes_u_per_dimension_and_the_report_is_current(
+    root: str,
+) -> None:
+    """``benchmarks/bias_separation.py``: ``T`` of two consecutive scored episodes is the
+    largest over the dimensions of ``|u1_d + u2_d|`` with the detector's own ``u``; a
+    change that moves one dimension by 8 standard deviations per episode stands above
+    every stationary window of its run's noise; and the committed report is what the
+    script prints today."""
+    import random
+
+    sys.path.insert(0, f"{root}/benchmarks")
+    try:
+        from bias_separation import two_episode_sums
+        from evidence_energy import standardised
+    finally:
+        sys.path.pop(0)
+    u1, u2, u3 = [0.5, -2.0, 1.0], [0.5, -1.5, -3.0], [0.0, 0.0, 0.0]
+    assert two_episode_sums([(250, u1), (500, u2), (750, u3)]) == [(500, 3.5), (750, 3.0)]
+    rng = random.Random(3)
+    rows = []
+    for step in range(250, 12501, 250):
+        rg = [rng.gauss(0.0, 1.0) for _ in range(18)]
+        if step > 10000:
+            rg[9] -= 8.0  # the vertical velocity, the way a heavier gravity moves it
+        rows.append(
+            {"step": str(step), "gated": "1.0", **{f"rg{d}": str(v) for d, v in enumerate(rg)}}
+        )
+    series = standardised(rows)
+    before = [(s, u) for s, u in series if s <= 10000]
+    after = [(s, u) for s, u in series if s > 10000][:2]
+    assert max(t for _, t in two_episode_sums(before)) < two_episode_sums(after)[0][1]
+
+    out = subprocess.run(
+        [sys.executable, f"{root}/benchmarks/bias_separation.py"],
+        cwd=root, capture_output=True, text=True, check=True,
+    ).stdout  # fmt: skip
+    committed = Path(f"{root}/benchmarks/results/bias-separation-cpu.txt").read_text()
+    body = [line for line in committed.splitlines() if not line.startswith("#")]
+    assert body == [line for line in out.splitlines() if not line.startswith("#")]
+    assert "change at 30,000, gravity: 40 runs" in out

@@ -1,0 +1,147 @@
+"""How far apart are a change's first two episodes and a learning agent's stationary ones?
+
+    python benchmarks/bias_separation.py [--evidence CSV] [--calibration 10] [--lag 5]
+
+The learned-detector issue asks for every gravity shift of ±3 m/s² or more flagged
+within 500 real steps (two 250-step episodes) and no false alarm over 30,000 stationary
+steps of a learning agent. A detector that must alarm by then decides from at most the
+first two episodes after the change. This script measures, on the committed evidence
+table (``docs/results/data/evidence_cpu.csv``), how far that evidence stands out from
+the evidence of stationary learning, for one family of statistics: the per-dimension
+sum of two consecutive episodes' standardised gated mean residuals,
+
+    T = max_d |u1_d + u2_d|,
+
+where ``u`` is exactly the bias detector's (:func:`evidence_energy.standardised`: the
+default reference of 10 scored episodes before the newest 5, or ``--calibration`` before
+the newest ``--lag``; no alarms, no recalibration). The bias detector's CUSUM (``drift``
+2, ``clip`` 9, threshold 10) is a rule on this sum: after two episodes it alarms in
+dimension ``d`` when ``u1_d + u2_d > 14`` with both at most 9 (less where one exceeds
+``clip``); one episode alone never alarms.
+
+- **Changes**: every run of the table with a gravity, body-mass or friction change and a
+  reference before it (``calibration + lag`` scored episodes, 15 by default); ``T`` of
+  its first two scored episodes after the change, when both end within 500 steps of it
+  ("late" otherwise: an episode not scored for want of known states).
+- **Stationary**: every window of two consecutive scored episodes without a change
+  (runs without one and the episodes before each change; a pretraining that several runs
+  carry counted once, as in ``evidence_energy.py``). Per run, its largest ``T``.
+
+A rule "alarm when ``T`` reaches ``h``" flags a change within 500 steps only if the
+change's ``T`` is at least ``h``, and alarms in every stationary run whose largest ``T``
+reaches ``h`` (at its first such window, before any recalibration). So the lowest
+gravity ``T`` against the stationary runs' largest ones says whether any threshold on
+this statistic can meet both goals on these runs. It is a bound for this family only
+(per-dimension sums of the two episodes' evidence; other statistics, or evidence other
+than the episode's gated mean, are not bounded by it).
+"""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import itertools
+from collections import defaultdict
+from pathlib import Path
+
+from evidence_energy import standardised
+
+#: Two 250-step episodes: the issue's delay goal.
+WITHIN = 500
+#: What the default CUSUM (drift 2, clip 9, threshold 10) needs of two episodes' sum in
+#: one dimension to alarm at the second (while neither exceeds the clip).
+CUSUM = 14.0
+
+
+def two_episode_sums(series: list[tuple[int, list[float]]]) -> list[tuple[int, float]]:
+    """``(step of the second episode, T)`` for each pair of consecutive scored episodes."""
+    return [
+        (s2, max(abs(a + b) for a, b in zip(u1, u2, strict=True)))
+        for (_, u1), (s2, u2) in itertools.pairwise(series)
+    ]
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--evidence", type=Path, default=Path("docs/results/data/evidence_cpu.csv"))
+    ap.add_argument("--calibration", type=int, default=10, help="reference episodes")
+    ap.add_argument("--lag", type=int, default=5, help="newest episodes kept out of it")
+    args = ap.parse_args()
+    runs: dict[str, list[dict[str, str]]] = defaultdict(list)
+    with args.evidence.open() as f:
+        for r in csv.DictReader(f):
+            runs[r["run"]].append(r)
+    # (seed, first scored step) -> (run, its stationary u series), the longest copy
+    stationary: dict[tuple[str, int], tuple[str, list[tuple[int, list[float]]]]] = {}
+    changes: dict[str, list[tuple[str, int, float | None]]] = defaultdict(list)
+    for name, rows in sorted(runs.items()):
+        change = int(float(rows[0]["change_step"])) if rows[0]["change_step"] else None
+        series = standardised(rows, args.calibration, args.lag)
+        if not series:
+            continue
+        before = [(s, u) for s, u in series if change is None or s <= change]
+        key = (rows[0]["seed"], series[0][0])
+        if len(before) >= 2 and len(before) > len(stationary.get(key, ("", []))[1]):
+            stationary[key] = (name, before)
+        if change is None or not before:
+            continue
+        after = [(s, u) for s, u in series if s > change][:2]
+        late = len(after) < 2 or after[1][0] > change + WITHIN
+        t = None if late else two_episode_sums(after)[0][1]
+        changes[rows[0]["shift"]].append((name, change, t))
+    windows = [t for _, series in stationary.values() for _, t in two_episode_sums(series)]
+    per_run = sorted(
+        ((max(t for _, t in two_episode_sums(s)), name, len(s)) for name, s in stationary.values()),
+        reverse=True,
+    )
+    print(
+        f"# {args.evidence}; T = max over dimensions of |u1_d + u2_d| for two consecutive "
+        f"scored episodes (BiasDetector's u; reference {args.calibration} episodes before "
+        f"the newest {args.lag})"
+    )
+    print(
+        f"\nstationary: {len(windows)} two-episode windows of {len(stationary)} runs' evidence "
+        f"({sum(n for *_, n in per_run) * 250:,} steps scored); largest T per run, highest "
+        "first (run, scored episodes):"
+    )
+    for t, name, n in per_run:
+        print(f"  {t:6.2f}  {name} ({n})")
+    print("\nthe first two scored episodes after each change, T (late: not both within 500 steps):")
+    for _shift, entries in sorted(changes.items()):
+        for name, _at, t in entries:
+            shown = "late" if t is None else f"{t:6.2f}"
+            reach = "" if t is None else f"  stationary runs reaching it: {reaching(per_run, t)}"
+            print(f"  {name:44s} {shown}{reach}")
+    print("\nsummary, per protocol (the step of the change) and shift: the lowest T, and the")
+    print(f"stationary runs (of {len(per_run)}) whose largest T reaches it")
+    groups: dict[tuple[int, str], list[float | None]] = defaultdict(list)
+    for shift, entries in changes.items():
+        for _name, at, t in entries:
+            groups[(at, shift.split("=")[0])].append(t)
+    for (at, kind), ts in sorted(groups.items()):
+        got = [t for t in ts if t is not None]
+        low = min(got) if got else None
+        shown = "-" if low is None else f"{low:.2f}, reached by {reaching(per_run, low)}"
+        print(
+            f"  change at {at:,}, {kind}: {len(ts)} runs ({len(ts) - len(got)} late), "
+            f"{sum(t > CUSUM for t in got)} above {CUSUM:g}; lowest T {shown}"
+        )
+    above = sum(m > CUSUM for m, *_ in per_run)
+    print(f"  stationary runs whose largest T is above {CUSUM:g}: {above}")
+    print("\nthresholds on T, per protocol's gravity changes: the lowest one that alarms in no")
+    print("stationary run (above the largest stationary T), and the changes it flags")
+    top = per_run[0][0]
+    for (at, kind), ts in sorted(groups.items()):
+        if kind == "gravity":
+            got = [t for t in ts if t is not None]
+            flagged = sum(t > top for t in got)
+            print(f"  change at {at:,}: above {top:.2f}: {flagged} of {len(ts)}")
+
+
+def reaching(per_run: list[tuple[float, str, int]], t: float) -> int:
+    """How many stationary runs have a largest ``T`` of at least ``t``."""
+    return sum(m >= t for m, *_ in per_run)
+
+
+if __name__ == "__main__":
+    main()
