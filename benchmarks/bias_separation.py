@@ -1,23 +1,26 @@
 """How far apart are a change's first two episodes and a learning agent's stationary ones?
 
-    python benchmarks/bias_separation.py [--evidence CSV] [--calibration 10] [--lag 5]
+    python benchmarks/bias_separation.py [--evidence CSV] [--calibration 10] [--lag 5] \
+        [--statistic sum|persistent]
 
 The learned-detector issue asks for every gravity shift of ±3 m/s² or more flagged
 within 500 real steps (two 250-step episodes) and no false alarm over 30,000 stationary
 steps of a learning agent. A detector that must alarm by then decides from at most the
 first two episodes after the change. This script measures, on the committed evidence
 table (``docs/results/data/evidence_cpu.csv``), how far that evidence stands out from
-the evidence of stationary learning, for one family of statistics: the per-dimension
-sum of two consecutive episodes' standardised gated mean residuals,
+the evidence of stationary learning, for two statistics of the two episodes'
+standardised gated mean residuals ``u1``, ``u2`` (``u`` exactly the bias detector's,
+:func:`evidence_energy.standardised`: the default reference of 10 scored episodes before
+the newest 5, or ``--calibration`` before the newest ``--lag``; no alarms, no
+recalibration):
 
-    T = max_d |u1_d + u2_d|,
-
-where ``u`` is exactly the bias detector's (:func:`evidence_energy.standardised`: the
-default reference of 10 scored episodes before the newest 5, or ``--calibration`` before
-the newest ``--lag``; no alarms, no recalibration). The bias detector's CUSUM (``drift``
-2, ``clip`` 9, threshold 10) is a rule on this sum: after two episodes it alarms in
-dimension ``d`` when ``u1_d + u2_d > 14`` with both at most 9 (less where one exceeds
-``clip``); one episode alone never alarms.
+- ``sum`` (default): ``T = max_d |u1_d + u2_d|``, the per-dimension sum. The bias
+  detector's CUSUM (``drift`` 2, ``clip`` 9, threshold 10) is a rule on it: after two
+  episodes it alarms in dimension ``d`` when ``u1_d + u2_d > 14`` with both at most 9
+  (less where one exceeds ``clip``); one episode alone never alarms;
+- ``persistent``: ``T = max_d`` of the smaller of ``|u1_d|`` and ``|u2_d|`` where the two
+  have the same sign (0 where not): evidence that persists over both episodes, blind to
+  a one-episode spike, which a change's bias is not.
 
 - **Changes**: every run of the table with a gravity, body-mass or friction change and a
   reference before it (``calibration + lag`` scored episodes, 15 by default); ``T`` of
@@ -53,10 +56,25 @@ WITHIN = 500
 CUSUM = 14.0
 
 
-def two_episode_sums(series: list[tuple[int, list[float]]]) -> list[tuple[int, float]]:
+def _sum(a: float, b: float) -> float:
+    return abs(a + b)
+
+
+def _persistent(a: float, b: float) -> float:
+    return min(abs(a), abs(b)) if a * b > 0 else 0.0
+
+
+#: The per-dimension statistics of two episodes' ``u`` (the module docstring).
+STATISTICS = {"sum": _sum, "persistent": _persistent}
+
+
+def two_episode(
+    series: list[tuple[int, list[float]]], statistic: str = "sum"
+) -> list[tuple[int, float]]:
     """``(step of the second episode, T)`` for each pair of consecutive scored episodes."""
+    per_dim = STATISTICS[statistic]
     return [
-        (s2, max(abs(a + b) for a, b in zip(u1, u2, strict=True)))
+        (s2, max(per_dim(a, b) for a, b in zip(u1, u2, strict=True)))
         for (_, u1), (s2, u2) in itertools.pairwise(series)
     ]
 
@@ -66,7 +84,12 @@ def main() -> None:
     ap.add_argument("--evidence", type=Path, default=Path("docs/results/data/evidence_cpu.csv"))
     ap.add_argument("--calibration", type=int, default=10, help="reference episodes")
     ap.add_argument("--lag", type=int, default=5, help="newest episodes kept out of it")
+    ap.add_argument("--statistic", choices=sorted(STATISTICS), default="sum")
     args = ap.parse_args()
+
+    def pairs(series: list[tuple[int, list[float]]]) -> list[tuple[int, float]]:
+        return two_episode(series, args.statistic)
+
     runs: dict[str, list[dict[str, str]]] = defaultdict(list)
     with args.evidence.open() as f:
         for r in csv.DictReader(f):
@@ -87,17 +110,17 @@ def main() -> None:
             continue
         after = [(s, u) for s, u in series if s > change][:2]
         late = len(after) < 2 or after[1][0] > change + WITHIN
-        t = None if late else two_episode_sums(after)[0][1]
+        t = None if late else pairs(after)[0][1]
         changes[rows[0]["shift"]].append((name, change, t))
-    windows = [t for _, series in stationary.values() for _, t in two_episode_sums(series)]
+    windows = [t for _, series in stationary.values() for _, t in pairs(series)]
     per_run = sorted(
-        ((max(t for _, t in two_episode_sums(s)), name, len(s)) for name, s in stationary.values()),
+        ((max(t for _, t in pairs(s)), name, len(s)) for name, s in stationary.values()),
         reverse=True,
     )
     print(
-        f"# {args.evidence}; T = max over dimensions of |u1_d + u2_d| for two consecutive "
-        f"scored episodes (BiasDetector's u; reference {args.calibration} episodes before "
-        f"the newest {args.lag})"
+        f"# {args.evidence}; T = {args.statistic} of two consecutive scored episodes, the "
+        f"largest over the dimensions (BiasDetector's u; reference {args.calibration} episodes "
+        f"before the newest {args.lag})"
     )
     print(
         f"\nstationary: {len(windows)} two-episode windows of {len(stationary)} runs' evidence "
@@ -124,10 +147,16 @@ def main() -> None:
         shown = "-" if low is None else f"{low:.2f}, reached by {reaching(per_run, low)}"
         print(
             f"  change at {at:,}, {kind}: {len(ts)} runs ({len(ts) - len(got)} late), "
-            f"{sum(t > CUSUM for t in got)} above {CUSUM:g}; lowest T {shown}"
+            + (
+                f"{sum(t > CUSUM for t in got)} above {CUSUM:g}; "
+                if args.statistic == "sum"
+                else ""
+            )
+            + f"lowest T {shown}"
         )
-    above = sum(m > CUSUM for m, *_ in per_run)
-    print(f"  stationary runs whose largest T is above {CUSUM:g}: {above}")
+    if args.statistic == "sum":
+        above = sum(m > CUSUM for m, *_ in per_run)
+        print(f"  stationary runs whose largest T is above {CUSUM:g}: {above}")
     print("\nthresholds on T, per protocol's gravity changes: the lowest one that alarms in no")
     print("stationary run (above the largest stationary T), and the changes it flags")
     top = per_run[0][0]

@@ -273,7 +273,8 @@ def test_bias_separation_sums_two_episodes_u_per_dimension_and_the_report_is_cur
     root: str,
 ) -> None:
     """``benchmarks/bias_separation.py``: ``T`` of two consecutive scored episodes is the
-    largest over the dimensions of ``|u1_d + u2_d|`` with the detector's own ``u``; a
+    largest over the dimensions of ``|u1_d + u2_d|`` with the detector's own ``u`` (or,
+    ``persistent``, of the smaller of the two where they have the same sign); a
     change that moves one dimension by 8 standard deviations per episode stands above
     every stationary window of its run's noise; and the committed report is what the
     script prints today."""
@@ -281,12 +282,15 @@ def test_bias_separation_sums_two_episodes_u_per_dimension_and_the_report_is_cur
 
     sys.path.insert(0, f"{root}/benchmarks")
     try:
-        from bias_separation import two_episode_sums
+        from bias_separation import two_episode
         from evidence_energy import standardised
     finally:
         sys.path.pop(0)
     u1, u2, u3 = [0.5, -2.0, 1.0], [0.5, -1.5, -3.0], [0.0, 0.0, 0.0]
-    assert two_episode_sums([(250, u1), (500, u2), (750, u3)]) == [(500, 3.5), (750, 3.0)]
+    series3 = [(250, u1), (500, u2), (750, u3)]
+    assert two_episode(series3) == [(500, 3.5), (750, 3.0)]
+    # persistent: the smaller magnitude where both have the same sign (-2.0, -1.5 -> 1.5)
+    assert two_episode(series3, "persistent") == [(500, 1.5), (750, 0.0)]
     rng = random.Random(3)
     rows = []
     for step in range(250, 12501, 250):
@@ -299,7 +303,9 @@ def test_bias_separation_sums_two_episodes_u_per_dimension_and_the_report_is_cur
     series = standardised(rows)
     before = [(s, u) for s, u in series if s <= 10000]
     after = [(s, u) for s, u in series if s > 10000][:2]
-    assert max(t for _, t in two_episode_sums(before)) < two_episode_sums(after)[0][1]
+    for statistic in ("sum", "persistent"):
+        stationary = max(t for _, t in two_episode(before, statistic))
+        assert stationary < two_episode(after, statistic)[0][1]
 
     out = subprocess.run(
         [sys.executable, f"{root}/benchmarks/bias_separation.py"],

@@ -119,7 +119,7 @@ def test_a_primed_oracle_flags_only_the_scheduled_change() -> None:
 
 
 def _detectors() -> dict[str, Any]:
-    from fastslow.switching import BiasDetector, OracleDetector
+    from fastslow.switching import BiasDetector, OracleDetector, PersistenceDetector
     from fastslow.switching.learned import EpisodeErrorDetector
     from fastslow.switching.mbcd import MBCDDetector
 
@@ -141,10 +141,15 @@ def _detectors() -> dict[str, Any]:
             drift=-1.0,
             min_threshold=0.5,
         ),
+        "persistent": lambda: PersistenceDetector(
+            model, calibration_episodes=2, lag=0, min_share=0.0, gate=1e9, threshold=0.01
+        ),
     }
 
 
-@pytest.mark.parametrize("kind", ["oracle", "model_error", "episode_error", "mbcd", "bias"])
+@pytest.mark.parametrize(
+    "kind", ["oracle", "model_error", "episode_error", "mbcd", "bias", "persistent"]
+)
 def test_a_detector_on_a_batched_env_keeps_each_envs_state(kind: str) -> None:
     """Appended to a TorchRL SerialEnv of 2, a detector flags and scores each env as a
     detector watching that env alone does (same seeds), and checkpoints both states."""

@@ -22,6 +22,7 @@ from fastslow.config.detectors import (
     BiasDetectorConfig,
     LearnedDetectorConfig,
     MBCDConfig,
+    PersistenceDetectorConfig,
     SwitchingConfig,
 )
 from fastslow.config.env import AgentConfig, EnvConfig, ShiftConfig
@@ -45,6 +46,7 @@ __all__ = [
     "LoggingConfig",
     "MBCDConfig",
     "ModelConfig",
+    "PersistenceDetectorConfig",
     "PlannerConfig",
     "RunConfig",
     "SACConfig",

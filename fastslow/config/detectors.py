@@ -1,4 +1,4 @@
-"""The ``switching`` section and its detectors' subsections (``mbcd``, ``learned``, ``bias``)."""
+"""The ``switching`` section and its detectors' subsections (mbcd, learned, bias, persistent)."""
 
 from __future__ import annotations
 
@@ -92,10 +92,41 @@ class BiasDetectorConfig:
 
 
 @dataclass
+class PersistenceDetectorConfig:
+    """The residual-bias persistence detector (fastslow.switching.PersistenceDetector)."""
+
+    calibration_episodes: int = _f(
+        30,
+        help="Scored episodes that make the reference level: those before the newest "
+        "`lag` earlier ones (the first decision comes after calibration_episodes + lag + 1 "
+        "scored episodes, and after each alarm again).",
+        ge=2,
+    )
+    lag: int = _f(5, help="The newest earlier episodes kept out of the reference.", ge=0)
+    gate: float = _f(
+        1.0,
+        help="A transition counts where the elites' disagreement over the noise they "
+        "predict (mean epistemic / aleatoric variance) is below this.",
+        gt=0,
+    )
+    min_share: float = _f(
+        0.5, help="Episodes with a smaller share of gated transitions are skipped.", ge=0, le=1
+    )
+    threshold: float = _f(
+        4.1,
+        help="A change where, in some dimension, two consecutive scored episodes' "
+        "standardised mean residuals have the same sign and both exceed this (chosen on "
+        "the logged HalfCheetah evidence of seeds 2-11: benchmarks/bias_separation.py, "
+        "docs/fast_slow.md).",
+        gt=0,
+    )
+
+
+@dataclass
 class SwitchingConfig:
     """When to switch from fast to slow and back (Algorithm 1)."""
 
-    detector: Literal["oracle", "learned", "mbcd", "bias"] = _f(
+    detector: Literal["oracle", "learned", "mbcd", "bias", "persistent"] = _f(
         "oracle",
         help="Change detector: `oracle` reads the env.shifts schedule (the paper's "
         "setting); `learned` runs a CUSUM on the model's mean surprise per episode "
@@ -103,17 +134,21 @@ class SwitchingConfig:
         "likelihood-ratio CUSUM behind a novelty gate (fastslow.switching.MBCDDetector, "
         "the published baseline; its keys: switching.mbcd); `bias` runs per-dimension "
         "CUSUMs on each episode's novelty-gated mean signed residual (beyond the paper; "
-        "fastslow.switching.BiasDetector; its keys: switching.bias).",
+        "fastslow.switching.BiasDetector; its keys: switching.bias); `persistent` alarms "
+        "where one dimension's standardised residual bias keeps its sign over two "
+        "episodes (beyond the paper, experimental; fastslow.switching.PersistenceDetector; "
+        "its keys: switching.persistent).",
         paper="Sec. IV-D (oracle); Sec. VI names detection as open",
     )
-    watch: list[Literal["learned", "mbcd", "bias", "evidence"]] = _f(
+    watch: list[Literal["learned", "mbcd", "bias", "persistent", "evidence"]] = _f(
         factory=list,
         help="Detectors that only watch the training env, beside the agent's own, on any "
         "model-based agent: each scores every real transition with the agent's model, "
         "acts on nothing and logs watch/<name>/alarms, alarm_at and score per episode "
         "(fastslow.switching.DetectorWatch; how detectors are measured, "
         "docs/fast_slow.md). Each kind's settings are its own section's (switching.mbcd, "
-        "switching.learned with switching.calibration_episodes, switching.bias). "
+        "switching.learned with switching.calibration_episodes, switching.bias, "
+        "switching.persistent). "
         "`evidence` never alarms: it logs each episode's mean signed residuals, novelty "
         "and surprise (fastslow.switching.EvidenceRecorder), to design detectors on.",
     )
@@ -138,6 +173,10 @@ class SwitchingConfig:
     mbcd: MBCDConfig = _f(factory=MBCDConfig, help="MBCD detector (switching.detector: mbcd).")
     bias: BiasDetectorConfig = _f(
         factory=BiasDetectorConfig, help="Residual-bias detector (switching.detector: bias)."
+    )
+    persistent: PersistenceDetectorConfig = _f(
+        factory=PersistenceDetectorConfig,
+        help="Persistence detector (switching.detector: persistent).",
     )
     learned: LearnedDetectorConfig = _f(
         factory=LearnedDetectorConfig,

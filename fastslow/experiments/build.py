@@ -44,6 +44,7 @@ from fastslow.switching import EpisodeErrorDetector, MBCDDetector, OracleDetecto
 from fastslow.switching.bias import BiasDetector
 from fastslow.switching.detectors import DetectorTransform
 from fastslow.switching.evidence import EvidenceRecorder
+from fastslow.switching.persistence import PersistenceDetector
 from fastslow.switching.watch import DetectorWatch
 from fastslow.timing import Stopwatch
 
@@ -142,6 +143,13 @@ WIRING: dict[Callable[..., Any], dict[str, str]] = {
         "min_threshold": "switching.bias.min_threshold",
         "margin": "switching.bias.margin",
         "clip": "switching.bias.clip",
+    },
+    PersistenceDetector: {
+        "calibration_episodes": "switching.persistent.calibration_episodes",
+        "lag": "switching.persistent.lag",
+        "gate": "switching.persistent.gate",
+        "min_share": "switching.persistent.min_share",
+        "threshold": "switching.persistent.threshold",
     },
     EpisodeErrorDetector: {
         "calibration_episodes": "switching.calibration_episodes",
@@ -292,6 +300,8 @@ def make_detector(cfg: Config, kind: str | None = None) -> DetectorTransform:
         return construct(cfg, MBCDDetector)
     if kind == "bias":
         return construct(cfg, BiasDetector)
+    if kind == "persistent":
+        return construct(cfg, PersistenceDetector)
     return construct(cfg, EpisodeErrorDetector)
 
 

@@ -6,6 +6,7 @@ from fastslow.switching.detectors import DetectorTransform, OracleDetector
 from fastslow.switching.evidence import EvidenceRecorder
 from fastslow.switching.learned import EpisodeErrorDetector, ModelErrorDetector, surprise
 from fastslow.switching.mbcd import MBCDDetector, mbcd_evidence
+from fastslow.switching.persistence import PersistenceDetector
 from fastslow.switching.policy import FastSlowPolicy
 from fastslow.switching.warm import WarmStart, held_out_transitions, warm_start
 from fastslow.switching.watch import DetectorWatch
@@ -20,6 +21,7 @@ __all__ = [
     "MBCDDetector",
     "ModelErrorDetector",
     "OracleDetector",
+    "PersistenceDetector",
     "SlowPhase",
     "SwitchBack",
     "WarmStart",

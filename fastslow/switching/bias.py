@@ -56,6 +56,9 @@ class BiasState:
     up: list[float] = dataclasses.field(default_factory=list)
     down: list[float] = dataclasses.field(default_factory=list)
     threshold: float = 0.0
+    #: The previous scored episode's standardised mean (since calibration; the
+    #: persistence rule of :class:`~fastslow.switching.PersistenceDetector` reads it).
+    last: list[float] = dataclasses.field(default_factory=list)
     alarms: list[int] = dataclasses.field(default_factory=list)
     seen: int = 0  # episodes scored
     #: The current episode's gated residual sum, gated count and scored count.
@@ -70,7 +73,7 @@ class BiasState:
 
     def recalibrate(self) -> None:
         """Forget the stationary level and the CUSUMs."""
-        self.history, self.up, self.down = [], [], []
+        self.history, self.up, self.down, self.last = [], [], [], []
 
 
 class BiasDetector(DetectorTransform):
@@ -182,6 +185,14 @@ class BiasDetector(DetectorTransform):
         c.history = [*c.history, list(m)][-keep:]
         if not ready:
             return False
+        if self._decide(c, reference, m):
+            c.alarms.append(c.seen)
+            c.recalibrate()
+            return True
+        return False
+
+    def _decide(self, c: BiasState, reference: list[list[float]], m: Sequence[float]) -> bool:
+        """Step env state ``c`` on episode ``m`` against ``reference``; True: a change."""
         if not c.up:  # just calibrated: the threshold from the reference's own excursion
             up, down, worst = [0.0] * len(m), [0.0] * len(m), 0.0
             for row in reference:
@@ -190,11 +201,7 @@ class BiasDetector(DetectorTransform):
             c.threshold = max(self.min_threshold, self.margin * worst)
             c.up, c.down = [0.0] * len(m), [0.0] * len(m)
         self._step_cusum(c.up, c.down, self._standardised(reference, m))
-        if c.statistic > c.threshold:
-            c.alarms.append(c.seen)
-            c.recalibrate()
-            return True
-        return False
+        return c.statistic > c.threshold
 
     def _reset(
         self, tensordict: TensorDictBase, tensordict_reset: TensorDictBase

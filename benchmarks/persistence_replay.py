@@ -1,0 +1,122 @@
+"""The persistence detector beside the bias detector, replayed on the logged evidence.
+
+    python benchmarks/persistence_replay.py [--evidence CSV] [--seeds N ...] \
+        [--threshold H ...]
+
+Both detectors decide from each episode's gated mean residual and gated share, which the
+``evidence`` watcher logs (``docs/results/data/evidence_cpu.csv``), so both replay
+exactly on runs already made (``tests/test_persistence.py`` checks the replay against a
+live run). For every run of the table that the detector could have watched from its
+first episode (``benchmarks/bias_grid.py``'s groups ``scratch``, ``continued`` and
+``continued stationary``: a pretraining from scratch, a run continued from one with its
+rows, and the pretraining's stationary continuation; the warm-started groups need each
+seed's model and are left out), each detector, at its defaults
+(:class:`~fastslow.switching.PersistenceDetector` with ``threshold`` each ``--threshold``,
+default 4.1; :class:`~fastslow.switching.BiasDetector`):
+
+- the delay after the change (real steps from the change to the first alarm after it;
+  "miss" without one), or "-" for a run without a change;
+- its false alarms (alarms before the change, or in the whole run without one) and the
+  stationary steps they were raised in (250 per logged episode).
+
+A pretraining that several runs carry is one pretraining: its false alarms are counted
+once, from its own run (:func:`carried_steps` finds it among the runs from scratch), and a
+continued run's line counts only the alarms and steps it adds before its change.
+``--seeds`` keeps the runs of those seeds (e.g. the held-out seeds 12-14 of
+``benchmarks/results/persistence-prediction.txt``).
+"""
+
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+
+from bias_grid import _feed, groups, read_runs
+
+from fastslow.switching import BiasDetector, PersistenceDetector
+from fastslow.switching.bias import BiasDetector as _Base
+
+EPISODE = 250
+WITHIN = 500
+
+
+def replay(det: _Base, rows: list[dict], change: int | None, carried: int) -> tuple[str, int, int]:
+    """(delay, false alarms, stationary steps) of ``det`` fed ``rows``.
+
+    ``carried``: the step up to which the rows are a pretraining counted elsewhere (its
+    alarms and steps are left out of this run's false alarms).
+    """
+    alarms = _feed(det, rows)
+    end = change if change is not None else max(int(r["step"]) for r in rows)
+    false = [a for a in alarms if carried < a <= end]
+    steps = EPISODE * sum(1 for r in rows if carried < int(r["step"]) <= end)
+    if change is None:
+        return "-", len(false), steps
+    after = [a - change for a in alarms if a > change]
+    return (str(after[0]) if after else "miss"), len(false), steps
+
+
+def carried_steps(rows: list[dict], pretrainings: list[list[dict]]) -> int:
+    """The last step of the longest pretraining whose rows begin ``rows`` (0: none).
+
+    A pretraining (a run from scratch) begins a continued run's rows when every one of its
+    episodes is there, at the same step, with the same evidence.
+    """
+    own = {(r["seed"], r["step"], r["rg0"]) for r in rows}
+    best = 0
+    for pre in pretrainings:
+        if all((r["seed"], r["step"], r["rg0"]) in own for r in pre):
+            best = max(best, int(pre[-1]["step"]))
+    return best
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--evidence", type=Path, default=Path("docs/results/data/evidence_cpu.csv"))
+    ap.add_argument("--seeds", type=int, nargs="*", default=None)
+    ap.add_argument("--threshold", type=float, nargs="*", default=[4.1])
+    args = ap.parse_args()
+    runs = read_runs(args.evidence)
+    if args.seeds is not None:
+        runs = {k: v for k, v in runs.items() if int(v[0]["seed"]) in args.seeds}
+    by_group = groups(runs)
+    names = ["bias", *(f"persistent {h:g}" for h in args.threshold)]
+
+    def make(name: str) -> _Base:
+        if name == "bias":
+            return BiasDetector()
+        return PersistenceDetector(threshold=float(name.split()[1]))
+
+    pretrainings = [rows for _, rows in by_group["scratch"].values()]
+    print(f"# {args.evidence}; seeds {args.seeds or 'all'}; detectors: {', '.join(names)}")
+    print("# run | per detector: delay after the change (or -), false alarms / stationary steps")
+    totals = {
+        n: dict.fromkeys(("gravity", "within", "false", "steps", "runs_alarmed"), 0) for n in names
+    }
+    for group in ("scratch", "continued stationary", "continued"):
+        for name, (change, rows) in sorted(by_group[group].items()):
+            # a continued run carries its pretraining's rows: those are the pretraining's own
+            carried = 0 if group == "scratch" else carried_steps(rows, pretrainings)
+            cells = []
+            for n in names:
+                delay, false, steps = replay(make(n), rows, change, carried)
+                t = totals[n]
+                t["false"] += false
+                t["steps"] += steps
+                t["runs_alarmed"] += bool(false)
+                if rows[0]["shift"].startswith("gravity"):
+                    t["gravity"] += 1
+                    t["within"] += delay not in ("miss", "-") and int(delay) <= WITHIN
+                cells.append(f"{delay:>5s} {false}/{steps}")
+            print(f"{name:44s} | " + " | ".join(cells))
+    print("\nsummary: gravity changes flagged within 500 steps; false alarms in stationary steps")
+    for n in names:
+        t = totals[n]
+        print(
+            f"  {n:16s} gravity {t['within']} of {t['gravity']} within {WITHIN}; false alarms "
+            f"{t['false']} in {t['steps']:,} steps ({t['runs_alarmed']} runs with one)"
+        )
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,120 @@
+"""The persistence detector: a bias that keeps its sign flagged, a one-episode spike not."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import pytest
+from test_detector import point_mass_shift_rollout
+from test_watch import _sac_run
+
+from fastslow.switching import PersistenceDetector
+
+#: The learning-agent runs: 1,200 steps of 50-step episodes hold 24, too few for the
+#: default reference (30 + 5), so these use 10 + 3.
+SMALL = ("switching.persistent.calibration_episodes=10", "switching.persistent.lag=3")
+
+
+def _calibrated(det: PersistenceDetector, n: int) -> None:
+    quiet = [[0.1, 0.0], [-0.1, 0.1], [0.0, -0.1], [0.05, 0.0], [0.0, 0.05]]
+    for k in range(n):
+        assert not det.update(quiet[k % len(quiet)], share=1.0)
+
+
+def test_a_spike_never_alarms_and_a_bias_that_keeps_its_sign_does() -> None:
+    det = PersistenceDetector(calibration_episodes=5, lag=3, threshold=3.0)
+    _calibrated(det, 8)
+    assert det.calibrated
+    # one-episode spikes, alternating in sign or alone: never two same-signed beyond 3
+    for m in ([9.0, 0.0], [-9.0, 0.0], [0.0, 0.0], [0.0, 9.0], [0.0, 0.0]):
+        assert not det.update(m, share=1.0)
+    det = PersistenceDetector(calibration_episodes=5, lag=3, threshold=3.0)
+    _calibrated(det, 8)
+    assert not det.update([0.0, -2.0], share=1.0)
+    assert det.update([0.0, -2.0], share=1.0)  # -2 is about -25 sd twice: a change
+    assert det.alarms == [10] and not det.calibrated  # recalibrating after it
+    assert det.statistic == 0.0
+
+
+def test_the_statistic_is_the_smaller_same_signed_value() -> None:
+    """lag 0: each episode is standardised by the 5 before it."""
+    import statistics
+
+    def u(m: float, reference: list[float]) -> float:
+        return (m - statistics.fmean(reference)) / statistics.stdev(reference)
+
+    det = PersistenceDetector(calibration_episodes=5, lag=0, threshold=100.0)
+    seen = [0.1, -0.1, 0.0, 0.05, 0.0]
+    for m in seen:
+        det.update([m], share=1.0)
+    det.update([0.5], share=1.0)  # no previous episode yet
+    assert det.statistic == 0.0
+    det.update([0.3], share=1.0)
+    first, second = u(0.5, seen), u(0.3, [*seen[1:], 0.5])
+    assert det.statistic == pytest.approx(min(first, second)) and first > second > 0
+    det.update([-0.4], share=1.0)  # the sign flips: nothing persists
+    assert det.statistic == 0.0
+
+
+def test_its_state_survives_a_checkpoint() -> None:
+    det = PersistenceDetector(calibration_episodes=5, lag=3, threshold=3.0)
+    _calibrated(det, 9)
+    det.update([0.0, -2.0], share=1.0)  # the first of two: held in the state
+    again = PersistenceDetector(calibration_episodes=5, lag=3, threshold=3.0)
+    again.load_state_dict(det.state_dict())
+    assert again.get_extra_state() == det.get_extra_state() and again.envs[0].last
+    assert again.update([0.0, -2.0], 1.0) and det.update([0.0, -2.0], 1.0)
+    assert again.alarms == det.alarms
+
+
+@pytest.mark.parametrize(("seed", "gravity"), [(0, 3.0), (3, 15.0)])
+def test_flags_a_real_shift_on_a_fixed_policy_and_is_quiet_before(
+    seed: int, gravity: float
+) -> None:
+    """The bias detector's point-mass test, at the defaults. Measured (seeds 0-3, g = 3,
+    15, 3, 15): flagged at 4,100 / 4,100 / 4,100 / 4,300, nothing before, as the bias
+    detector; the bound leaves two more 50-step episodes (float paths differ between CPUs).
+    """
+    td = point_mass_shift_rollout(lambda m: PersistenceDetector(m), seed, gravity)
+    flags = (td["next", "change"].reshape(-1).nonzero().flatten() + 1).tolist()
+    assert flags, "the shift was never flagged"
+    assert 4000 < flags[0] <= 4400, flags
+
+
+@pytest.mark.parametrize("shifts", ["[{at_step: 900, gravity: 3.0}]", "[]"], ids=["g3", "none"])
+def test_a_learning_agents_novelty_raises_no_alarm_and_a_change_does(
+    shifts: str, root: str, tmp_path: Path
+) -> None:
+    """Model-based SAC learning on the point mass, seed 3 (the surprise detector's false
+    alarm inside the agent), the persistence detector watching beside the evidence.
+    Measured (seeds 0-5, reference 10 + 3): the change at 900 flagged at 1,000 / 1,000 /
+    950 / 1,050 / 1,000 / 1,000 (the bias detector: 1,050-1,100); no alarm over 1,200
+    steps without a change — over 2,500 steps false alarms in 2 of 6 seeds (3 at 2,350,
+    5 at 2,150; the bias detector 4 of 6). And the offline replay — :meth:`update` on the
+    evidence watcher's logged gated means and shares — raises the live alarms."""
+    rows = _sac_run(
+        root,
+        tmp_path,
+        "persistent",
+        "switching.watch=[persistent, evidence]",
+        "run.seed=3",
+        f"env.shifts={shifts}",
+        *SMALL,
+    )
+    alarms = [r["watch/persistent/alarm_at"] for r in rows if "watch/persistent/alarm_at" in r]
+    if shifts == "[]":
+        assert alarms == []
+    else:
+        assert alarms and 900 < alarms[0] <= 1100, alarms
+    replay = PersistenceDetector(calibration_episodes=10, lag=3)
+    live, replayed = [], []
+    for r in rows:
+        if "watch/persistent/alarms" not in r:
+            continue
+        if r["watch/persistent/alarms"]:
+            live.append(r["step"])
+        if "watch/evidence/rg0" in r:
+            m = [r[f"watch/evidence/rg{d}"] for d in range(3)]
+            if replay.update(m, r["watch/evidence/gated"]):
+                replayed.append(r["step"])
+    assert replayed == live
