@@ -29,6 +29,7 @@ continued run's line counts only the alarms and steps it adds before its change.
 from __future__ import annotations
 
 import argparse
+from collections import defaultdict
 from pathlib import Path
 
 from bias_grid import _feed, groups, read_runs
@@ -90,9 +91,9 @@ def main() -> None:
     pretrainings = [rows for _, rows in by_group["scratch"].values()]
     print(f"# {args.evidence}; seeds {args.seeds or 'all'}; detectors: {', '.join(names)}")
     print("# run | per detector: delay after the change (or -), false alarms / stationary steps")
-    totals = {
-        n: dict.fromkeys(("gravity", "within", "false", "steps", "runs_alarmed"), 0) for n in names
-    }
+    totals = {n: dict.fromkeys(("false", "steps", "runs_alarmed"), 0) for n in names}
+    # (detector, the change's step) -> [gravity changes, flagged within 500 steps]
+    flagged: dict[tuple[str, int], list[int]] = defaultdict(lambda: [0, 0])
     for group in ("scratch", "continued stationary", "continued"):
         for name, (change, rows) in sorted(by_group[group].items()):
             # a continued run carries its pretraining's rows: those are the pretraining's own
@@ -104,17 +105,21 @@ def main() -> None:
                 t["false"] += false
                 t["steps"] += steps
                 t["runs_alarmed"] += bool(false)
-                if rows[0]["shift"].startswith("gravity"):
-                    t["gravity"] += 1
-                    t["within"] += delay not in ("miss", "-") and int(delay) <= WITHIN
+                if change is not None and rows[0]["shift"].startswith("gravity"):
+                    f = flagged[(n, change)]
+                    f[0] += 1
+                    f[1] += delay != "miss" and int(delay) <= WITHIN
                 cells.append(f"{delay:>5s} {false}/{steps}")
             print(f"{name:44s} | " + " | ".join(cells))
     print("\nsummary: gravity changes flagged within 500 steps; false alarms in stationary steps")
     for n in names:
         t = totals[n]
+        within = ", ".join(
+            f"{k[1]:,}: {v[1]} of {v[0]}" for k, v in sorted(flagged.items()) if k[0] == n
+        )
         print(
-            f"  {n:16s} gravity {t['within']} of {t['gravity']} within {WITHIN}; false alarms "
-            f"{t['false']} in {t['steps']:,} steps ({t['runs_alarmed']} runs with one)"
+            f"  {n:16s} gravity within {WITHIN} (by the change's step) {within or '-'}; "
+            f"false alarms {t['false']} in {t['steps']:,} steps ({t['runs_alarmed']} runs with one)"
         )
 
 

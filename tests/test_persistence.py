@@ -118,3 +118,67 @@ def test_a_learning_agents_novelty_raises_no_alarm_and_a_change_does(
             if replay.update(m, r["watch/evidence/gated"]):
                 replayed.append(r["step"])
     assert replayed == live
+
+
+def test_the_replay_counts_a_carried_pretraining_once_and_its_report_is_current(
+    root: str, tmp_path: Path
+) -> None:
+    """``benchmarks/persistence_replay.py`` on a synthetic evidence table: a pretraining
+    from scratch (seed 1, standard-normal evidence) and a run that carries its rows and
+    then shifts one dimension by 8 standard deviations. The carried rows are
+    found by their evidence (not by the seed alone: a second pretraining of seed 1 with
+    other evidence is not a prefix), the pretraining's alarms are its own, the shift is
+    flagged at its second episode (500 steps); and the committed report is what the
+    script prints today."""
+    import csv
+    import random
+    import subprocess
+    import sys
+
+    sys.path.insert(0, f"{root}/benchmarks")
+    try:
+        from persistence_replay import carried_steps, replay
+    finally:
+        sys.path.pop(0)
+    rng = random.Random(5)
+
+    def row(run: str, step: int, rg: list[float], **extra: str) -> dict:
+        base = {"run": run, "seed": "1", "step": str(step), "gated": "1.0"}
+        return {**base, **{f"rg{d}": str(v) for d, v in enumerate(rg)}, **extra}
+
+    pre = [row("pre/s1", s, [rng.gauss(0, 1) for _ in range(3)]) for s in range(250, 12501, 250)]
+    other = [row("other/s1", s, [rng.gauss(0, 1) for _ in range(3)]) for s in range(250, 5001, 250)]
+    after = [
+        row("run/s1", s, [rng.gauss(0, 1) - 8.0, rng.gauss(0, 1), rng.gauss(0, 1)])
+        for s in range(12750, 15001, 250)
+    ]
+    run = [{**r, "run": "run/s1"} for r in pre] + after
+    assert carried_steps(run, [pre, other]) == 12500 and carried_steps(run, [other]) == 0
+    delay, false, steps = replay(PersistenceDetector(), run, 12500, 12500)
+    assert (delay, false, steps) == ("500", 0, 0)
+    delay, false, steps = replay(PersistenceDetector(), pre, None, 0)
+    assert delay == "-" and steps == 12500 and false == 0
+
+    table = tmp_path / "evidence.csv"
+    rows = [{**r, "shift": "none", "change_step": "", "start_step": "0"} for r in pre] + [
+        {**r, "shift": "gravity=12.81", "change_step": "12500", "start_step": "12500"} for r in run
+    ]
+    dims = [f"rg{d}" for d in range(3)]
+    fields = ["run", "seed", "shift", "step", "gated", *dims, "change_step", "start_step"]
+    with table.open("w", newline="") as f:
+        w = csv.DictWriter(f, fields)
+        w.writeheader()
+        w.writerows(rows)
+    out = subprocess.run(
+        [sys.executable, f"{root}/benchmarks/persistence_replay.py", "--evidence", str(table)],
+        cwd=root, capture_output=True, text=True, check=True,
+    ).stdout  # fmt: skip
+    assert "12,500: 1 of 1" in out and "false alarms 0 in 12,500 steps" in out, out
+
+    committed = Path(f"{root}/benchmarks/results/persistence-replay-chosen.txt").read_text()
+    command = committed.splitlines()[0].removeprefix("# python ").split()
+    out = subprocess.run(
+        [sys.executable, *command], cwd=root, capture_output=True, text=True, check=True
+    ).stdout
+    body = [line for line in committed.splitlines() if not line.startswith("#")]
+    assert body == [line for line in out.splitlines() if not line.startswith("#")]
