@@ -113,6 +113,7 @@ def main() -> None:
         t = None if late else pairs(after)[0][1]
         changes[rows[0]["shift"]].append((name, change, t))
     windows = [t for _, series in stationary.values() for _, t in pairs(series)]
+    stationary_of = dict(stationary.values())
     per_run = sorted(
         ((max(t for _, t in pairs(s)), name, len(s)) for name, s in stationary.values()),
         reverse=True,
@@ -128,7 +129,7 @@ def main() -> None:
         "first (run, scored episodes):"
     )
     for t, name, n in per_run:
-        print(f"  {t:6.2f}  {name} ({n})")
+        print(f"  {t:6.2f}  {name} ({n})  {where(stationary_of[name], t, args.statistic)}")
     print("\nthe first two scored episodes after each change, T (late: not both within 500 steps):")
     for _shift, entries in sorted(changes.items()):
         for name, _at, t in entries:
@@ -165,6 +166,16 @@ def main() -> None:
             got = [t for t in ts if t is not None]
             flagged = sum(t > top for t in got)
             print(f"  change at {at:,}: above {top:.2f}: {flagged} of {len(ts)}")
+
+
+def where(series: list[tuple[int, list[float]]], t: float, statistic: str) -> str:
+    """Where a run's largest ``T`` is: its step, dimension and the two episodes' ``u``."""
+    per_dim = STATISTICS[statistic]
+    for (_, u1), (s2, u2) in itertools.pairwise(series):
+        for d, (a, b) in enumerate(zip(u1, u2, strict=True)):
+            if per_dim(a, b) == t:
+                return f"at {s2}, dimension {d}: u {a:+.1f} then {b:+.1f}"
+    return ""
 
 
 def reaching(per_run: list[tuple[float, str, int]], t: float) -> int:

@@ -1,7 +1,7 @@
 """The persistence detector beside the bias detector, replayed on the logged evidence.
 
     python benchmarks/persistence_replay.py [--evidence CSV] [--seeds N ...] \
-        [--threshold H ...]
+        [--threshold H ...] [--rows DETECTOR_CSV]
 
 Both detectors decide from each episode's gated mean residual and gated share, which the
 ``evidence`` watcher logs (``docs/results/data/evidence_cpu.csv``), so both replay
@@ -24,11 +24,20 @@ once, from its own run (:func:`carried_steps` finds it among the runs from scrat
 continued run's line counts only the alarms and steps it adds before its change.
 ``--seeds`` keeps the runs of those seeds (e.g. the held-out seeds 12-14 of
 ``benchmarks/results/persistence-prediction.txt``).
+
+``--rows DETECTOR_CSV`` (e.g. ``docs/results/data/detector.csv``) also appends the first
+``--threshold``'s persistence detector as rows of the detector table, one per run whose
+live bias watcher has a row there: the bias row's steps and commit, the replayed delay
+(empty: missed) and false alarms, ``stationary_steps`` as the bias row counts them, the
+run's name with " (replay)", ``calibration`` ``scratch`` (a run from scratch),
+``continued`` (it carries its pretraining's rows) or ``own_episodes`` (neither). A run
+that already has such a row is left as it is.
 """
 
 from __future__ import annotations
 
 import argparse
+import csv
 from collections import defaultdict
 from pathlib import Path
 
@@ -76,7 +85,9 @@ def main() -> None:
     ap.add_argument("--evidence", type=Path, default=Path("docs/results/data/evidence_cpu.csv"))
     ap.add_argument("--seeds", type=int, nargs="*", default=None)
     ap.add_argument("--threshold", type=float, nargs="*", default=[4.1])
+    ap.add_argument("--rows", type=Path, default=None)
     args = ap.parse_args()
+    table = _Table(args.rows) if args.rows is not None else None
     runs = read_runs(args.evidence)
     if args.seeds is not None:
         runs = {k: v for k, v in runs.items() if int(v[0]["seed"]) in args.seeds}
@@ -110,6 +121,15 @@ def main() -> None:
                     f[0] += 1
                     f[1] += delay != "miss" and int(delay) <= WITHIN
                 cells.append(f"{delay:>5s} {false}/{steps}")
+                if table is not None and n == names[1]:
+                    kind = "scratch" if group == "scratch" else "continued"
+                    table.add(
+                        name,
+                        rows[0],
+                        delay,
+                        false,
+                        kind if carried or kind == "scratch" else "own_episodes",
+                    )
             print(f"{name:44s} | " + " | ".join(cells))
     print("\nsummary: gravity changes flagged within 500 steps; false alarms in stationary steps")
     for n in names:
@@ -121,6 +141,42 @@ def main() -> None:
             f"  {n:16s} gravity within {WITHIN} (by the change's step) {within or '-'}; "
             f"false alarms {t['false']} in {t['steps']:,} steps ({t['runs_alarmed']} runs with one)"
         )
+    if table is not None:
+        print(f"\n{table.write()} rows appended to {args.rows}")
+
+
+class _Table:
+    """The detector table's rows, and the persistence rows to append (``--rows``)."""
+
+    def __init__(self, path: Path) -> None:
+        self.path = path
+        with path.open(newline="", encoding="utf-8") as f:
+            reader = csv.DictReader(f)
+            self.fields = list(reader.fieldnames or [])
+            self.rows = list(reader)
+        self.new: list[dict[str, str]] = []
+
+    def add(self, run: str, first: dict, delay: str, false: int, calibration: str) -> None:
+        key = (first["shift"], first["seed"])
+        bias = [r for r in self.rows if r["detector"] == "bias" and r["run"] == run]
+        done = any(
+            r["detector"] == "persistent" and r["run"] == f"{run} (replay)" for r in self.rows
+        )
+        if len(bias) != 1 or done or (bias[0]["shift"], bias[0]["seed"]) != key:
+            return
+        row = {**bias[0], "detector": "persistent", "run": f"{run} (replay)"}
+        row.update(
+            delay_steps="" if delay in ("miss", "-") else delay,
+            false_alarms=str(false),
+            calibration=calibration,
+            warm_transitions="",
+        )
+        self.new.append(row)
+
+    def write(self) -> int:
+        with self.path.open("a", newline="", encoding="utf-8") as f:
+            csv.DictWriter(f, self.fields).writerows(self.new)
+        return len(self.new)
 
 
 if __name__ == "__main__":

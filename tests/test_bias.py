@@ -315,3 +315,10 @@ def test_bias_separation_sums_two_episodes_u_per_dimension_and_the_report_is_cur
     body = [line for line in committed.splitlines() if not line.startswith("#")]
     assert body == [line for line in out.splitlines() if not line.startswith("#")]
     assert "change at 30,000, gravity: 40 runs" in out
+    out = subprocess.run(
+        [sys.executable, f"{root}/benchmarks/bias_separation.py", "--statistic", "persistent"],
+        cwd=root, capture_output=True, text=True, check=True,
+    ).stdout  # fmt: skip
+    committed = Path(f"{root}/benchmarks/results/bias-separation-persistent-cpu.txt").read_text()
+    body = [line for line in committed.splitlines() if not line.startswith("#")]
+    assert body == [line for line in out.splitlines() if not line.startswith("#")]
