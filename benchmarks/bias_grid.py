@@ -155,7 +155,9 @@ class _Warm:
     def __init__(self) -> None:
         self.cache: dict[int, tuple] = {}
 
-    def detector(self, seed: int, kwargs: dict) -> BiasDetector:
+    def detector(
+        self, seed: int, kwargs: dict, cls: type[BiasDetector] = BiasDetector
+    ) -> BiasDetector:
         if seed not in self.cache:
             cfg = load_config(RECIPE, [f"run.seed={seed}", "run.threads=1"])
             agent = build_agent(cfg, RealEnvs.make(cfg))
@@ -163,7 +165,7 @@ class _Warm:
             init_parts(parts, load_pretrained(cfg.run.init_from, seed))
             self.cache[seed] = (agent.fitted_model(), agent.held_out_real())
         model, rows = self.cache[seed]
-        det = BiasDetector(model, **kwargs)
+        det = cls(model, **kwargs)
         warm_start(det, rows, 250)
         return det
 

@@ -1,7 +1,7 @@
 """The persistence detector beside the bias detector, replayed on the logged evidence.
 
     python benchmarks/persistence_replay.py [--evidence CSV] [--seeds N ...] \
-        [--threshold H ...] [--rows DETECTOR_CSV]
+        [--threshold H ...] [--rows DETECTOR_CSV] [--warm]
 
 Both detectors decide from each episode's gated mean residual and gated share, which the
 ``evidence`` watcher logs (``docs/results/data/evidence_cpu.csv``), so both replay
@@ -25,6 +25,11 @@ continued run's line counts only the alarms and steps it adds before its change.
 ``--seeds`` keeps the runs of those seeds (e.g. the held-out seeds 12-14 of
 ``benchmarks/results/persistence-prediction.txt``).
 
+``--warm`` also replays both warm-started (``bias_grid.py``'s groups ``warm`` and ``warm
+stationary``: the runs from a kept pretraining in ``docs/results/pretrained``, the
+detectors calibrated on its held-out past as :mod:`fastslow.switching.warm` does, the run's
+rows after its start fed; this loads each seed's kept pretraining: minutes).
+
 ``--rows DETECTOR_CSV`` (e.g. ``docs/results/data/detector.csv``) also appends the first
 ``--threshold``'s persistence detector as rows of the detector table, one per run whose
 live bias watcher has a row there: the bias row's steps and commit, the replayed delay
@@ -41,7 +46,7 @@ import csv
 from collections import defaultdict
 from pathlib import Path
 
-from bias_grid import _feed, groups, read_runs
+from bias_grid import _feed, _Warm, groups, read_runs
 
 from fastslow.switching import BiasDetector, PersistenceDetector
 from fastslow.switching.bias import BiasDetector as _Base
@@ -86,6 +91,7 @@ def main() -> None:
     ap.add_argument("--seeds", type=int, nargs="*", default=None)
     ap.add_argument("--threshold", type=float, nargs="*", default=[4.1])
     ap.add_argument("--rows", type=Path, default=None)
+    ap.add_argument("--warm", action="store_true")
     args = ap.parse_args()
     table = _Table(args.rows) if args.rows is not None else None
     runs = read_runs(args.evidence)
@@ -141,8 +147,41 @@ def main() -> None:
             f"  {n:16s} gravity within {WITHIN} (by the change's step) {within or '-'}; "
             f"false alarms {t['false']} in {t['steps']:,} steps ({t['runs_alarmed']} runs with one)"
         )
+    if args.warm:
+        _warm(by_group, names)
     if table is not None:
         print(f"\n{table.write()} rows appended to {args.rows}")
+
+
+def _warm(by_group: dict, names: list[str]) -> None:
+    """The warm-started replays (``--warm``): per run, each detector's delay or alarms."""
+    warm = _Warm()
+    print("\nwarm-started on the kept pretraining's held-out past (delay | false alarms):")
+    tally = {n: [0, 0, 0] for n in names}  # gravity changes, within 500, false alarms
+    steps = 0  # stationary steps fed: the warm stationary runs' and the runs' before a change
+    for group in ("warm stationary", "warm"):
+        for name, (change, rows) in sorted(by_group[group].items()):
+            seed, cells = int(rows[0]["seed"]), []
+            steps += EPISODE * sum(1 for r in rows if change is None or int(r["step"]) <= change)
+            for n in names:
+                if n == "bias":
+                    det = warm.detector(seed, {})
+                else:
+                    det = warm.detector(
+                        seed, {"threshold": float(n.split()[1])}, PersistenceDetector
+                    )
+                alarms = _feed(det, rows)
+                before = [a for a in alarms if change is None or a <= change]
+                after = [a - change for a in alarms if change is not None and a > change]
+                delay = "-" if change is None else (str(after[0]) if after else "miss")
+                tally[n][2] += len(before)
+                if change is not None and rows[0]["shift"].startswith("gravity"):
+                    tally[n][0] += 1
+                    tally[n][1] += bool(after) and after[0] <= WITHIN
+                cells.append(f"{delay:>5s} {len(before)}")
+            print(f"{name:44s} | " + " | ".join(cells))
+    for n, (g, w, f) in tally.items():
+        print(f"  {n:16s} gravity within {WITHIN}: {w} of {g}; false alarms {f} in {steps:,} steps")
 
 
 class _Table:
