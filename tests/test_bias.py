@@ -11,20 +11,22 @@ import pytest
 from test_detector import point_mass_shift_rollout
 from test_watch import _sac_run
 
-from fastslow.switching import BiasDetector
+from fastslow.switching import BiasDetector, PersistenceDetector
 
 
+@pytest.mark.parametrize("kind", [BiasDetector, PersistenceDetector], ids=["bias", "persistent"])
 @pytest.mark.parametrize(("seed", "gravity"), [(0, 3.0), (3, 15.0)])
 def test_flags_a_real_shift_on_a_fixed_policy_and_is_quiet_before(
-    seed: int, gravity: float
+    seed: int, gravity: float, kind: type[BiasDetector]
 ) -> None:
     """A model fitted to 1,000 random point-mass transitions, then 5,000 random steps with
     gravity changed at 4,000. Measured with today's defaults (seeds 0-3, g = 3, 15, 3, 15;
     benchmarks/results/bias-pointmass-v2.txt): flagged at 4,100 / 4,100 / 4,100 / 4,300,
     nothing before (with drift 1, clip 5: 4,150 / 4,150 / 4,150 / 4,250; MBCD there: 309,
-    856, 167 steps after, and missed once). Seed 3 measured on the old bound (4,300), so
-    the bound is two more 50-step episodes: float paths differ between CPUs."""
-    td = point_mass_shift_rollout(lambda m: BiasDetector(m), seed, gravity)
+    856, 167 steps after, and missed once); the persistence detector at its defaults the
+    same (benchmarks/results/persistence-pointmass.txt). Seed 3 measured on the old bound
+    (4,300), so the bound is two more 50-step episodes: float paths differ between CPUs."""
+    td = point_mass_shift_rollout(lambda m: kind(m), seed, gravity)
     flags = (td["next", "change"].reshape(-1).nonzero().flatten() + 1).tolist()
     assert flags, "the shift was never flagged"
     assert 4000 < flags[0] <= 4400, flags
@@ -259,13 +261,7 @@ def test_evidence_energy_is_the_detectors_u_summed_and_the_report_is_current(roo
     )
     assert statistics.fmean(after) / recent > max(stationary)
 
-    out = subprocess.run(
-        [sys.executable, f"{root}/benchmarks/evidence_energy.py"],
-        cwd=root, capture_output=True, text=True, check=True,
-    ).stdout  # fmt: skip
-    committed = Path(f"{root}/benchmarks/results/evidence-energy-cpu.txt").read_text()
-    body = [line for line in committed.splitlines() if not line.startswith("#")]
-    assert body == [line for line in out.splitlines() if not line.startswith("#")]
+    out = _report_is_current(root, "evidence-energy-cpu.txt", "evidence_energy.py")
     assert "friction=0.5: 5 runs" in out
 
 
@@ -307,18 +303,19 @@ def test_bias_separation_sums_two_episodes_u_per_dimension_and_the_report_is_cur
         stationary = max(t for _, t in two_episode(before, statistic))
         assert stationary < two_episode(after, statistic)[0][1]
 
-    out = subprocess.run(
-        [sys.executable, f"{root}/benchmarks/bias_separation.py"],
-        cwd=root, capture_output=True, text=True, check=True,
-    ).stdout  # fmt: skip
-    committed = Path(f"{root}/benchmarks/results/bias-separation-cpu.txt").read_text()
-    body = [line for line in committed.splitlines() if not line.startswith("#")]
-    assert body == [line for line in out.splitlines() if not line.startswith("#")]
+    out = _report_is_current(root, "bias-separation-cpu.txt", "bias_separation.py")
     assert "change at 30,000, gravity: 40 runs" in out
+    persistent = ("bias_separation.py", "--statistic", "persistent")
+    _report_is_current(root, "bias-separation-persistent-cpu.txt", *persistent)
+
+
+def _report_is_current(root: str, report: str, *args: str) -> str:
+    """Run ``benchmarks/<args>``; assert its output is the committed report but ``#`` lines."""
     out = subprocess.run(
-        [sys.executable, f"{root}/benchmarks/bias_separation.py", "--statistic", "persistent"],
+        [sys.executable, f"{root}/benchmarks/{args[0]}", *args[1:]],
         cwd=root, capture_output=True, text=True, check=True,
     ).stdout  # fmt: skip
-    committed = Path(f"{root}/benchmarks/results/bias-separation-persistent-cpu.txt").read_text()
+    committed = Path(f"{root}/benchmarks/results/{report}").read_text()
     body = [line for line in committed.splitlines() if not line.startswith("#")]
     assert body == [line for line in out.splitlines() if not line.startswith("#")]
+    return out

@@ -5,7 +5,6 @@ from __future__ import annotations
 from pathlib import Path
 
 import pytest
-from test_detector import point_mass_shift_rollout
 from test_watch import _sac_run
 
 from fastslow.switching import PersistenceDetector
@@ -65,20 +64,6 @@ def test_its_state_survives_a_checkpoint() -> None:
     assert again.get_extra_state() == det.get_extra_state() and again.envs[0].last
     assert again.update([0.0, -2.0], 1.0) and det.update([0.0, -2.0], 1.0)
     assert again.alarms == det.alarms
-
-
-@pytest.mark.parametrize(("seed", "gravity"), [(0, 3.0), (3, 15.0)])
-def test_flags_a_real_shift_on_a_fixed_policy_and_is_quiet_before(
-    seed: int, gravity: float
-) -> None:
-    """The bias detector's point-mass test, at the defaults. Measured (seeds 0-3, g = 3,
-    15, 3, 15): flagged at 4,100 / 4,100 / 4,100 / 4,300, nothing before, as the bias
-    detector; the bound leaves two more 50-step episodes (float paths differ between CPUs).
-    """
-    td = point_mass_shift_rollout(lambda m: PersistenceDetector(m), seed, gravity)
-    flags = (td["next", "change"].reshape(-1).nonzero().flatten() + 1).tolist()
-    assert flags, "the shift was never flagged"
-    assert 4000 < flags[0] <= 4400, flags
 
 
 @pytest.mark.parametrize("shifts", ["[{at_step: 900, gravity: 3.0}]", "[]"], ids=["g3", "none"])

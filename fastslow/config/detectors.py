@@ -44,6 +44,23 @@ class LearnedDetectorConfig:
     clip: float = _f(3.0, help="The most one episode adds to the statistic.", gt=0)
 
 
+def _gate() -> float:
+    """The residual detectors' novelty gate (``switching.bias`` and ``.persistent``)."""
+    return _f(
+        1.0,
+        help="A transition counts where the elites' disagreement over the noise they "
+        "predict (mean epistemic / aleatoric variance) is below this.",
+        gt=0,
+    )
+
+
+def _min_share() -> float:
+    """The residual detectors' least share of gated transitions in a scored episode."""
+    return _f(
+        0.5, help="Episodes with a smaller share of gated transitions are skipped.", ge=0, le=1
+    )
+
+
 @dataclass
 class BiasDetectorConfig:
     """The residual-bias CUSUM detector (fastslow.switching.BiasDetector)."""
@@ -61,15 +78,8 @@ class BiasDetectorConfig:
         "agent's slow drift while a change, faster, accumulates.",
         ge=0,
     )
-    gate: float = _f(
-        1.0,
-        help="A transition counts where the elites' disagreement over the noise they "
-        "predict (mean epistemic / aleatoric variance) is below this.",
-        gt=0,
-    )
-    min_share: float = _f(
-        0.5, help="Episodes with a smaller share of gated transitions are skipped.", ge=0, le=1
-    )
+    gate: float = _gate()
+    min_share: float = _min_share()
     drift: float = _f(
         2.0,
         help="CUSUM drift, in calibration standard deviations (chosen on the logged "
@@ -103,15 +113,8 @@ class PersistenceDetectorConfig:
         ge=2,
     )
     lag: int = _f(5, help="The newest earlier episodes kept out of the reference.", ge=0)
-    gate: float = _f(
-        1.0,
-        help="A transition counts where the elites' disagreement over the noise they "
-        "predict (mean epistemic / aleatoric variance) is below this.",
-        gt=0,
-    )
-    min_share: float = _f(
-        0.5, help="Episodes with a smaller share of gated transitions are skipped.", ge=0, le=1
-    )
+    gate: float = _gate()
+    min_share: float = _min_share()
     threshold: float = _f(
         4.1,
         help="A change where, in some dimension, two consecutive scored episodes' "
