@@ -39,6 +39,7 @@ import json
 from pathlib import Path
 
 import torch
+from tensordict import TensorDictBase
 
 from fastslow.experiments.checkpoint import CheckpointStore
 from fastslow.models import GaussianEnsemble
@@ -63,7 +64,7 @@ def restored_bias(pretrained: dict) -> BiasDetector:
     return det
 
 
-def gated_mean(model: GaussianEnsemble, rows) -> tuple[list[float], float]:
+def gated_mean(model: GaussianEnsemble, rows: TensorDictBase) -> tuple[list[float], float]:
     """The episode's gated mean residual and gated share, as the evidence watcher logs them."""
     res, nov = residual_evidence(
         model,

@@ -1,7 +1,7 @@
 """How far apart are a change's first two episodes and a learning agent's stationary ones?
 
     python benchmarks/bias_separation.py [--evidence CSV] [--calibration 10] [--lag 5] \
-        [--statistic sum|persistent]
+        [--statistic sum|clipped|persistent]
 
 The learned-detector issue asks for every gravity shift of ±3 m/s² or more flagged
 within 500 real steps (two 250-step episodes) and no false alarm over 30,000 stationary
@@ -18,6 +18,8 @@ recalibration):
   detector's CUSUM (``drift`` 2, ``clip`` 9, threshold 10) is a rule on it: after two
   episodes it alarms in dimension ``d`` when ``u1_d + u2_d > 14`` with both at most 9
   (less where one exceeds ``clip``); one episode alone never alarms;
+- ``clipped``: the same sum with each episode's ``u_d`` clipped at ±9 first, as the
+  CUSUM clips it;
 - ``persistent``: ``T = max_d`` of the smaller of ``|u1_d|`` and ``|u2_d|`` where the two
   have the same sign (0 where not): evidence that persists over both episodes, blind to
   a one-episode spike, which a change's bias is not.
@@ -54,10 +56,16 @@ WITHIN = 500
 #: What the default CUSUM (drift 2, clip 9, threshold 10) needs of two episodes' sum in
 #: one dimension to alarm at the second (while neither exceeds the clip).
 CUSUM = 14.0
+#: The bias detector's default ``clip``: the most of one episode's ``u`` its CUSUM takes.
+CLIP = 9.0
 
 
 def _sum(a: float, b: float) -> float:
     return abs(a + b)
+
+
+def _clipped(a: float, b: float) -> float:
+    return abs(max(-CLIP, min(CLIP, a)) + max(-CLIP, min(CLIP, b)))
 
 
 def _persistent(a: float, b: float) -> float:
@@ -65,7 +73,7 @@ def _persistent(a: float, b: float) -> float:
 
 
 #: The per-dimension statistics of two episodes' ``u`` (the module docstring).
-STATISTICS = {"sum": _sum, "persistent": _persistent}
+STATISTICS = {"sum": _sum, "clipped": _clipped, "persistent": _persistent}
 
 
 def two_episode(
@@ -150,12 +158,12 @@ def main() -> None:
             f"  change at {at:,}, {kind}: {len(ts)} runs ({len(ts) - len(got)} late), "
             + (
                 f"{sum(t > CUSUM for t in got)} above {CUSUM:g}; "
-                if args.statistic == "sum"
+                if args.statistic in ("sum", "clipped")
                 else ""
             )
             + f"lowest T {shown}"
         )
-    if args.statistic == "sum":
+    if args.statistic in ("sum", "clipped"):
         above = sum(m > CUSUM for m, *_ in per_run)
         print(f"  stationary runs whose largest T is above {CUSUM:g}: {above}")
     print("\nthresholds on T, per protocol's gravity changes: the lowest one that alarms in no")

@@ -1,7 +1,7 @@
 """The persistence detector beside the bias detector, replayed on the logged evidence.
 
     python benchmarks/persistence_replay.py [--evidence CSV] [--seeds N ...] \
-        [--threshold H ...] [--rows DETECTOR_CSV] [--warm]
+        [--threshold H ...] [--references N ...] [--rows DETECTOR_CSV] [--warm]
 
 Both detectors decide from each episode's gated mean residual and gated share, which the
 ``evidence`` watcher logs (``docs/results/data/evidence_cpu.csv``), so both replay
@@ -13,6 +13,10 @@ rows, and the pretraining's stationary continuation; the warm-started groups nee
 seed's model and are left out), each detector, at its defaults
 (:class:`~fastslow.switching.PersistenceDetector` with ``threshold`` each ``--threshold``,
 default 4.1; :class:`~fastslow.switching.BiasDetector`):
+
+``--references N ...`` adds, for each ``N``, both detectors with a reference of ``N``
+scored episodes (``bias/N``, ``persistent H/N`` with the first ``--threshold``): which of
+the two changes — the rule or the reference length — does what.
 
 - the delay after the change (real steps from the change to the first alarm after it;
   "miss" without one), or "-" for a run without a change;
@@ -71,6 +75,22 @@ def replay(det: _Base, rows: list[dict], change: int | None, carried: int) -> tu
     return (str(after[0]) if after else "miss"), len(false), steps
 
 
+def spec(name: str) -> tuple[type[_Base], dict[str, float]]:
+    """A detector column's class and settings: ``bias``, ``bias/N`` (a reference of ``N``
+    episodes), ``persistent H`` (threshold ``H``), ``persistent H/N``.
+
+    Examples:
+        >>> spec("bias/30")
+        (<class 'fastslow.switching.bias.BiasDetector'>, {'calibration_episodes': 30})
+    """
+    kind, _, rest = name.partition(" ")
+    setting, _, reference = (rest if kind == "persistent" else name).partition("/")
+    kwargs: dict[str, float] = {} if not reference else {"calibration_episodes": int(reference)}
+    if kind == "persistent":
+        return PersistenceDetector, {"threshold": float(setting), **kwargs}
+    return BiasDetector, kwargs
+
+
 def carried_steps(rows: list[dict], pretrainings: list[list[dict]]) -> int:
     """The last step of the longest pretraining whose rows begin ``rows`` (0: none).
 
@@ -90,6 +110,7 @@ def main() -> None:
     ap.add_argument("--evidence", type=Path, default=Path("docs/results/data/evidence_cpu.csv"))
     ap.add_argument("--seeds", type=int, nargs="*", default=None)
     ap.add_argument("--threshold", type=float, nargs="*", default=[4.1])
+    ap.add_argument("--references", type=int, nargs="*", default=[])
     ap.add_argument("--rows", type=Path, default=None)
     ap.add_argument("--warm", action="store_true")
     args = ap.parse_args()
@@ -99,11 +120,12 @@ def main() -> None:
         runs = {k: v for k, v in runs.items() if int(v[0]["seed"]) in args.seeds}
     by_group = groups(runs)
     names = ["bias", *(f"persistent {h:g}" for h in args.threshold)]
+    for n in args.references:  # each reference length for both rules
+        names += [f"bias/{n}", f"persistent {args.threshold[0]:g}/{n}"]
 
     def make(name: str) -> _Base:
-        if name == "bias":
-            return BiasDetector()
-        return PersistenceDetector(threshold=float(name.split()[1]))
+        cls, kwargs = spec(name)
+        return cls(**kwargs)
 
     pretrainings = [rows for _, rows in by_group["scratch"].values()]
     print(f"# {args.evidence}; seeds {args.seeds or 'all'}; detectors: {', '.join(names)}")
@@ -115,6 +137,11 @@ def main() -> None:
         for name, (change, rows) in sorted(by_group[group].items()):
             # a continued run carries its pretraining's rows: those are the pretraining's own
             carried = 0 if group == "scratch" else carried_steps(rows, pretrainings)
+            if group == "scratch" and any(
+                carried_steps(other, [rows]) for other in pretrainings if other is not rows
+            ):  # another run from scratch holds all of this one (the same seed's first
+                # steps, run again for longer): its episodes are counted there
+                carried = int(rows[-1]["step"])
             cells = []
             for n in names:
                 delay, false, steps = replay(make(n), rows, change, carried)
@@ -164,12 +191,7 @@ def _warm(by_group: dict, names: list[str]) -> None:
             seed, cells = int(rows[0]["seed"]), []
             steps += EPISODE * sum(1 for r in rows if change is None or int(r["step"]) <= change)
             for n in names:
-                if n == "bias":
-                    det = warm.detector(seed, {})
-                else:
-                    det = warm.detector(
-                        seed, {"threshold": float(n.split()[1])}, PersistenceDetector
-                    )
+                det = warm.detector(seed, spec(n)[1], spec(n)[0])
                 alarms = _feed(det, rows)
                 before = [a for a in alarms if change is None or a <= change]
                 after = [a - change for a in alarms if change is not None and a > change]

@@ -109,12 +109,13 @@ def test_the_replay_counts_a_carried_pretraining_once_and_its_report_is_current(
     root: str, tmp_path: Path
 ) -> None:
     """``benchmarks/persistence_replay.py`` on a synthetic evidence table: a pretraining
-    from scratch (seed 1, standard-normal evidence) and a run that carries its rows and
-    then shifts one dimension by 8 standard deviations. The carried rows are
-    found by their evidence (not by the seed alone: a second pretraining of seed 1 with
-    other evidence is not a prefix), the pretraining's alarms are its own, the shift is
-    flagged at its second episode (500 steps); and the committed report is what the
-    script prints today."""
+    from scratch (seed 1, standard-normal evidence but for one bias held two episodes) and
+    a run that carries its rows and then shifts one dimension by 8 standard deviations.
+    The carried rows are found by their evidence (not by the seed alone: a second
+    pretraining of seed 1 with other evidence is not a prefix), the pretraining's false
+    alarm is its own and counted once, the shift is flagged at its second episode (500
+    steps); ``--rows`` writes one detector-table row per run, once; and the committed
+    report is what the script prints today."""
     import csv
     import random
     import subprocess
@@ -131,22 +132,24 @@ def test_the_replay_counts_a_carried_pretraining_once_and_its_report_is_current(
         base = {"run": run, "seed": "1", "step": str(step), "gated": "1.0"}
         return {**base, **{f"rg{d}": str(v) for d, v in enumerate(rg)}, **extra}
 
-    pre = [row("pre/s1", s, [rng.gauss(0, 1) for _ in range(3)]) for s in range(250, 12501, 250)]
+    pre = [row("pre/s1", s, [rng.gauss(0, 1) for _ in range(3)]) for s in range(250, 25001, 250)]
+    for k in (44, 45):  # a bias that persists two episodes in the pretraining: its false alarm
+        pre[k] = row("pre/s1", 250 * (k + 1), [8.0, 0.0, 0.0])
     other = [row("other/s1", s, [rng.gauss(0, 1) for _ in range(3)]) for s in range(250, 5001, 250)]
     after = [
         row("run/s1", s, [rng.gauss(0, 1) - 8.0, rng.gauss(0, 1), rng.gauss(0, 1)])
-        for s in range(12750, 15001, 250)
+        for s in range(25250, 27501, 250)
     ]
     run = [{**r, "run": "run/s1"} for r in pre] + after
-    assert carried_steps(run, [pre, other]) == 12500 and carried_steps(run, [other]) == 0
-    delay, false, steps = replay(PersistenceDetector(), run, 12500, 12500)
-    assert (delay, false, steps) == ("500", 0, 0)
+    assert carried_steps(run, [pre, other]) == 25000 and carried_steps(run, [other]) == 0
+    delay, false, steps = replay(PersistenceDetector(), run, 25000, 25000)
+    assert (delay, false, steps) == ("500", 0, 0)  # the pretraining's alarm is not the run's
     delay, false, steps = replay(PersistenceDetector(), pre, None, 0)
-    assert delay == "-" and steps == 12500 and false == 0
+    assert delay == "-" and steps == 25000 and false == 1
 
     table = tmp_path / "evidence.csv"
     rows = [{**r, "shift": "none", "change_step": "", "start_step": "0"} for r in pre] + [
-        {**r, "shift": "gravity=12.81", "change_step": "12500", "start_step": "12500"} for r in run
+        {**r, "shift": "gravity=12.81", "change_step": "25000", "start_step": "25000"} for r in run
     ]
     dims = [f"rg{d}" for d in range(3)]
     fields = ["run", "seed", "shift", "step", "gated", *dims, "change_step", "start_step"]
@@ -158,7 +161,28 @@ def test_the_replay_counts_a_carried_pretraining_once_and_its_report_is_current(
         [sys.executable, f"{root}/benchmarks/persistence_replay.py", "--evidence", str(table)],
         cwd=root, capture_output=True, text=True, check=True,
     ).stdout  # fmt: skip
-    assert "12,500: 1 of 1" in out and "false alarms 0 in 12,500 steps" in out, out
+    assert "25,000: 1 of 1" in out and "false alarms 1 in 25,000 steps" in out, out
+    # --rows: one row per run with a live bias row, written once however often it runs
+    detector_csv = tmp_path / "detector.csv"
+    columns = ["detector", "shift", "seed", "delay_steps", "false_alarms", "stationary_steps"]
+    columns += ["change_step", "start_step", "total_steps", "run", "commit"]
+    columns += ["warm_transitions", "calibration"]
+    live = {"shift": "gravity=12.81", "seed": "1", "delay_steps": "750", "false_alarms": "0"}
+    live |= {"stationary_steps": "0", "change_step": "25000", "start_step": "25000"}
+    live |= {"total_steps": "27500", "run": "run/s1", "commit": "abc", "warm_transitions": "9"}
+    with detector_csv.open("w", newline="") as f:
+        w = csv.DictWriter(f, columns)
+        w.writeheader()
+        w.writerow({**live, "detector": "bias", "calibration": "warm_start"})
+    replay_script = [sys.executable, f"{root}/benchmarks/persistence_replay.py"]
+    replay_script += ["--evidence", str(table), "--rows", str(detector_csv)]
+    for _ in range(2):
+        subprocess.run(replay_script, cwd=root, capture_output=True, text=True, check=True)
+    with detector_csv.open(newline="") as f:
+        written = [r for r in csv.DictReader(f) if r["detector"] == "persistent"]
+    assert len(written) == 1, written
+    assert written[0]["run"] == "run/s1 (replay)" and written[0]["delay_steps"] == "500"
+    assert (written[0]["calibration"], written[0]["warm_transitions"]) == ("continued", "")
 
     committed = Path(f"{root}/benchmarks/results/persistence-replay-chosen.txt").read_text()
     command = committed.splitlines()[0].removeprefix("# python ").split()
@@ -167,3 +191,40 @@ def test_the_replay_counts_a_carried_pretraining_once_and_its_report_is_current(
     ).stdout
     body = [line for line in committed.splitlines() if not line.startswith("#")]
     assert body == [line for line in out.splitlines() if not line.startswith("#")]
+
+
+def test_the_recipe_keys_reach_it_and_it_warm_starts(root: str) -> None:
+    """``switching.persistent.*`` builds the detector with those settings; a warm start
+    replays its reference and lag (35 episodes at the defaults) and leaves it calibrated."""
+    import torch
+    from tensordict import TensorDict
+
+    from fastslow.config import load_config
+    from fastslow.experiments.build import make_detector
+    from fastslow.models import GaussianEnsemble
+    from fastslow.switching import held_out_transitions, warm_start
+
+    cfg = load_config(
+        f"{root}/recipes/paper/fig7_sac_cpu.yaml",
+        ["switching.persistent.threshold=3.3", "switching.persistent.calibration_episodes=4"],
+    )
+    det = make_detector(cfg, "persistent")
+    assert isinstance(det, PersistenceDetector)
+    assert (det.min_threshold, det.calibration_episodes, det.lag) == (3.3, 4, 5)
+    assert PersistenceDetector().warm_episodes(250) == 35
+    torch.manual_seed(0)
+    det = PersistenceDetector(
+        GaussianEnsemble(2, 1, members=2, elites=2, hidden_size=8),
+        calibration_episodes=3, lag=1, gate=1e9, min_share=0.0,
+    )  # fmt: skip
+    n, t = 80, torch.arange(80)
+    data = TensorDict(
+        {
+            "observation": torch.randn(n, 2), "action": torch.randn(n, 1), "collected_at": t,
+            "next": {"observation": torch.randn(n, 2), "reward": torch.randn(n, 1),
+                     "done": (t % 10 == 9).reshape(n, 1)},
+        },
+        [n],
+    )  # fmt: skip
+    done = warm_start(det, held_out_transitions(data, t % 2 == 0), episode_steps=10)
+    assert done.episodes == 4 and done.calibrated and det.calibrated, done

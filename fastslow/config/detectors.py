@@ -119,7 +119,7 @@ class PersistenceDetectorConfig:
         4.1,
         help="A change where, in some dimension, two consecutive scored episodes' "
         "standardised mean residuals have the same sign and both exceed this (chosen on "
-        "the logged HalfCheetah evidence of seeds 2-11: benchmarks/bias_separation.py, "
+        "the logged HalfCheetah evidence of seeds 0-11: benchmarks/persistence_replay.py, "
         "docs/fast_slow.md).",
         gt=0,
     )

@@ -207,7 +207,7 @@ class BiasDetector(DetectorTransform):
         self, tensordict: TensorDictBase, tensordict_reset: TensorDictBase
     ) -> TensorDictBase:
         n = env_count(tensordict_reset)
-        self.envs.resize(n, "BiasDetector")
+        self.envs.resize(n, type(self).__name__)
         for c, reset in zip(self.envs, reset_mask(tensordict, n), strict=True):
             if reset:
                 c.sum, c.gated, c.scored = [], 0, 0
@@ -215,7 +215,7 @@ class BiasDetector(DetectorTransform):
 
     def _step(self, tensordict: TensorDictBase, next_tensordict: TensorDictBase) -> TensorDictBase:
         n = env_count(next_tensordict)
-        self.envs.resize(n, "BiasDetector")
+        self.envs.resize(n, type(self).__name__)
         if self.model is not None:
             obs, act, nxt, rew = self._transitions(tensordict, next_tensordict, n)
             residual, novelty = residual_evidence(self.model, obs, act, nxt, rew)

@@ -2,24 +2,30 @@
 
 Beyond the paper. The residual-bias detector (:class:`~fastslow.switching.BiasDetector`)
 runs a CUSUM per dimension on each episode's standardised, novelty-gated mean signed
-residual ``u``. On the logged HalfCheetah runs its false alarms and its late flags come
-from the same place: a learning agent's stationary evidence has one-episode spikes
-(``|u|`` up to 21 in one episode, back to 1 in the next) that a sum over episodes
-cannot tell from a change, while a change's bias keeps its sign episode after episode
+residual ``u``. On the logged HalfCheetah runs it alarms after two episodes only where
+they sum above about 14 (``drift`` 2, threshold 10), which the weaker gravity changes do
+not reach, and its 10-episode reference makes ``u`` heavy-tailed
 (``benchmarks/bias_separation.py``, ``docs/fast_slow.md``, "Within 500 steps").
 
 This detector alarms at the end of an episode when, in some dimension, this episode's
 ``u`` and the previous scored episode's have the same sign and both exceed
 ``threshold`` in absolute value: a bias that *persists*. One episode alone never
-alarms; two can, so a change is flagged 500 steps after it at the earliest (two
-250-step episodes). Its reference is longer than the bias detector's (30 scored episodes
-before the newest 5), which steadies the per-dimension spread ``u`` is measured in. It
-shares everything else with the bias detector: the evidence (gated mean residuals,
-``gate``, ``min_share``), the sliding reference, the per-env state, the checkpoint, the
-recalibration after an alarm, and the offline replay on the ``evidence`` watcher's logs
-(:meth:`update` reads only the episode's gated mean and share).
+alarms. After arming or an alarm the first decision has no previous episode, so a change
+that starts there is flagged 500 steps after it at the earliest (two 250-step
+episodes); a detector already deciding pairs the first episode after a change with the
+one before it, and can flag it after one. Its reference is longer than the bias
+detector's (30 scored episodes before the newest 5), which steadies the per-dimension
+spread ``u`` is measured in. Replayed on the logged evidence, the two changes do
+different things: the longer reference removes the false alarms, the rule flags more
+changes within 500 steps (``benchmarks/results/persistence-replay-chosen.txt``, the
+``bias/N`` and ``persistent 4.1/N`` columns).
 
-The defaults were chosen on the logged evidence of seeds 2-11 and written down before the
+It shares everything else with the bias detector: the evidence (gated mean residuals,
+``gate``, ``min_share``), the sliding reference, the per-env state, the checkpoint, the
+recalibration after an alarm, the warm start and the offline replay on the ``evidence``
+watcher's logs (:meth:`update` reads only the episode's gated mean and share).
+
+The defaults were chosen on the logged evidence of seeds 0-11 and written down before the
 held-out seeds 12-14 ran (``benchmarks/results/persistence-prediction.txt``); what the
 held-out runs gave is in ``docs/fast_slow.md``.
 """
@@ -54,7 +60,7 @@ class PersistenceDetector(BiasDetector):
     Examples:
         >>> det = PersistenceDetector(calibration_episodes=4, lag=3, threshold=3.0)
         >>> quiet = [[0.1, 0.0], [-0.1, 0.1], [0.0, -0.1], [0.05, 0.0], [0.0, 0.05]]
-        >>> any(det.update(m, share=1.0) for m in quiet + quiet[:2])
+        >>> any(det.update(m, share=1.0) for m in quiet + quiet[:3])  # the last decides
         False
         >>> [det.update(m, share=1.0) for m in ([5.0, 0.0], [0.0, 0.0])]  # a spike
         [False, False]
