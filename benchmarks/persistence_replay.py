@@ -49,6 +49,7 @@ import argparse
 import csv
 from collections import defaultdict
 from pathlib import Path
+from typing import Any
 
 from bias_grid import _feed, _Warm, groups, read_runs
 
@@ -75,7 +76,7 @@ def replay(det: _Base, rows: list[dict], change: int | None, carried: int) -> tu
     return (str(after[0]) if after else "miss"), len(false), steps
 
 
-def spec(name: str) -> tuple[type[_Base], dict[str, float]]:
+def spec(name: str) -> tuple[type[_Base], dict[str, Any]]:
     """A detector column's class and settings: ``bias``, ``bias/N`` (a reference of ``N``
     episodes), ``persistent H`` (threshold ``H``), ``persistent H/N``.
 
@@ -85,7 +86,7 @@ def spec(name: str) -> tuple[type[_Base], dict[str, float]]:
     """
     kind, _, rest = name.partition(" ")
     setting, _, reference = (rest if kind == "persistent" else name).partition("/")
-    kwargs: dict[str, float] = {} if not reference else {"calibration_episodes": int(reference)}
+    kwargs: dict[str, Any] = {} if not reference else {"calibration_episodes": int(reference)}
     if kind == "persistent":
         return PersistenceDetector, {"threshold": float(setting), **kwargs}
     return BiasDetector, kwargs
