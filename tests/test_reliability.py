@@ -161,6 +161,7 @@ def test_resume_falls_back_past_a_corrupted_checkpoint(root: str, tmp_path: Path
     assert _values(run) == want  # extended from the step-800 checkpoint to 1600
     status = json.loads((run / "run.json").read_text())
     assert status["resumes"][0]["from_step"] == 800
+    assert status["resumes"][0]["host"]["cpu_capability"] == status["host"]["cpu_capability"]
     assert status["status"] == "finished"
     assert (run / "metrics.discarded.jsonl").exists()  # the lines after step 800, set aside
     assert load_config(run / "config.yaml").agent.total_steps == 1600

@@ -9,6 +9,7 @@ import time
 from pathlib import Path
 
 import pytest
+import torch
 
 from fastslow.cli import main
 from fastslow.config import load_config
@@ -61,6 +62,9 @@ def test_quickstart_runs_end_to_end_through_the_gravity_change(root: str, tmp_pa
     status = json.loads((run / "run.json").read_text())
     assert status["status"] == "finished" and status["steps"] == 1000
     assert status["checkpoint_step"] == 1000  # the end of the run is always saved
+    # the kernels the numbers came from (AVX-512 and AVX2 ones give other numbers)
+    assert status["host"]["cpu_capability"] == torch.backends.cpu.get_cpu_capability()
+    assert status["host"]["cpu"] and "aten_cpu_capability" in status["host"]
     assert load_config(run / "config.yaml").agent.total_steps == 1000  # resolved config
     rows = read_metrics(run)
     evals = [r for r in rows if "eval/return_mean" in r]
@@ -172,3 +176,12 @@ def test_ctrl_c_saves_a_final_checkpoint_and_a_readable_run_dir(root: str, tmp_p
     assert "saving a checkpoint" in err
     saved = CheckpointStore(rd.path / "checkpoints").load_latest()
     assert saved["step"] == rows[-1]["step"] == rd.read_status()["checkpoint_step"]
+
+
+def test_host_info_names_the_kernel_override(monkeypatch: pytest.MonkeyPatch) -> None:
+    from fastslow.experiments.rundir import host_info
+
+    monkeypatch.setenv("ATEN_CPU_CAPABILITY", "avx2")
+    assert host_info()["aten_cpu_capability"] == "avx2"
+    monkeypatch.delenv("ATEN_CPU_CAPABILITY")
+    assert host_info()["aten_cpu_capability"] is None

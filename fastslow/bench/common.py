@@ -9,15 +9,13 @@ from __future__ import annotations
 
 import datetime
 import os
-import platform
 import time
 from collections.abc import Callable
 from dataclasses import asdict, dataclass
-from pathlib import Path
 
 import torch
 
-from fastslow.experiments.rundir import source_commit
+from fastslow.experiments.rundir import host_info, source_commit
 
 __all__ = ["Result", "machine_info", "matmul_gflops", "per_second", "seconds"]
 
@@ -83,25 +81,8 @@ def machine_info() -> dict[str, object]:
         "torch": torch.__version__,
         "threads": torch.get_num_threads(),
         "device": "cpu",
-        "cpu": _cpu_model() or platform.processor() or platform.machine(),
+        **host_info(),
     }
-
-
-def _cpu_model() -> str | None:
-    """The CPU's model name and its bfloat16 matmul units, from ``/proc/cpuinfo`` (Linux)."""
-    try:
-        text = Path("/proc/cpuinfo").read_text()
-    except OSError:
-        return None
-    name = next(
-        (ln.split(":", 1)[1].strip() for ln in text.splitlines() if ln.startswith("model name")),
-        None,
-    )
-    flags = next(
-        (ln.split(":", 1)[1].split() for ln in text.splitlines() if ln.startswith("flags")), []
-    )
-    bf16 = [f for f in ("amx_bf16", "avx512_bf16") if f in flags]
-    return f"{name} ({', '.join(bf16) or 'no bf16 units'})" if name else None
 
 
 def seconds(fn: Callable[[], object], *, repeat: int = 5, warmup: int = 1) -> float:

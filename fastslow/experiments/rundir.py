@@ -5,8 +5,8 @@ Layout of one run::
     runs/<run_name>/
       config.yaml      the resolved recipe (load it back with fastslow.config.load_config)
       run.json         status (running | finished | interrupted | failed), recipe, overrides,
-                       seed, versions, the git commit of the code (and of each resume),
-                       start/end times, W&B run id
+                       seed, versions, the git commit of the code and the host's CPU kernels
+                       (and those of each resume), start/end times, W&B run id
       metrics.jsonl    one JSON object per line: {"step": ..., "time": ..., "<group>/<name>": ...}
       checkpoints/     ckpt-<step>.pt: the run's whole state (see fastslow.experiments.checkpoint)
       metrics.discarded.jsonl
@@ -44,6 +44,50 @@ def _atomic_write(path: Path, text: str) -> None:
         fh.flush()
         os.fsync(fh.fileno())
     os.replace(tmp, path)
+
+
+def cpu_model() -> str:
+    """The CPU's model name and its bfloat16 matmul units, from ``/proc/cpuinfo`` (Linux).
+
+    Elsewhere (no ``/proc/cpuinfo``) Python's ``platform.processor()`` or the machine type.
+    """
+    import platform
+
+    try:
+        text = Path("/proc/cpuinfo").read_text(encoding="utf-8")
+    except OSError:
+        return platform.processor() or platform.machine()
+    lines = text.splitlines()
+    name = next((ln.split(":", 1)[1].strip() for ln in lines if ln.startswith("model name")), None)
+    if name is None:
+        return platform.processor() or platform.machine()
+    flags = next((ln.split(":", 1)[1].split() for ln in lines if ln.startswith("flags")), [])
+    bf16 = [f for f in ("amx_bf16", "avx512_bf16") if f in flags]
+    return f"{name} ({', '.join(bf16) or 'no bf16 units'})"
+
+
+def host_info() -> dict[str, Any]:
+    """The CPU a run computes on and the kernels torch picked for it.
+
+    ``{"cpu": cpu_model(), "cpu_capability": "AVX512" | "AVX2" | ..., "aten_cpu_capability":
+    <the ATEN_CPU_CAPABILITY variable, or None>}``. Recorded in ``run.json`` at the start and
+    at each resume, beside the commit, because the kernels are part of what a run's numbers
+    depend on: the same commit, recipe and seed give other numbers from the first update on
+    with torch's AVX-512 kernels than with its AVX2 ones, and ``ATEN_CPU_CAPABILITY=avx2``
+    on an AVX-512 host reproduces an AVX2 run exactly (``benchmarks/kernel_identity.py``;
+    docs/runs.md, "Reproducing a run exactly").
+
+    Examples:
+        >>> sorted(host_info())
+        ['aten_cpu_capability', 'cpu', 'cpu_capability']
+    """
+    import torch
+
+    return {
+        "cpu": cpu_model(),
+        "cpu_capability": torch.backends.cpu.get_cpu_capability(),
+        "aten_cpu_capability": os.environ.get("ATEN_CPU_CAPABILITY"),
+    }
 
 
 def source_commit() -> dict[str, Any] | None:
@@ -146,6 +190,7 @@ class RunDir:
                     "torchrl": torchrl.__version__,
                 },
                 "source": source_commit(),
+                "host": host_info(),
             }
         )
         return rd

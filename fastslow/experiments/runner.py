@@ -28,7 +28,7 @@ from fastslow.experiments.checkpointer import FORMAT, Checkpointer
 from fastslow.experiments.context import RunContext
 from fastslow.experiments.pretrained import Pretrained, check_compatible, load_pretrained
 from fastslow.experiments.progress import Progress
-from fastslow.experiments.rundir import MetricsLogger, RunDir, cut_metrics, source_commit
+from fastslow.experiments.rundir import MetricsLogger, RunDir, cut_metrics, host_info, source_commit
 from fastslow.seeding import seed_everything
 from fastslow.timing import Stopwatch
 
@@ -184,6 +184,7 @@ def resume_experiment(
             "discarded_metrics_bytes": moved,
             "overrides": overrides,
             "source": source_commit(),
+            "host": host_info(),
         },
     ]
     run_dir.update_status(status="running", resumes=resumes)
