@@ -1,7 +1,8 @@
 """Fig. 7 with the combined agent on its own detector against the oracle and SAC, from the data.
 
     python benchmarks/fig7_detector_gap.py [--own docs/results/data/fig7_bias_detector.csv] \
-        [--ref docs/results/data/fig7.csv] [--own-prefix fig7_combined_bias_d2c9/]
+        [--ref docs/results/data/fig7.csv] [--own-prefix fig7_combined_bias_d2c9/] \
+        [--other CSV --other-prefix PREFIX --other-switches CSV]
 
 Reads the committed evaluation rows (``fastslow plot --save-data`` format) of the combined
 agent acting on a learned detector (``--own``, runs whose name starts with
@@ -11,7 +12,11 @@ prints, over the seeds each has, the IQM and 95 % bootstrap interval
 of the window's mean (every evaluation after the change), and the paired gap own minus
 oracle (same gravity and seed); then the paired gaps over every gravity, over seed
 subsets, summed by detection delay (``--switches``, from ``benchmarks/switch_times.py``)
-and against SAC (on the seeds SAC has). ``docs/results.md`` (Fig. 7, detectors)
+and against SAC (on the seeds SAC has). With ``--other`` (another detector's runs of the
+same protocol, e.g. the bias detector's), also the paired gap own minus other, split by
+whether the two alarms came at the same step: runs that alarm at the same step on the same
+kernels are the same run from the change to the end (the detector decides nothing else),
+so those gaps are 0, which the report checks. ``docs/results.md`` (Fig. 7, detectors)
 quotes this output; the report is ``benchmarks/results/fig7-detector-gap.txt``.
 """
 
@@ -84,6 +89,11 @@ def main() -> None:
     parser.add_argument(
         "--switches", type=Path, default=Path("docs/results/data/fig7_bias_switches.csv")
     )
+    parser.add_argument("--other", type=Path, help="another detector's rows, to pair with")
+    parser.add_argument("--other-prefix", default="fig7_combined_bias_d2c9/")
+    parser.add_argument(
+        "--other-switches", type=Path, default=Path("docs/results/data/fig7_bias_switches.csv")
+    )
     args = parser.parse_args()
     with args.own.open() as f:
         own_rows = list(csv.DictReader(f))
@@ -92,6 +102,7 @@ def main() -> None:
     own = windows(own_rows, "combined", args.own_prefix)
     oracle = windows(ref_rows, "combined", "fig7_combined_cpu/")
     sac = windows(ref_rows, "sac", "fig7_sac_cpu/")
+    delay = _delays(args.switches, args.own_prefix)
     for g in GRAVITIES:
         print(f"== gravity {g}")
         for name, d in (("own detector", own), ("oracle", oracle), ("sac", sac)):
@@ -116,13 +127,7 @@ def main() -> None:
             print(f"  {'':15} first  {fmt([own[k][0] - oracle[k][0] for k in keys])}")
     print("== summed window gap own detector minus oracle, by detection delay")
     print(f"  all {sum(own[k][1] - oracle[k][1] for k in pairs):.1f}")
-    if args.switches.exists():
-        with args.switches.open() as f:
-            delay = {
-                (f"{float(r['gravity']):.2f}", int(r["seed"])): r["delay_steps"]
-                for r in csv.DictReader(f)
-                if r["run"].startswith(args.own_prefix)
-            }
+    if delay:
         for name, test in (
             ("flagged at 500", lambda d: d == "500"),
             ("later or missed", lambda d: d != "500"),
@@ -134,6 +139,49 @@ def main() -> None:
     print("== paired, own detector minus SAC (the seeds SAC has)")
     print(f"  window {fmt([own[k][1] - sac[k][1] for k in with_sac])}")
     print(f"  first  {fmt([own[k][0] - sac[k][0] for k in with_sac])}")
+    if args.other:
+        with args.other.open() as f:
+            other = windows(list(csv.DictReader(f)), "combined", args.other_prefix)
+        versus(own, other, delay, _delays(args.other_switches, args.other_prefix))
+
+
+def _delays(path: Path, prefix: str) -> dict[Key, str]:
+    """(gravity, seed) -> the run's detection delay ('' where missed), from a switches CSV."""
+    if not path.exists():
+        return {}
+    with path.open() as f:
+        return {
+            (f"{float(r['gravity']):.2f}", int(r["seed"])): r["delay_steps"]
+            for r in csv.DictReader(f)
+            if r["run"].startswith(prefix)
+        }
+
+
+def versus(
+    own: dict[Key, tuple[float, float]],
+    other: dict[Key, tuple[float, float]],
+    delay: dict[Key, str],
+    other_delay: dict[Key, str],
+) -> None:
+    """Paired gaps own minus other, split by whether the two alarms came at the same step."""
+    pairs = sorted(k for k in own if k in other)
+    print("== paired, own detector minus the other detector")
+    print(f"  all             window {fmt([own[k][1] - other[k][1] for k in pairs])}")
+    print(f"  {'':15} first  {fmt([own[k][0] - other[k][0] for k in pairs])}")
+    same = [k for k in pairs if k in delay and k in other_delay and delay[k] == other_delay[k]]
+    differ = [k for k in pairs if k not in same]
+    equal = sum(own[k] == other[k] for k in same)
+    print(f"  same alarm step {len(same)} runs, {equal} with equal first and window values")
+    for k in differ:
+        gap = own[k][1] - other[k][1]
+        print(
+            f"  {k[0]:>5} s{k[1]}: delay {delay.get(k) or 'missed'} against "
+            f"{other_delay.get(k) or 'missed'}, window {own[k][1]:.1f} against {other[k][1]:.1f}"
+            f" ({gap:+.1f})"
+        )
+    if differ:
+        gaps = [own[k][1] - other[k][1] for k in differ]
+        print(f"  different alarm step: window {fmt(gaps)}, summed {sum(gaps):.1f}")
 
 
 if __name__ == "__main__":

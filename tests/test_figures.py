@@ -609,3 +609,27 @@ def test_refit_bound_script_takes_amdahl_on_the_measured_parts(root: str, tmp_pa
         [sys.executable, script, "report"], cwd=root, capture_output=True, text=True, check=True
     ).stdout
     assert [x for x in committed.splitlines() if not x.startswith("#")] == now.splitlines()
+
+
+def test_fig7_detector_gap_pairs_two_detectors_and_splits_by_alarm_step(
+    root: str, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """``benchmarks/fig7_detector_gap.py --other``: own minus other per (gravity, seed); runs
+    whose alarms came at the same step are counted apart (with how many are equal), the
+    others listed with both delays and their gaps summed."""
+    import sys
+
+    sys.path.insert(0, f"{root}/benchmarks")
+    try:
+        from fig7_detector_gap import versus
+    finally:
+        sys.path.pop(0)
+    own = {("4.81", 0): (400.0, 700.0), ("6.81", 0): (500.0, 800.0), ("4.81", 1): (10.0, 90.0)}
+    other = {("4.81", 0): (400.0, 700.0), ("6.81", 0): (500.0, 760.0), ("4.81", 1): (10.0, 40.0)}
+    delay = {("4.81", 0): "500", ("6.81", 0): "500", ("4.81", 1): "500"}
+    other_delay = {("4.81", 0): "500", ("6.81", 0): "500", ("4.81", 1): ""}
+    versus(own, other, delay, other_delay)
+    out = capsys.readouterr().out
+    assert "same alarm step 2 runs, 1 with equal first and window values" in out
+    assert " 4.81 s1: delay 500 against missed, window 90.0 against 40.0 (+50.0)" in out
+    assert "different alarm step: window" in out and "summed 50.0" in out
