@@ -87,6 +87,45 @@ def two_episode(
     ]
 
 
+Series = list[tuple[int, list[float]]]
+
+
+def split_evidence(
+    evidence: Path, calibration: int = 10, lag: int = 5
+) -> tuple[dict[str, Series], dict[str, list[tuple[str, int, Series | None]]]]:
+    """The evidence table's stationary series and each change's first two episodes.
+
+    Returns:
+        ``(stationary, changes)``: per run, its standardised ``u`` series without a change
+        (a pretraining that several runs carry counted once: per seed and first scored
+        step, the longest copy); per shift, ``(run, change step, the first two scored
+        episodes after it)`` for every run with a change and a reference before it, the
+        episodes ``None`` where they do not both end within 500 steps of it.
+    """
+    runs: dict[str, list[dict[str, str]]] = defaultdict(list)
+    with evidence.open() as f:
+        for r in csv.DictReader(f):
+            runs[r["run"]].append(r)
+    # (seed, first scored step) -> (run, its stationary u series), the longest copy
+    stationary: dict[tuple[str, int], tuple[str, Series]] = {}
+    changes: dict[str, list[tuple[str, int, Series | None]]] = defaultdict(list)
+    for name, rows in sorted(runs.items()):
+        change = int(float(rows[0]["change_step"])) if rows[0]["change_step"] else None
+        series = standardised(rows, calibration, lag)
+        if not series:
+            continue
+        before = [(s, u) for s, u in series if change is None or s <= change]
+        key = (rows[0]["seed"], series[0][0])
+        if len(before) >= 2 and len(before) > len(stationary.get(key, ("", []))[1]):
+            stationary[key] = (name, before)
+        if change is None or not before:
+            continue
+        after = [(s, u) for s, u in series if s > change][:2]
+        late = len(after) < 2 or after[1][0] > change + WITHIN
+        changes[rows[0]["shift"]].append((name, change, None if late else after))
+    return dict(stationary.values()), dict(changes)
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--evidence", type=Path, default=Path("docs/results/data/evidence_cpu.csv"))
@@ -98,30 +137,13 @@ def main() -> None:
     def pairs(series: list[tuple[int, list[float]]]) -> list[tuple[int, float]]:
         return two_episode(series, args.statistic)
 
-    runs: dict[str, list[dict[str, str]]] = defaultdict(list)
-    with args.evidence.open() as f:
-        for r in csv.DictReader(f):
-            runs[r["run"]].append(r)
-    # (seed, first scored step) -> (run, its stationary u series), the longest copy
-    stationary: dict[tuple[str, int], tuple[str, list[tuple[int, list[float]]]]] = {}
+    stationary_of, firsts = split_evidence(args.evidence, args.calibration, args.lag)
+    stationary = {name: (name, series) for name, series in stationary_of.items()}
     changes: dict[str, list[tuple[str, int, float | None]]] = defaultdict(list)
-    for name, rows in sorted(runs.items()):
-        change = int(float(rows[0]["change_step"])) if rows[0]["change_step"] else None
-        series = standardised(rows, args.calibration, args.lag)
-        if not series:
-            continue
-        before = [(s, u) for s, u in series if change is None or s <= change]
-        key = (rows[0]["seed"], series[0][0])
-        if len(before) >= 2 and len(before) > len(stationary.get(key, ("", []))[1]):
-            stationary[key] = (name, before)
-        if change is None or not before:
-            continue
-        after = [(s, u) for s, u in series if s > change][:2]
-        late = len(after) < 2 or after[1][0] > change + WITHIN
-        t = None if late else pairs(after)[0][1]
-        changes[rows[0]["shift"]].append((name, change, t))
+    for shift, entries in firsts.items():
+        for name, change, after in entries:
+            changes[shift].append((name, change, None if after is None else pairs(after)[0][1]))
     windows = [t for _, series in stationary.values() for _, t in pairs(series)]
-    stationary_of = dict(stationary.values())
     per_run = sorted(
         ((max(t for _, t in pairs(s)), name, len(s)) for name, s in stationary.values()),
         reverse=True,

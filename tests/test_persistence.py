@@ -228,3 +228,26 @@ def test_the_recipe_keys_reach_it_and_it_warm_starts(root: str) -> None:
     )  # fmt: skip
     done = warm_start(det, held_out_transitions(data, t % 2 == 0), episode_steps=10)
     assert done.episodes == 4 and done.calibrated and det.calibrated, done
+
+
+def test_combining_the_persistent_evidence_over_dimensions_and_its_report_is_current(
+    root: str,
+) -> None:
+    """``benchmarks/persistence_combine.py``: ``p_d`` is the smaller magnitude where two
+    episodes share a sign (0 where not), each combination adds it up as named, and the
+    committed report is what the script prints today."""
+    import sys
+
+    from test_bias import _report_is_current
+
+    sys.path.insert(0, f"{root}/benchmarks")
+    try:
+        from persistence_combine import COMBINE, per_dim
+    finally:
+        sys.path.pop(0)
+    p = per_dim([5.0, -3.0, 2.0, 1.0], [4.0, -6.0, -2.0, 3.0])
+    assert p == [4.0, 3.0, 0.0, 1.0]
+    assert COMBINE["largest"](p) == 4.0 and COMBINE["norm"](p) == pytest.approx(26**0.5)
+    assert COMBINE["top 2"](p) == 7.0 and COMBINE["top 3"](p) == 8.0 and COMBINE["sum"](p) == 8.0
+    out = _report_is_current(root, "persistence-combine.txt", "persistence_combine.py")
+    assert out.splitlines()[-5].startswith("largest")
