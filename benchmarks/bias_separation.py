@@ -138,14 +138,13 @@ def main() -> None:
         return two_episode(series, args.statistic)
 
     stationary_of, firsts = split_evidence(args.evidence, args.calibration, args.lag)
-    stationary = {name: (name, series) for name, series in stationary_of.items()}
     changes: dict[str, list[tuple[str, int, float | None]]] = defaultdict(list)
     for shift, entries in firsts.items():
         for name, change, after in entries:
             changes[shift].append((name, change, None if after is None else pairs(after)[0][1]))
-    windows = [t for _, series in stationary.values() for _, t in pairs(series)]
+    windows = [t for series in stationary_of.values() for _, t in pairs(series)]
     per_run = sorted(
-        ((max(t for _, t in pairs(s)), name, len(s)) for name, s in stationary.values()),
+        ((max(t for _, t in pairs(s)), name, len(s)) for name, s in stationary_of.items()),
         reverse=True,
     )
     print(
@@ -154,7 +153,7 @@ def main() -> None:
         f"before the newest {args.lag})"
     )
     print(
-        f"\nstationary: {len(windows)} two-episode windows of {len(stationary)} runs' evidence "
+        f"\nstationary: {len(windows)} two-episode windows of {len(stationary_of)} runs' evidence "
         f"({sum(n for *_, n in per_run) * 250:,} steps scored); largest T per run, highest "
         "first (run, scored episodes):"
     )

@@ -16,7 +16,8 @@ and against SAC (on the seeds SAC has). With ``--other`` (another detector's run
 same protocol, e.g. the bias detector's), also the paired gap own minus other, split by
 whether the two alarms came at the same step: runs that alarm at the same step on the same
 kernels are the same run from the change to the end (the detector decides nothing else),
-so those gaps are 0, which the report checks. ``docs/results.md`` (Fig. 7, detectors)
+so their values should be equal: the report counts those that are and lists any that
+are not. ``docs/results.md`` (Fig. 7, detectors)
 quotes this output; the report is ``benchmarks/results/fig7-detector-gap.txt``.
 """
 
@@ -172,12 +173,18 @@ def versus(
     differ = [k for k in pairs if k not in same]
     equal = sum(own[k] == other[k] for k in same)
     print(f"  same alarm step {len(same)} runs, {equal} with equal first and window values")
+    for k in same:
+        if own[k] != other[k]:
+            print(f"  {k[0]:>5} s{k[1]}: same alarm step, values {own[k]} against {other[k]}")
+
+    def shown(d: dict[Key, str], k: Key) -> str:
+        return "unknown" if k not in d else d[k] or "missed"
+
     for k in differ:
         gap = own[k][1] - other[k][1]
         print(
-            f"  {k[0]:>5} s{k[1]}: delay {delay.get(k) or 'missed'} against "
-            f"{other_delay.get(k) or 'missed'}, window {own[k][1]:.1f} against {other[k][1]:.1f}"
-            f" ({gap:+.1f})"
+            f"  {k[0]:>5} s{k[1]}: delay {shown(delay, k)} against {shown(other_delay, k)}, "
+            f"window {own[k][1]:.1f} against {other[k][1]:.1f} ({gap:+.1f})"
         )
     if differ:
         gaps = [own[k][1] - other[k][1] for k in differ]

@@ -633,3 +633,21 @@ def test_fig7_detector_gap_pairs_two_detectors_and_splits_by_alarm_step(
     assert "same alarm step 2 runs, 1 with equal first and window values" in out
     assert " 4.81 s1: delay 500 against missed, window 90.0 against 40.0 (+50.0)" in out
     assert "different alarm step: window" in out and "summed 50.0" in out
+
+
+def test_the_persistent_detector_gap_report_is_current(root: str) -> None:
+    """``benchmarks/results/fig7-persistent-gap.txt`` is what ``fig7_detector_gap.py``
+    prints today on the committed rows of the combined agent on the persistence detector,
+    paired with the oracle and with the same runs on the bias detector."""
+    import subprocess
+    import sys
+
+    report = Path(root, "benchmarks/results/fig7-persistent-gap.txt").read_text()
+    args = report.splitlines()[0].removeprefix("# python ").split()
+    assert args[0] == "benchmarks/fig7_detector_gap.py" and "--other" in args
+    out = subprocess.run(
+        [sys.executable, *args], cwd=root, capture_output=True, text=True, check=True
+    ).stdout
+    body = [line for line in report.splitlines() if not line.startswith("#")]
+    assert body == [line for line in out.splitlines() if not line.startswith("#")]
+    assert "same alarm step" in out

@@ -245,9 +245,9 @@ def test_combining_the_persistent_evidence_over_dimensions_and_its_report_is_cur
         from persistence_combine import COMBINE, per_dim
     finally:
         sys.path.pop(0)
-    p = per_dim([5.0, -3.0, 2.0, 1.0], [4.0, -6.0, -2.0, 3.0])
-    assert p == [4.0, 3.0, 0.0, 1.0]
-    assert COMBINE["largest"](p) == 4.0 and COMBINE["norm"](p) == pytest.approx(26**0.5)
-    assert COMBINE["top 2"](p) == 7.0 and COMBINE["top 3"](p) == 8.0 and COMBINE["sum"](p) == 8.0
+    p = per_dim([5.0, -3.0, 2.0, 1.0, 0.5], [4.0, -6.0, -2.0, 3.0, 2.0])
+    assert p == [4.0, 3.0, 0.0, 1.0, 0.5]
+    assert COMBINE["largest"](p) == 4.0 and COMBINE["norm"](p) == pytest.approx(26.25**0.5)
+    assert COMBINE["top 2"](p) == 7.0 and COMBINE["top 3"](p) == 8.0 and COMBINE["sum"](p) == 8.5
     out = _report_is_current(root, "persistence-combine.txt", "persistence_combine.py")
     assert out.splitlines()[-5].startswith("largest")

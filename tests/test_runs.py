@@ -185,3 +185,13 @@ def test_host_info_names_the_kernel_override(monkeypatch: pytest.MonkeyPatch) ->
     assert host_info()["aten_cpu_capability"] == "avx2"
     monkeypatch.delenv("ATEN_CPU_CAPABILITY")
     assert host_info()["aten_cpu_capability"] is None
+    # torch reads the override when it starts: a fresh process records the lower level
+    code = "import json; from fastslow.experiments.rundir import host_info; "
+    code += "print(json.dumps(host_info()))"
+    env = {**os.environ, "ATEN_CPU_CAPABILITY": "avx2"}
+    out = subprocess.run(
+        [sys.executable, "-c", code], env=env, capture_output=True, text=True, check=True
+    ).stdout
+    host = json.loads(out)
+    assert host["aten_cpu_capability"] == "avx2"
+    assert host["cpu_capability"] in ("AVX2", "DEFAULT")  # AVX2, or less where the CPU lacks it

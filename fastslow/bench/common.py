@@ -73,7 +73,11 @@ class Result:
 
 
 def machine_info() -> dict[str, object]:
-    """Date, source (``{commit, dirty}``), cores, CPU, torch, threads and device of this run."""
+    """Date, source (``{commit, dirty}``), cores, torch, threads, device and host of this run.
+
+    The host is :func:`~fastslow.experiments.rundir.host_info`: the CPU, torch's kernel
+    level and the ``ATEN_CPU_CAPABILITY`` override, if any.
+    """
     return {
         "date": datetime.datetime.now(datetime.timezone.utc).isoformat(timespec="seconds"),
         "source": source_commit(),

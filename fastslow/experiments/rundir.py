@@ -70,11 +70,13 @@ def host_info() -> dict[str, Any]:
     """The CPU a run computes on and the kernels torch picked for it.
 
     ``{"cpu": cpu_model(), "cpu_capability": "AVX512" | "AVX2" | ..., "aten_cpu_capability":
-    <the ATEN_CPU_CAPABILITY variable, or None>}``. Recorded in ``run.json`` at the start and
-    at each resume, beside the commit, because the kernels are part of what a run's numbers
-    depend on: the same commit, recipe and seed give other numbers from the first update on
-    with torch's AVX-512 kernels than with its AVX2 ones, and ``ATEN_CPU_CAPABILITY=avx2``
-    on an AVX-512 host reproduces an AVX2 run exactly (``benchmarks/kernel_identity.py``;
+    <the ATEN_CPU_CAPABILITY variable, or None>}``; ``cpu_capability`` is the level of
+    torch's own (ATen) kernels (the BLAS and oneDNN libraries it calls choose theirs
+    themselves). Recorded in ``run.json`` at the start and at each resume, beside the
+    commit, because the kernels are part of what a run's numbers depend on: the same
+    commit, recipe and seed gave other evaluations (from the first one on) with torch's
+    AVX-512 kernels than with its AVX2 ones on an AMD EPYC, and ``ATEN_CPU_CAPABILITY=avx2``
+    there reproduced a committed run bit for bit (``benchmarks/kernel_identity.py``;
     docs/runs.md, "Reproducing a run exactly").
 
     Examples:
