@@ -144,6 +144,10 @@ def main() -> None:
         with args.other.open() as f:
             other = windows(list(csv.DictReader(f)), "combined", args.other_prefix)
         versus(own, other, delay, _delays(args.other_switches, args.other_prefix))
+        both = sorted(k for k in own if k in other and k in oracle)
+        print("== the same pairs, each detector minus oracle")
+        print(f"  own detector    window {fmt([own[k][1] - oracle[k][1] for k in both])}")
+        print(f"  other detector  window {fmt([other[k][1] - oracle[k][1] for k in both])}")
 
 
 def _delays(path: Path, prefix: str) -> dict[Key, str]:
