@@ -13,7 +13,8 @@ For each way of combining ``p`` over the dimensions — the largest (the detecto
 Euclidean norm, the sum of the two or three largest, the sum of all — this script takes the
 threshold that alarms in no stationary run of the seeds it was chosen on (``--chosen``,
 seeds 0–11: just above their largest value), and counts, on those seeds and on the held-out
-ones (``--heldout``, seeds 12–17), the gravity changes at 30,000 above it (flagged within
+ones (``--heldout``, seeds 12–17, looked at before this was written, and 18–19, run
+after it), the gravity changes at 30,000 above it (flagged within
 500 steps) and the stationary runs reaching it (false alarms). The stationary runs and the
 changes are those of ``benchmarks/bias_separation.py``. Report:
 ``benchmarks/results/persistence-combine.txt``.
