@@ -23,6 +23,7 @@ from fastslow.config.detectors import (
     LearnedDetectorConfig,
     MBCDConfig,
     PersistenceDetectorConfig,
+    RescoredDetectorConfig,
     SwitchingConfig,
 )
 from fastslow.config.env import AgentConfig, EnvConfig, ShiftConfig
@@ -48,6 +49,7 @@ __all__ = [
     "ModelConfig",
     "PersistenceDetectorConfig",
     "PlannerConfig",
+    "RescoredDetectorConfig",
     "RunConfig",
     "SACConfig",
     "ShiftConfig",

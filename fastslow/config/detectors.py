@@ -1,4 +1,4 @@
-"""The ``switching`` section and its detectors' subsections (mbcd, learned, bias, persistent)."""
+"""The ``switching`` section and its detectors' subsections (mbcd, learned, bias, ...)."""
 
 from __future__ import annotations
 
@@ -126,10 +126,47 @@ class PersistenceDetectorConfig:
 
 
 @dataclass
+class RescoredDetectorConfig:
+    """The re-scored persistence detector (fastslow.switching.RescoredDetector)."""
+
+    calibration_episodes: int = _f(
+        20,
+        help="Recorded episodes before the decided pair that make the reference, re-scored "
+        "with the pair by the model of the pair's start (the first decision comes "
+        "calibration_episodes + 2 episodes after the model is fitted, and after each "
+        "alarm again).",
+        ge=2,
+    )
+    gate: float = _gate()
+    min_share: float = _min_share()
+    min_reference: int = _f(
+        10, help="The fewest reference episodes with evidence that a decision needs.", ge=2
+    )
+    threshold: float = _f(
+        4.0,
+        help="A change where, in some dimension, the last two episodes' standardised mean "
+        "residuals have the same sign and both exceed this (chosen on the re-scored "
+        "checkpoints of seeds 8-20: benchmarks/rescored_checkpoints.py, docs/fast_slow.md).",
+        gt=0,
+    )
+
+    def _check(self) -> list[tuple[str, str]]:
+        if self.min_reference > self.calibration_episodes:
+            return [
+                (
+                    "min_reference",
+                    f"{self.min_reference} exceeds calibration_episodes "
+                    f"({self.calibration_episodes})",
+                )
+            ]
+        return []
+
+
+@dataclass
 class SwitchingConfig:
     """When to switch from fast to slow and back (Algorithm 1)."""
 
-    detector: Literal["oracle", "learned", "mbcd", "bias", "persistent"] = _f(
+    detector: Literal["oracle", "learned", "mbcd", "bias", "persistent", "rescored"] = _f(
         "oracle",
         help="Change detector: `oracle` reads the env.shifts schedule (the paper's "
         "setting); `learned` runs a CUSUM on the model's mean surprise per episode "
@@ -140,10 +177,12 @@ class SwitchingConfig:
         "fastslow.switching.BiasDetector; its keys: switching.bias); `persistent` alarms "
         "where one dimension's standardised residual bias keeps its sign over two "
         "episodes (beyond the paper, experimental; fastslow.switching.PersistenceDetector; "
-        "its keys: switching.persistent).",
+        "its keys: switching.persistent); `rescored` applies that rule to evidence one "
+        "lagged model scores, its reference re-scored with the pair (beyond the paper, "
+        "experimental; fastslow.switching.RescoredDetector; its keys: switching.rescored).",
         paper="Sec. IV-D (oracle); Sec. VI names detection as open",
     )
-    watch: list[Literal["learned", "mbcd", "bias", "persistent", "evidence"]] = _f(
+    watch: list[Literal["learned", "mbcd", "bias", "persistent", "rescored", "evidence"]] = _f(
         factory=list,
         help="Detectors that only watch the training env, beside the agent's own, on any "
         "model-based agent: each scores every real transition with the agent's model, "
@@ -151,7 +190,7 @@ class SwitchingConfig:
         "(fastslow.switching.DetectorWatch; how detectors are measured, "
         "docs/fast_slow.md). Each kind's settings are its own section's (switching.mbcd, "
         "switching.learned with switching.calibration_episodes, switching.bias, "
-        "switching.persistent). "
+        "switching.persistent, switching.rescored). "
         "`evidence` never alarms: it logs each episode's mean signed residuals, novelty "
         "and surprise (fastslow.switching.EvidenceRecorder), to design detectors on.",
     )
@@ -180,6 +219,10 @@ class SwitchingConfig:
     persistent: PersistenceDetectorConfig = _f(
         factory=PersistenceDetectorConfig,
         help="Persistence detector (switching.detector: persistent).",
+    )
+    rescored: RescoredDetectorConfig = _f(
+        factory=RescoredDetectorConfig,
+        help="Re-scored persistence detector (switching.detector: rescored).",
     )
     learned: LearnedDetectorConfig = _f(
         factory=LearnedDetectorConfig,

@@ -45,6 +45,7 @@ from fastslow.switching.bias import BiasDetector
 from fastslow.switching.detectors import DetectorTransform
 from fastslow.switching.evidence import EvidenceRecorder
 from fastslow.switching.persistence import PersistenceDetector
+from fastslow.switching.rescored import RescoredDetector
 from fastslow.switching.watch import DetectorWatch
 from fastslow.timing import Stopwatch
 
@@ -150,6 +151,13 @@ WIRING: dict[Callable[..., Any], dict[str, str]] = {
         "gate": "switching.persistent.gate",
         "min_share": "switching.persistent.min_share",
         "threshold": "switching.persistent.threshold",
+    },
+    RescoredDetector: {
+        "calibration_episodes": "switching.rescored.calibration_episodes",
+        "gate": "switching.rescored.gate",
+        "min_share": "switching.rescored.min_share",
+        "min_reference": "switching.rescored.min_reference",
+        "threshold": "switching.rescored.threshold",
     },
     EpisodeErrorDetector: {
         "calibration_episodes": "switching.calibration_episodes",
@@ -302,6 +310,8 @@ def make_detector(cfg: Config, kind: str | None = None) -> DetectorTransform:
         return construct(cfg, BiasDetector)
     if kind == "persistent":
         return construct(cfg, PersistenceDetector)
+    if kind == "rescored":
+        return construct(cfg, RescoredDetector)
     return construct(cfg, EpisodeErrorDetector)
 
 

@@ -8,6 +8,7 @@ from fastslow.switching.learned import EpisodeErrorDetector, ModelErrorDetector,
 from fastslow.switching.mbcd import MBCDDetector, mbcd_evidence
 from fastslow.switching.persistence import PersistenceDetector
 from fastslow.switching.policy import FastSlowPolicy
+from fastslow.switching.rescored import RescoredDetector
 from fastslow.switching.warm import WarmStart, held_out_transitions, warm_start
 from fastslow.switching.watch import DetectorWatch
 
@@ -22,6 +23,7 @@ __all__ = [
     "ModelErrorDetector",
     "OracleDetector",
     "PersistenceDetector",
+    "RescoredDetector",
     "SlowPhase",
     "SwitchBack",
     "WarmStart",

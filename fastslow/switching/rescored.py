@@ -1,0 +1,267 @@
+"""A persistence detector whose reference is re-scored by the model that scores the pair.
+
+Beyond the paper (experimental). :class:`~fastslow.switching.PersistenceDetector` compares
+each episode's novelty-gated mean signed residual with a reference of earlier episodes
+*as they were scored then*, each by the model of its own time. On HalfCheetah two things
+weaken it (``benchmarks/rescored_checkpoints.py``, which re-scores the real transitions
+of the committed runs' checkpoints):
+
+* the reference's spread is partly the spread *between models* — the model is refitted
+  after every episode, and each refit moves its bias a little — not only between
+  episodes (on seed 18 the logged reference's spread in the dimension gravity moves is
+  0.069, the same episodes scored by one model 0.040);
+* the model refitted after the first episode of a change has absorbed part of it before
+  the second is scored (seed 18, g = 6.81: 0.32 then 0.20 live; 0.32 then 0.35 scored
+  by the model of before the change).
+
+This detector scores everything one decision reads with **one model**: at the end of
+episode ``k`` the model as it was when episode ``k - 1`` began (a copy the detector keeps:
+it has seen neither ``k - 1`` nor ``k``) re-scores the raw transitions of the
+``calibration_episodes`` episodes before ``k - 1`` (the reference: data that model was
+fitted on) and of the pair ``k - 1``, ``k``. Per dimension it standardises the pair's
+gated means by the reference's mean and spread, ``u_d = (m_d - a_d) / b_d``, and raises a
+change where both ``|u_d|`` exceed ``threshold`` with the same sign (the persistence rule;
+the statistic is the larger over dimensions of the smaller ``|u_d|`` where the signs agree,
+else 0). A change that starts at an episode's start is first decided on two episodes
+after it (500 real steps at HalfCheetah's 250-step episodes).
+
+The evidence per transition is :func:`~fastslow.switching.evidence.residual_evidence`
+(``x = (s' - s, r)``, elites' mean, total variance) with the novelty gate; an episode
+with fewer than ``min_share`` gated transitions carries no evidence (a pair with one
+such episode is not decided; the reference keeps the others and needs at least
+``min_reference`` of them). It records only while armed (the agent's fitted model given,
+:meth:`DetectorWatch.arm <fastslow.switching.watch.DetectorWatch.arm>`), so its first
+decision comes ``calibration_episodes + 2`` episodes after arming, and after an alarm it
+forgets every recorded episode (the reference must be the new dynamics') and waits as
+long again.
+
+Cost: it keeps the raw transitions of ``calibration_episodes + 2`` episodes and two
+copies of the model's weights (in its checkpointed state: about 3 MB for HalfCheetah's
+ensemble), and scores ``(calibration_episodes + 2) x`` an episode's transitions once per
+episode, at its end; the live model is not evaluated per step.
+"""
+
+from __future__ import annotations
+
+import copy
+import dataclasses
+import math
+from typing import Any
+
+import torch
+from tensordict import TensorDictBase
+
+from fastslow import keys
+from fastslow.models import GaussianEnsemble
+from fastslow.switching.detectors import DetectorTransform, PerEnv, env_count, reset_mask
+from fastslow.switching.evidence import residual_evidence
+
+__all__ = ["RescoredDetector", "RescoredState"]
+
+
+@dataclasses.dataclass
+class RescoredState:
+    """One env's state: recorded episodes, the model copies, the last statistic, alarms."""
+
+    #: The last ``calibration_episodes + 2`` recorded episodes, oldest first, each
+    #: ``[steps, obs + act + obs + 1]`` (``observation, action, next observation,
+    #: reward``) on the CPU.
+    episodes: list[torch.Tensor] = dataclasses.field(default_factory=list)
+    #: The current episode's transitions so far.
+    current: list[torch.Tensor] = dataclasses.field(default_factory=list)
+    #: Whether the current episode is recorded (it began with the model armed).
+    recording: bool = False
+    #: Whether the current episode has had its first step.
+    started: bool = False
+    #: The model's weights when the previous and the current recorded episode began.
+    previous_weights: dict[str, torch.Tensor] | None = None
+    current_weights: dict[str, torch.Tensor] | None = None
+    #: The observation's width (splits a recorded row).
+    obs_dim: int = 0
+    statistic: float = 0.0
+    decisions: int = 0  # pairs decided
+    alarms: list[int] = dataclasses.field(default_factory=list)
+    seen: int = 0  # episodes recorded
+
+    def forget(self) -> None:
+        """Forget the recorded episodes and the statistic (after an alarm)."""
+        self.episodes, self.statistic = [], 0.0
+
+
+def _weights(model: GaussianEnsemble) -> dict[str, torch.Tensor]:
+    return {k: v.detach().to("cpu", copy=True) for k, v in model.state_dict().items()}
+
+
+class RescoredDetector(DetectorTransform):
+    """The persistence rule on evidence that one lagged model scores (module docstring).
+
+    Writes ``change`` and ``change_score`` (the last decision's statistic) like the other
+    detectors; per-env state; never alarms before ``model`` is set.
+
+    Args:
+        model: The dynamics model (may be set later through :attr:`model`).
+        calibration_episodes: Recorded episodes before the pair that make the reference.
+        gate: A transition counts where its novelty ratio is below this.
+        min_share: Episodes with a smaller share of gated transitions carry no evidence.
+        min_reference: The fewest reference episodes with evidence a decision needs.
+        threshold: Both episodes' ``|u_d|`` must exceed this, with the same sign.
+
+    Examples:
+        >>> import torch
+        >>> from torchrl.envs import GymEnv, TransformedEnv
+        >>> torch.manual_seed(0)  # doctest: +ELLIPSIS
+        <torch._C.Generator object at ...>
+        >>> model = GaussianEnsemble(3, 1, members=3, elites=2, hidden_size=8)
+        >>> det = RescoredDetector(model, calibration_episodes=3, min_reference=2, gate=1e9)
+        >>> env = TransformedEnv(GymEnv("Pendulum-v1", max_episode_steps=20), det)
+        >>> _ = env.rollout(120, break_when_any_done=False)
+        >>> det.seen, det.calibrated  # six 20-step episodes recorded
+        (6, True)
+    """
+
+    def __init__(
+        self,
+        model: GaussianEnsemble | None = None,
+        *,
+        calibration_episodes: int = 20,
+        gate: float = 1.0,
+        min_share: float = 0.5,
+        min_reference: int = 10,
+        threshold: float = 4.0,
+    ) -> None:
+        super().__init__(
+            in_keys=[keys.OBSERVATION, keys.ACTION], out_keys=[keys.CHANGE, keys.CHANGE_SCORE]
+        )
+        if not 2 <= min_reference <= calibration_episodes:
+            raise ValueError(
+                f"RescoredDetector: need 2 <= min_reference <= calibration_episodes, got "
+                f"min_reference={min_reference}, calibration_episodes={calibration_episodes}"
+            )
+        self.model = model
+        self.calibration_episodes, self.min_reference = calibration_episodes, min_reference
+        self.gate, self.min_share, self.threshold = gate, min_share, threshold
+        self.envs: PerEnv[RescoredState] = PerEnv(
+            RescoredState, lambda c: c.seen == 0 and not c.current
+        )
+        self.__dict__["_scorer"] = None  # a copy of the model's module: not a submodule
+
+    # env 0's state, the one env of an unbatched env
+    statistic = property(lambda self: self.envs[0].statistic)
+    alarms = property(lambda self: self.envs[0].alarms)
+    seen = property(lambda self: self.envs[0].seen)
+    decisions = property(lambda self: self.envs[0].decisions)
+
+    @property
+    def calibrated(self) -> bool:
+        """Whether env 0 has recorded enough episodes for a decision."""
+        return len(self.envs[0].episodes) >= self.calibration_episodes + 2
+
+    def warm_episodes(self, episode_steps: int) -> int:
+        """Recent episodes a warm start replays: the reference and the pair."""
+        return self.calibration_episodes + 2
+
+    def get_extra_state(self) -> dict[str, Any]:  # noqa: D102 (nn.Module state hook)
+        return {"envs": [dataclasses.asdict(c) for c in self.envs]}
+
+    def set_extra_state(self, state: dict[str, Any]) -> None:  # noqa: D102
+        self.envs.replace([RescoredState(**copy.deepcopy(c)) for c in state["envs"]])
+
+    def recalibrate(self) -> None:
+        """Forget every env's recorded episodes."""
+        for c in self.envs:
+            c.forget()
+
+    def _score(self, weights: dict[str, torch.Tensor], c: RescoredState) -> list[tuple]:
+        """Each recorded episode's ``(gated mean, share)`` under the model of ``weights``."""
+        model = self.model
+        assert model is not None
+        scorer = self.__dict__["_scorer"]
+        if scorer is None:
+            scorer = self.__dict__["_scorer"] = copy.deepcopy(model).requires_grad_(False)
+        scorer.load_state_dict(weights)
+        device = model.in_mean.device
+        rows = torch.cat(c.episodes).to(device)
+        o = c.obs_dim
+        a = rows.shape[-1] - 2 * o - 1
+        residual, novelty = residual_evidence(
+            scorer, rows[:, :o], rows[:, o : o + a], rows[:, o + a : -1], rows[:, -1:]
+        )
+        out = []
+        for r, nov in zip(
+            residual.double().split([len(e) for e in c.episodes]),
+            novelty.split([len(e) for e in c.episodes]),
+            strict=True,
+        ):
+            gated = nov < self.gate
+            share = float(gated.double().mean())
+            ok = share >= self.min_share and bool(gated.any()) and bool(r[gated].isfinite().all())
+            out.append((r[gated].mean(0) if ok else None, share))
+        return out
+
+    def _decide(self, c: RescoredState) -> bool:
+        """The persistence rule on the last two recorded episodes (module docstring)."""
+        scored = self._score(c.previous_weights, c)  # type: ignore[arg-type]
+        reference = [m for m, _ in scored[: self.calibration_episodes] if m is not None]
+        (a, _), (b, _) = scored[-2], scored[-1]
+        if a is None or b is None or len(reference) < self.min_reference:
+            c.statistic = 0.0
+            return False
+        c.decisions += 1
+        ref = torch.stack(reference)
+        mean, std = ref.mean(0), ref.std(0).clamp_min(1e-3)
+        ua, ub = (a - mean) / std, (b - mean) / std
+        both = torch.where(ua * ub > 0, torch.minimum(ua.abs(), ub.abs()), torch.zeros_like(ua))
+        c.statistic = float(both.max())
+        return c.statistic > self.threshold
+
+    def _reset(
+        self, tensordict: TensorDictBase, tensordict_reset: TensorDictBase
+    ) -> TensorDictBase:
+        n = env_count(tensordict_reset)
+        self.envs.resize(n, type(self).__name__)
+        for c, reset in zip(self.envs, reset_mask(tensordict, n), strict=True):
+            if reset:
+                c.current, c.started, c.recording = [], False, False
+        return self._write(tensordict_reset, [False] * n, [c.statistic for c in self.envs])
+
+    @torch.no_grad()
+    def _step(self, tensordict: TensorDictBase, next_tensordict: TensorDictBase) -> TensorDictBase:
+        n = env_count(next_tensordict)
+        self.envs.resize(n, type(self).__name__)
+        obs, act, nxt, rew = (
+            t.detach().to("cpu", torch.float32)
+            for t in self._transitions(tensordict, next_tensordict, n)
+        )
+        rows = torch.cat([obs, act, nxt, rew], -1)
+        done = next_tensordict.get(keys.DONE, None)
+        ends = [False] * n if done is None else done.reshape(n, -1).any(-1).tolist()
+        flags, scores = [], []
+        for i, (c, end) in enumerate(zip(self.envs, ends, strict=True)):
+            if not c.started:  # the episode's first step: the model as it begins it
+                c.started = True
+                c.recording = self.model is not None
+                if c.recording:
+                    c.previous_weights, c.current_weights = (
+                        c.current_weights,
+                        _weights(self.model),  # type: ignore[arg-type]
+                    )
+                    c.obs_dim = obs.shape[-1]
+            if c.recording and math.isfinite(float(rows[i].sum())):
+                c.current.append(rows[i])
+            flag = False
+            if end:
+                if c.recording and c.current:
+                    c.episodes = [*c.episodes, torch.stack(c.current)]
+                    c.episodes = c.episodes[-(self.calibration_episodes + 2) :]
+                    c.seen += 1
+                    if len(c.episodes) >= self.calibration_episodes + 2 and (
+                        c.previous_weights is not None
+                    ):
+                        flag = self._decide(c)
+                c.current, c.started, c.recording = [], False, False
+            flags.append(flag)
+            scores.append(c.statistic)
+            if flag:  # the alarm's statistic is written; then it waits to recalibrate
+                c.alarms.append(c.seen)
+                c.forget()
+        return self._write(next_tensordict, flags, scores)
