@@ -76,7 +76,7 @@ def feed(det: RescoredDetector, rows: TensorDictBase) -> list[float]:
         ep.set(keys.EPISODE, torch.zeros(EPISODE, dtype=torch.long))
         before = det.decisions
         _replay(det, ep)
-        out.append(det.statistic if det.decisions > before else float("nan"))
+        out.append(det.envs[0].last_decision if det.decisions > before else float("nan"))
     return out
 
 

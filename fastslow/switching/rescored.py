@@ -80,6 +80,8 @@ class RescoredState:
     obs_dim: int = 0
     statistic: float = 0.0
     decisions: int = 0  # pairs decided
+    #: The last decided pair's statistic (kept after an alarm, unlike ``statistic``).
+    last_decision: float = 0.0
     alarms: list[int] = dataclasses.field(default_factory=list)
     seen: int = 0  # episodes recorded
 
@@ -211,7 +213,7 @@ class RescoredDetector(DetectorTransform):
         mean, std = ref.mean(0), ref.std(0).clamp_min(1e-3)
         ua, ub = (a - mean) / std, (b - mean) / std
         both = torch.where(ua * ub > 0, torch.minimum(ua.abs(), ub.abs()), torch.zeros_like(ua))
-        c.statistic = float(both.max())
+        c.statistic = c.last_decision = float(both.max())
         return c.statistic > self.threshold
 
     def _reset(
