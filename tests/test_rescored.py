@@ -1,0 +1,172 @@
+"""The re-scored persistence detector: one model scores the pair and its reference."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import pytest
+import torch
+from tensordict import TensorDict
+from test_detector import point_mass_shift_rollout
+from test_watch import _sac_run
+
+from fastslow.models import GaussianEnsemble
+from fastslow.switching import RescoredDetector
+from fastslow.switching.evidence import residual_evidence
+from fastslow.switching.warm import _replay
+
+#: The learning-agent runs: 1,200 steps of 50-step episodes hold 24, too few for the
+#: default reference (20 + the pair after arming at 500), so these use 6 (at least 4).
+SMALL = ("switching.rescored.calibration_episodes=6", "switching.rescored.min_reference=4")
+
+
+def _episodes(n: int, steps: int = 10, shift: float = 0.0, seed: int = 0) -> TensorDict:
+    """``n`` episodes of a 2-d system: ``s' = s + 0.1 a + shift`` plus noise."""
+    g = torch.Generator().manual_seed(seed)
+    t = n * steps
+    obs, act = torch.randn(t, 2, generator=g), torch.randn(t, 1, generator=g)
+    nxt = obs + 0.1 * act + shift + 0.01 * torch.randn(t, 2, generator=g)
+    return TensorDict(
+        {
+            "observation": obs, "action": act, "episode": torch.arange(t) // steps,
+            "next": {"observation": nxt, "reward": torch.zeros(t, 1),
+                     "done": (torch.arange(t) % steps == steps - 1).reshape(t, 1)},
+        },
+        [t],
+    )  # fmt: skip
+
+
+def _fitted() -> GaussianEnsemble:
+    from fastslow.models import EnsembleTrainer
+
+    torch.manual_seed(0)
+    model = GaussianEnsemble(2, 1, members=3, elites=2, hidden_size=16)
+    EnsembleTrainer(model, max_epochs=30).fit(
+        _episodes(40, seed=1), generator=torch.Generator().manual_seed(0)
+    )
+    return model
+
+
+@pytest.mark.parametrize(("seed", "gravity"), [(0, 3.0), (2, 15.0)])
+def test_flags_a_real_shift_on_a_fixed_policy_and_is_quiet_before(
+    seed: int, gravity: float
+) -> None:
+    """A model fitted to 1,000 random point-mass transitions, then 5,000 random steps with
+    gravity changed at 4,000. Measured at the defaults (seeds 0-3, g = 3, 15, 3, 15):
+    flagged at 4,100 (the change's second episode) in seeds 0, 1, 2; seed 3 missed (its
+    statistic 3.2 there against 4; the persistence detector's 3.3, which flags it at
+    4,300); nothing before in any (largest statistic 1.3-2.8)."""
+    td = point_mass_shift_rollout(lambda m: RescoredDetector(m), seed, gravity)
+    flags = (td["next", "change"].reshape(-1).nonzero().flatten() + 1).tolist()
+    assert flags == [4100], flags
+
+
+def test_the_pair_and_its_reference_are_scored_by_the_model_of_the_pairs_start() -> None:
+    """The live model's weights change before the pair's second episode ends (a refit):
+    the decision reads the copy taken when the first began, and equals that model's
+    gated means standardised by its re-scored reference."""
+    model = _fitted()
+    det = RescoredDetector(model, calibration_episodes=5, min_reference=3, gate=1e9)
+    data = torch.cat([_episodes(6, seed=2), _episodes(1, shift=0.05, seed=3)])
+    _replay(det, data[:60])  # 6 episodes: the reference and the pair's first
+    snapshot = {k: v.clone() for k, v in model.state_dict().items()}
+    with torch.no_grad():
+        for p in model.parameters():
+            p.add_(0.5)  # a refit between the pair's episodes
+    _replay(det, data[60:])
+    assert det.decisions == 1
+
+    twin = GaussianEnsemble(2, 1, members=3, elites=2, hidden_size=16)
+    twin.load_state_dict(snapshot)
+    means = []
+    for k in range(7):  # the 5 reference episodes (0-4) and the pair (5, 6)
+        ep = data[10 * k : 10 * (k + 1)]
+        r, _ = residual_evidence(
+            twin, ep["observation"], ep["action"], ep["next", "observation"], ep["next", "reward"]
+        )
+        means.append(r.double().mean(0))
+    ref = torch.stack(means[:5])
+    u = [(m - ref.mean(0)) / ref.std(0) for m in means[5:]]
+    # the pair: episode 5 (the first's snapshot) and 6; their `previous` model is `snapshot`
+    expected = torch.where(u[0] * u[1] > 0, torch.minimum(u[0].abs(), u[1].abs()), 0.0).max()
+    assert det.envs[0].last_decision == pytest.approx(float(expected), rel=1e-5)
+
+
+def test_a_shift_is_flagged_on_its_second_episode_and_then_it_recalibrates() -> None:
+    model = _fitted()
+    det = RescoredDetector(model, calibration_episodes=5, min_reference=3, gate=1e9)
+    _replay(det, _episodes(8, seed=2))
+    assert det.calibrated and det.alarms == []
+    flags = []
+    for k in range(2):
+        _replay(det, _episodes(1, shift=0.3, seed=10 + k))
+        flags.append(list(det.alarms))
+    assert flags == [[], [10]]  # its 10th recorded episode, the shift's second
+    assert not det.calibrated and det.statistic == 0.0 and det.envs[0].last_decision > 4
+
+
+def _steps(det: RescoredDetector, rows: TensorDict) -> None:
+    """Step ``det`` through ``rows`` as an env would: a reset after each episode's end."""
+    for i in range(len(rows)):
+        row = rows[i]
+        td = TensorDict({"observation": row["observation"], "action": row["action"]}, [])
+        det._step(td, row["next"])
+        if bool(row["next", "done"]):
+            det._reset(None, TensorDict({}, []))
+
+
+def test_its_state_survives_a_checkpoint_mid_episode() -> None:
+    model = _fitted()
+    det = RescoredDetector(model, calibration_episodes=5, min_reference=3, gate=1e9)
+    data = torch.cat([_episodes(8, seed=2), _episodes(2, shift=0.3, seed=5)])
+    _steps(det, data[:85])  # half-way through the shift's first episode
+    again = RescoredDetector(model, calibration_episodes=5, min_reference=3, gate=1e9)
+    again.load_state_dict(det.state_dict())
+    assert len(again.envs[0].current) == 5 and again.envs[0].previous_weights is not None
+    for d in (det, again):
+        _steps(d, data[85:])
+    assert det.alarms == again.alarms == [10]
+    assert det.envs[0].last_decision == again.envs[0].last_decision > 4
+
+
+@pytest.mark.parametrize(
+    ("shifts", "seed"), [("[{at_step: 900, gravity: 3.0}]", 0), ("[]", 3)], ids=["g3", "none"]
+)
+def test_a_learning_agents_novelty_raises_no_alarm_and_a_change_does(
+    shifts: str, seed: int, root: str, tmp_path: Path
+) -> None:
+    """Model-based SAC learning on the point mass, the detector watching (reference 6).
+    Measured (seeds 0-3): the change at 900 flagged at 1,000 (its second episode) in
+    seeds 0-2, missed in 3; with no change no alarm in any over 1,200 steps. Seed 3
+    without a change is where the surprise detector raised its false alarm."""
+    rows = _sac_run(
+        root,
+        tmp_path,
+        "rescored",
+        "switching.watch=[rescored]",
+        f"run.seed={seed}",
+        f"env.shifts={shifts}",
+        *SMALL,
+    )
+    alarms = [r["watch/rescored/alarm_at"] for r in rows if "watch/rescored/alarm_at" in r]
+    decided = [r for r in rows if r.get("watch/rescored/score", 0.0) > 0]
+    assert decided, "it never decided"
+    assert alarms == ([] if shifts == "[]" else [1000]), alarms
+
+
+def test_the_recipe_keys_reach_it_and_bad_ones_are_refused(root: str) -> None:
+    from fastslow.config import ConfigError, load_config
+    from fastslow.experiments.build import make_detector
+
+    cfg = load_config(
+        f"{root}/recipes/paper/fig7_sac_cpu.yaml",
+        ["switching.rescored.threshold=3.3", "switching.rescored.calibration_episodes=12"],
+    )
+    det = make_detector(cfg, "rescored")
+    assert isinstance(det, RescoredDetector)
+    assert (det.threshold, det.calibration_episodes, det.min_reference) == (3.3, 12, 10)
+    assert det.warm_episodes(250) == 14
+    with pytest.raises(ConfigError, match="min_reference"):
+        load_config(
+            f"{root}/recipes/paper/fig7_sac_cpu.yaml", ["switching.rescored.calibration_episodes=5"]
+        )
