@@ -8,11 +8,11 @@ of the committed runs' checkpoints):
 
 * the reference's spread is partly the spread *between models* — the model is refitted
   after every episode, and each refit moves its bias a little — not only between
-  episodes (on seed 18 the logged reference's spread in the dimension gravity moves is
-  0.069, the same episodes scored by one model 0.040);
-* the model refitted after the first episode of a change has absorbed part of it before
-  the second is scored (seed 18, g = 6.81: 0.32 then 0.20 live; 0.32 then 0.35 scored
-  by the model of before the change).
+  episodes (on seed 18, in the dimension gravity moves most, the logged 35 episodes'
+  spread is 0.069, the last 10 scored by one model 0.040; less on all 13 seeds);
+* the model refitted after the first episode of a change can absorb part of it before
+  the second is scored (seed 18, g = 6.81: that episode's gated mean +0.199 as logged,
+  +0.352 scored by the model of before the change; higher so on 9 of 13 seeds).
 
 This detector scores everything one decision reads with **one model**: at the end of
 episode ``k`` the model as it was when episode ``k - 1`` began (a copy the detector keeps:
