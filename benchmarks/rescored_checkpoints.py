@@ -113,7 +113,11 @@ def main() -> None:
     h, n = args.threshold, args.calibration_episodes
 
     def detector(model: GaussianEnsemble) -> RescoredDetector:
-        return RescoredDetector(model, threshold=h, calibration_episodes=n)
+        # the statistic against the fixed threshold: the adaptive one (calibration_decisions,
+        # margin) needs the decisions of a whole run, which the checkpoints do not hold
+        return RescoredDetector(
+            model, threshold=h, calibration_episodes=n, calibration_decisions=0, margin=0.0
+        )
 
     print(
         f"# threshold {h:g}, reference {n} episodes; statistic of each decision "

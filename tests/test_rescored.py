@@ -17,7 +17,15 @@ from fastslow.switching.warm import _replay
 
 #: The learning-agent runs: 1,200 steps of 50-step episodes hold 24, too few for the
 #: default reference (20 + the pair after arming at 500), so these use 6 (at least 4).
-SMALL = ("switching.rescored.calibration_episodes=6", "switching.rescored.min_reference=4")
+SMALL = (
+    "switching.rescored.calibration_episodes=6",
+    "switching.rescored.min_reference=4",
+    "switching.rescored.calibration_decisions=2",
+)
+
+
+#: A small reference and the fixed threshold alone (no calibrating decisions).
+FIXED = {"calibration_episodes": 5, "min_reference": 3, "gate": 1e9, "calibration_decisions": 0}
 
 
 def _episodes(n: int, steps: int = 10, shift: float = 0.0, seed: int = 0) -> TensorDict:
@@ -52,7 +60,8 @@ def test_flags_a_real_shift_on_a_fixed_policy_and_is_quiet_before(
     seed: int, gravity: float
 ) -> None:
     """A model fitted to 1,000 random point-mass transitions, then 5,000 random steps with
-    gravity changed at 4,000. Measured at the defaults (seeds 0-3, g = 3, 15, 3, 15):
+    gravity changed at 4,000. Measured at the defaults (seeds 0-3, g = 3, 15, 3, 15; the
+    same without the calibrating decisions, whose threshold stays at 4 here):
     flagged at 4,100 (the change's second episode) in seeds 0, 1, 2; seed 3 missed (its
     statistic 3.2 there against 4; the persistence detector's 3.3, which flags it at
     4,300); nothing before in any (largest statistic 1.3-2.8)."""
@@ -94,7 +103,7 @@ def test_the_pair_and_its_reference_are_scored_by_the_model_of_the_pairs_start()
 
 def test_a_shift_is_flagged_on_its_second_episode_and_then_it_recalibrates() -> None:
     model = _fitted()
-    det = RescoredDetector(model, calibration_episodes=5, min_reference=3, gate=1e9)
+    det = RescoredDetector(model, **FIXED)
     _replay(det, _episodes(8, seed=2))
     assert det.calibrated and det.alarms == []
     flags = []
@@ -103,6 +112,27 @@ def test_a_shift_is_flagged_on_its_second_episode_and_then_it_recalibrates() -> 
         flags.append(list(det.alarms))
     assert flags == [[], [10]]  # its 10th recorded episode, the shift's second
     assert not det.calibrated and det.statistic == 0.0 and det.envs[0].last_decision > 4
+
+
+def test_its_first_decisions_calibrate_an_adaptive_threshold() -> None:
+    """calibration_decisions 3, margin 1.5: a shift inside the first three decisions
+    raises no alarm and lifts the threshold to 1.5 x its statistic; after them a
+    stationary run keeps the floor (4) and a shift is flagged."""
+    model = _fitted()
+    kw = {"calibration_episodes": 5, "min_reference": 3, "gate": 1e9}
+    det = RescoredDetector(model, calibration_decisions=3, margin=1.5, **kw)
+    _replay(det, torch.cat([_episodes(6, seed=2), _episodes(2, shift=0.3, seed=5)]))
+    c = det.envs[0]
+    assert det.decisions == 2 and det.alarms == [] and c.last_decision > 4  # calibrating
+    _replay(det, _episodes(1, shift=0.3, seed=7))
+    assert det.alarms == [] and c.threshold == pytest.approx(1.5 * max(c.recent[:2]))
+    det = RescoredDetector(model, calibration_decisions=3, margin=1.5, **kw)
+    _replay(det, _episodes(10, seed=2))
+    assert det.decisions == 4 and max(det.envs[0].recent) < 4 / 1.5
+    assert det.envs[0].threshold == 4.0  # the floor
+    for k in range(2):
+        _replay(det, _episodes(1, shift=0.3, seed=10 + k))
+    assert det.alarms == [12] and det.envs[0].recent == []  # forgotten with the episodes
 
 
 def _steps(det: RescoredDetector, rows: TensorDict) -> None:
@@ -117,10 +147,10 @@ def _steps(det: RescoredDetector, rows: TensorDict) -> None:
 
 def test_its_state_survives_a_checkpoint_mid_episode() -> None:
     model = _fitted()
-    det = RescoredDetector(model, calibration_episodes=5, min_reference=3, gate=1e9)
+    det = RescoredDetector(model, **FIXED)
     data = torch.cat([_episodes(8, seed=2), _episodes(2, shift=0.3, seed=5)])
     _steps(det, data[:85])  # half-way through the shift's first episode
-    again = RescoredDetector(model, calibration_episodes=5, min_reference=3, gate=1e9)
+    again = RescoredDetector(model, **FIXED)
     again.load_state_dict(det.state_dict())
     assert len(again.envs[0].current) == 5 and again.envs[0].previous_weights is not None
     for d in (det, again):
@@ -135,10 +165,11 @@ def test_its_state_survives_a_checkpoint_mid_episode() -> None:
 def test_a_learning_agents_novelty_raises_no_alarm_and_a_change_does(
     shifts: str, seed: int, root: str, tmp_path: Path
 ) -> None:
-    """Model-based SAC learning on the point mass, the detector watching (reference 6).
-    Measured (seeds 0-3): the change at 900 flagged at 1,000 (its second episode) in
-    seeds 0-2, missed in 3; with no change no alarm in any over 1,200 steps. Seed 3
-    without a change is where the surprise detector raised its false alarm."""
+    """Model-based SAC learning on the point mass, the detector watching (reference 6, 2
+    calibrating decisions). Measured (seeds 0-3; the same with none calibrating): the
+    change at 900 flagged at 1,000 (its second episode) in seeds 0-2, missed in 3; with
+    no change no alarm in any over 1,200 steps. Seed 3 without a change is where the
+    surprise detector raised its false alarm."""
     rows = _sac_run(
         root,
         tmp_path,

@@ -149,6 +149,20 @@ class RescoredDetectorConfig:
         "checkpoints of seeds 8-20: benchmarks/rescored_checkpoints.py, docs/fast_slow.md).",
         gt=0,
     )
+    calibration_decisions: int = _f(
+        20,
+        help="After the first fit and after each alarm, this many decisions raise no alarm; "
+        "they, and then the newest this many, set the adaptive threshold (margin).",
+        ge=0,
+    )
+    margin: float = _f(
+        1.5,
+        help="The threshold is at least margin x the largest statistic of the last "
+        "calibration_decisions decisions (0: threshold alone; chosen after the fixed "
+        "threshold's false alarms early in seeds 21-22's pretrainings: "
+        "benchmarks/results/rescored-prediction.txt).",
+        ge=0,
+    )
 
     def _check(self) -> list[tuple[str, str]]:
         if self.min_reference > self.calibration_episodes:

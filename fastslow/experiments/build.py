@@ -158,6 +158,8 @@ WIRING: dict[Callable[..., Any], dict[str, str]] = {
         "min_share": "switching.rescored.min_share",
         "min_reference": "switching.rescored.min_reference",
         "threshold": "switching.rescored.threshold",
+        "calibration_decisions": "switching.rescored.calibration_decisions",
+        "margin": "switching.rescored.margin",
     },
     EpisodeErrorDetector: {
         "calibration_episodes": "switching.calibration_episodes",

@@ -82,12 +82,17 @@ class RescoredState:
     decisions: int = 0  # pairs decided
     #: The last decided pair's statistic (kept after an alarm, unlike ``statistic``).
     last_decision: float = 0.0
+    #: The statistics of the decisions since the last alarm (the newest
+    #: ``calibration_decisions`` kept: the adaptive threshold's).
+    recent: list[float] = dataclasses.field(default_factory=list)
+    #: The threshold of the last decision.
+    threshold: float = 0.0
     alarms: list[int] = dataclasses.field(default_factory=list)
     seen: int = 0  # episodes recorded
 
     def forget(self) -> None:
-        """Forget the recorded episodes and the statistic (after an alarm)."""
-        self.episodes, self.statistic = [], 0.0
+        """Forget the recorded episodes, the statistic and the recent decisions (after an alarm)."""
+        self.episodes, self.statistic, self.recent = [], 0.0, []
 
 
 def _weights(model: GaussianEnsemble) -> dict[str, torch.Tensor]:
@@ -107,6 +112,12 @@ class RescoredDetector(DetectorTransform):
         min_share: Episodes with a smaller share of gated transitions carry no evidence.
         min_reference: The fewest reference episodes with evidence a decision needs.
         threshold: Both episodes' ``|u_d|`` must exceed this, with the same sign.
+        calibration_decisions: After arming and after each alarm, this many decisions
+            raise no alarm; they, and then the newest this many, set the threshold.
+        margin: The threshold is at least ``margin`` times the largest statistic of the
+            last ``calibration_decisions`` decisions (0: ``threshold`` alone). While SAC
+            learns fast early in a run, a stationary pair's statistic runs high; this
+            follows it (``docs/fast_slow.md``).
 
     Examples:
         >>> import torch
@@ -130,6 +141,8 @@ class RescoredDetector(DetectorTransform):
         min_share: float = 0.5,
         min_reference: int = 10,
         threshold: float = 4.0,
+        calibration_decisions: int = 20,
+        margin: float = 1.5,
     ) -> None:
         super().__init__(
             in_keys=[keys.OBSERVATION, keys.ACTION], out_keys=[keys.CHANGE, keys.CHANGE_SCORE]
@@ -142,6 +155,7 @@ class RescoredDetector(DetectorTransform):
         self.model = model
         self.calibration_episodes, self.min_reference = calibration_episodes, min_reference
         self.gate, self.min_share, self.threshold = gate, min_share, threshold
+        self.calibration_decisions, self.margin = calibration_decisions, margin
         self.envs: PerEnv[RescoredState] = PerEnv(
             RescoredState, lambda c: c.seen == 0 and not c.current
         )
@@ -214,7 +228,11 @@ class RescoredDetector(DetectorTransform):
         ua, ub = (a - mean) / std, (b - mean) / std
         both = torch.where(ua * ub > 0, torch.minimum(ua.abs(), ub.abs()), torch.zeros_like(ua))
         c.statistic = c.last_decision = float(both.max())
-        return c.statistic > self.threshold
+        calibrating = len(c.recent) < self.calibration_decisions
+        c.threshold = max(self.threshold, self.margin * max(c.recent, default=0.0))
+        if self.calibration_decisions:
+            c.recent = [*c.recent, c.statistic][-self.calibration_decisions :]
+        return not calibrating and c.statistic > c.threshold
 
     def _reset(
         self, tensordict: TensorDictBase, tensordict_reset: TensorDictBase
