@@ -64,7 +64,7 @@ def test_flags_a_real_shift_on_a_fixed_policy_and_is_quiet_before(
     same without the calibrating decisions, whose threshold stays at 4 here):
     flagged at 4,100 (the change's second episode) in seeds 0, 1, 2; seed 3 missed (its
     statistic 3.2 there against 4; the persistence detector's 3.3, which flags it at
-    4,300); nothing before in any (largest statistic 1.3-2.8)."""
+    4,300); nothing before in any (largest statistic 1.2-2.3)."""
     td = point_mass_shift_rollout(lambda m: RescoredDetector(m), seed, gravity)
     flags = (td["next", "change"].reshape(-1).nonzero().flatten() + 1).tolist()
     assert flags == [4100], flags
@@ -191,12 +191,12 @@ def test_the_recipe_keys_reach_it_and_bad_ones_are_refused(root: str) -> None:
 
     cfg = load_config(
         f"{root}/recipes/paper/fig7_sac_cpu.yaml",
-        ["switching.rescored.threshold=3.3", "switching.rescored.calibration_episodes=12"],
+        ["switching.rescored.threshold=3.3", "switching.rescored.calibration_episodes=16"],
     )
     det = make_detector(cfg, "rescored")
     assert isinstance(det, RescoredDetector)
-    assert (det.threshold, det.calibration_episodes, det.min_reference) == (3.3, 12, 10)
-    assert det.warm_episodes(250) == 14
+    assert (det.threshold, det.calibration_episodes, det.min_reference) == (3.3, 16, 15)
+    assert det.warm_episodes(250) == 18
     with pytest.raises(ConfigError, match="min_reference"):
         load_config(
             f"{root}/recipes/paper/fig7_sac_cpu.yaml", ["switching.rescored.calibration_episodes=5"]

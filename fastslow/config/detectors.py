@@ -130,7 +130,7 @@ class RescoredDetectorConfig:
     """The re-scored persistence detector (fastslow.switching.RescoredDetector)."""
 
     calibration_episodes: int = _f(
-        20,
+        30,
         help="Recorded episodes before the decided pair that make the reference, re-scored "
         "with the pair by the model of the pair's start (the first decision comes "
         "calibration_episodes + 2 episodes after the model is fitted, and after each "
@@ -140,7 +140,7 @@ class RescoredDetectorConfig:
     gate: float = _gate()
     min_share: float = _min_share()
     min_reference: int = _f(
-        10, help="The fewest reference episodes with evidence that a decision needs.", ge=2
+        15, help="The fewest reference episodes with evidence that a decision needs.", ge=2
     )
     threshold: float = _f(
         4.0,
