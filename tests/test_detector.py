@@ -119,7 +119,12 @@ def test_a_primed_oracle_flags_only_the_scheduled_change() -> None:
 
 
 def _detectors() -> dict[str, Any]:
-    from fastslow.switching import BiasDetector, OracleDetector, PersistenceDetector
+    from fastslow.switching import (
+        BiasDetector,
+        OracleDetector,
+        PersistenceDetector,
+        RescoredDetector,
+    )
     from fastslow.switching.learned import EpisodeErrorDetector
     from fastslow.switching.mbcd import MBCDDetector
 
@@ -144,11 +149,31 @@ def _detectors() -> dict[str, Any]:
         "persistent": lambda: PersistenceDetector(
             model, calibration_episodes=2, lag=0, min_share=0.0, gate=1e9, threshold=0.01
         ),
+        "rescored": lambda: RescoredDetector(
+            model,
+            calibration_episodes=2,
+            min_reference=2,
+            min_share=0.0,
+            gate=1e9,
+            threshold=0.01,
+            calibration_decisions=0,
+        ),
     }
 
 
+def _same(a: Any, b: Any) -> bool:
+    """Equal nested state, tensors compared by value."""
+    if isinstance(a, torch.Tensor):
+        return isinstance(b, torch.Tensor) and torch.equal(a, b)
+    if isinstance(a, dict):
+        return isinstance(b, dict) and a.keys() == b.keys() and all(_same(a[k], b[k]) for k in a)
+    if isinstance(a, list | tuple):
+        return len(a) == len(b) and all(_same(x, y) for x, y in zip(a, b, strict=True))
+    return a == b
+
+
 @pytest.mark.parametrize(
-    "kind", ["oracle", "model_error", "episode_error", "mbcd", "bias", "persistent"]
+    "kind", ["oracle", "model_error", "episode_error", "mbcd", "bias", "persistent", "rescored"]
 )
 def test_a_detector_on_a_batched_env_keeps_each_envs_state(kind: str) -> None:
     """Appended to a TorchRL SerialEnv of 2, a detector flags and scores each env as a
@@ -196,7 +221,7 @@ def test_a_detector_on_a_batched_env_keeps_each_envs_state(kind: str) -> None:
     state = batched.transform.state_dict()
     again = make()
     again.load_state_dict(state)
-    assert again.get_extra_state() == batched.transform.get_extra_state()
+    assert _same(again.get_extra_state(), batched.transform.get_extra_state())
     assert len(again.get_extra_state()["last" if kind == "oracle" else "envs"]) == 2
     with pytest.raises(ValueError, match="state of 2 env"):
         TransformedEnv(make_env(cfgs[0]), again).rollout(3, policy)
