@@ -18,26 +18,32 @@ checkpoints do (``<runs>`` is not in the repository: this report needs them):
 For each seed the detector itself (at its defaults, ``--threshold`` to change them) is fed
 the real transitions through its ``_step``, with the model it would have read:
 
-- **null, fresh**: the model of 27,500 for episodes 25,000-28,000; its decision at 28,000 is
-  the one a live detector makes there (the pair 27,500-28,000, scored by the model of its
-  start; the reference, the 10 episodes before, that model was fitted on);
+- **null, fresh**: the model of 27,500 for the reference's episodes before 27,500 and the
+  pair 27,500-28,000; its decision at 28,000 is the one a live detector makes there (the
+  pair scored by the model of its start; the reference, the ``N`` episodes before, that
+  model was fitted on);
 - **null, stale**: the same model on to 30,000: the decisions at 28,250-30,000 score pairs
-  1-9 episodes newer than their model (a live detector's is 0-1), so these spread more
-  than live ones do;
-- **change**: the model of 30,000 for episodes 27,500-30,500 of the changed run: the decision
-  at 30,500 is the live detector's on the change's first two episodes.
+  1-8 episodes newer than their model (a live detector's is 0-1 on HalfCheetah), so these
+  spread more than live ones do (after an alarm there, none for ``N + 2`` episodes);
+- **change**: the model of 30,000 for the ``N`` episodes before 30,000 and 30,000-30,500 of
+  the changed run: the decision at 30,500 is the live detector's on the change's first two
+  episodes.
+
+The statistic is compared with the fixed threshold (``--threshold``, the detector's floor
+4): the adaptive part (``calibration_decisions``, ``margin``) needs a whole run's decisions.
 
 ``--shift-seeds`` adds body mass x1.5 and friction x0.5 at 30,000 (``fig7_sac_mass`` and
 ``fig7_sac_friction``; seeds 6-7's pretraining is the kept one in
 ``docs/results/pretrained``).
 
 It also prints, per seed, two of the causes of the persistence detector's misses that the
-re-scoring removes (the module docstring of :mod:`fastslow.switching.rescored`): the
-spread in the pretraining's logged evidence (``watch/evidence/rg<d>``, each episode scored
-by the model of its own time) of the 35 episodes before 30,000 against that of the last 10
-scored by one model, in the dimension the change at g = 6.81 moves most; and that change's
-second episode's gated mean there as logged (the model refitted on the first) and as
-scored by the model of 30,000.
+re-scoring removes (the module docstring of :mod:`fastslow.switching.rescored`), in the
+dimension the change at g = 6.81 moves most: the spread of the same 10 episodes before
+30,000 as the pretraining logged them (``watch/evidence/rg<d>``, each scored by the model
+of its own time, before the refit on it), as the model of 27,500 scores them (one model,
+fitted on none of them) and as the model of 30,000 does (one model, fitted on them: the
+detector's reference); and that change's second episode's gated mean as logged (scored
+after the refit on the first) and as scored by the model of 30,000.
 """
 
 from __future__ import annotations
@@ -166,18 +172,19 @@ def main() -> None:
                 buf = CheckpointStore.load(run / "checkpoints" / "ckpt-000035000.pt")
                 buf = buf["parts"]["learner"]["d_real"]["rows"]
                 v = feed(detector(model_at(c30)), buf[CHANGE - n * EPISODE : CHANGE + 2 * EPISODE])
-                cells.append(f"{v[-1]:5.1f}")
+                cells.append(f"{v[-1]:6.2f}")
             print(f"{seed:4d} | " + " | ".join(cells))
     print(
-        "\n# why: seed | the dimension g=6.81's first episode moves most | its spread in the "
-        "35 logged episodes before the change vs in the last 10 scored by the model of 30,000 "
-        "| g=6.81's 2nd episode's gated mean logged (scored after a refit on the 1st) vs "
-        "scored by the model of 30,000"
+        "\n# why: seed | the dimension g=6.81's first episode moves most | the spread of the "
+        "10 episodes before the change: logged / scored by the model of 27,500 / by the "
+        "model of 30,000 | g=6.81's 2nd episode's gated mean logged (scored after a refit on "
+        "the 1st) vs scored by the model of 30,000"
     )
     for seed in args.seeds:
         pre = args.runs / "fig5_sac_cpu" / f"s{seed}"
         c30 = CheckpointStore.load(pre / "checkpoints" / "ckpt-000030000.pt")
         m30, rows = model_at(c30), c30["parts"]["learner"]["d_real"]["rows"]
+        m27 = model_at(CheckpointStore.load(pre / "checkpoints" / "ckpt-000027500.pt"))
         run = args.runs / "fig7_sac_cpu" / f"gravity=6.81-s{seed}"
         buf = CheckpointStore.load(run / "checkpoints" / "ckpt-000035000.pt")
         buf = buf["parts"]["learner"]["d_real"]["rows"]
@@ -189,12 +196,16 @@ def main() -> None:
         key = f"watch/evidence/rg{dim}"
         live = logged(pre, key)
         spread_logged = statistics.stdev(
-            [live[s] for s in sorted(live) if CHANGE - 35 * EPISODE < s <= CHANGE]
+            [live[s] for s in sorted(live) if CHANGE - 10 * EPISODE < s <= CHANGE]
+        )
+        by27 = torch.stack(
+            [gated_means(m27, rows[a : a + EPISODE]) for a in range(27500, CHANGE, EPISODE)]
         )
         second_live = logged(run, key)[CHANGE + 2 * EPISODE]
         second_frozen = float(gated_means(m30, buf[CHANGE + EPISODE : CHANGE + 2 * EPISODE])[dim])
         print(
-            f"{seed:4d} | {dim:2d} | {spread_logged:.3f} vs {float(one[:, dim].std()):.3f} | "
+            f"{seed:4d} | {dim:2d} | {spread_logged:.3f} / {float(by27[:, dim].std()):.3f} / "
+            f"{float(one[:, dim].std()):.3f} | "
             f"{second_live:+.3f} vs {second_frozen:+.3f}"
         )
 

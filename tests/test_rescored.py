@@ -16,7 +16,8 @@ from fastslow.switching.evidence import residual_evidence
 from fastslow.switching.warm import _replay
 
 #: The learning-agent runs: 1,200 steps of 50-step episodes hold 24, too few for the
-#: default reference (20 + the pair after arming at 500), so these use 6 (at least 4).
+#: default reference (30 + the pair + 20 calibrating decisions after the first fit at
+#: 200), so these use 6 (at least 4) and 2.
 SMALL = (
     "switching.rescored.calibration_episodes=6",
     "switching.rescored.min_reference=4",
@@ -63,42 +64,57 @@ def test_flags_a_real_shift_on_a_fixed_policy_and_is_quiet_before(
     gravity changed at 4,000. Measured at the defaults (seeds 0-3, g = 3, 15, 3, 15; the
     same without the calibrating decisions, whose threshold stays at 4 here):
     flagged at 4,100 (the change's second episode) in seeds 0, 1, 2; seed 3 missed (its
-    statistic 3.2 there against 4; the persistence detector's 3.3, which flags it at
-    4,300); nothing before in any (largest statistic 1.2-2.3)."""
+    statistic 3.4 there against 4, 3.2 with a 20-episode reference; the persistence
+    detector's 3.3, which flags it at 4,300); nothing before in any (largest statistic
+    1.2-2.3)."""
     td = point_mass_shift_rollout(lambda m: RescoredDetector(m), seed, gravity)
     flags = (td["next", "change"].reshape(-1).nonzero().flatten() + 1).tolist()
     assert flags == [4100], flags
 
 
-def test_the_pair_and_its_reference_are_scored_by_the_model_of_the_pairs_start() -> None:
-    """The live model's weights change before the pair's second episode ends (a refit):
-    the decision reads the copy taken when the first began, and equals that model's
-    gated means standardised by its re-scored reference."""
-    model = _fitted()
-    det = RescoredDetector(model, calibration_episodes=5, min_reference=3, gate=1e9)
-    data = torch.cat([_episodes(6, seed=2), _episodes(1, shift=0.05, seed=3)])
-    _replay(det, data[:60])  # 6 episodes: the reference and the pair's first
-    snapshot = {k: v.clone() for k, v in model.state_dict().items()}
+def _refit(model: GaussianEnsemble, k: int) -> None:
+    """Stand-in for a refit between episodes: every weight moves, differently each time."""
     with torch.no_grad():
         for p in model.parameters():
-            p.add_(0.5)  # a refit between the pair's episodes
-    _replay(det, data[60:])
-    assert det.decisions == 1
+            p.add_(0.05 * (k + 1))
 
+
+def _gated_means(weights: dict, data: TensorDict, episodes: range) -> list[torch.Tensor]:
     twin = GaussianEnsemble(2, 1, members=3, elites=2, hidden_size=16)
-    twin.load_state_dict(snapshot)
-    means = []
-    for k in range(7):  # the 5 reference episodes (0-4) and the pair (5, 6)
+    twin.load_state_dict(weights)
+    out = []
+    for k in episodes:
         ep = data[10 * k : 10 * (k + 1)]
         r, _ = residual_evidence(
             twin, ep["observation"], ep["action"], ep["next", "observation"], ep["next", "reward"]
         )
-        means.append(r.double().mean(0))
-    ref = torch.stack(means[:5])
-    u = [(m - ref.mean(0)) / ref.std(0) for m in means[5:]]
-    # the pair: episode 5 (the first's snapshot) and 6; their `previous` model is `snapshot`
-    expected = torch.where(u[0] * u[1] > 0, torch.minimum(u[0].abs(), u[1].abs()), 0.0).max()
-    assert det.envs[0].last_decision == pytest.approx(float(expected), rel=1e-5)
+        out.append(r.double().mean(0))
+    return out
+
+
+def _expected(means: list[torch.Tensor]) -> float:
+    ref = torch.stack(means[:-2])
+    u = [(m - ref.mean(0)) / ref.std(0) for m in means[-2:]]
+    return float(torch.where(u[0] * u[1] > 0, torch.minimum(u[0].abs(), u[1].abs()), 0.0).max())
+
+
+def test_the_pair_and_its_reference_are_scored_by_the_model_of_the_pairs_start() -> None:
+    """The live model moves before every episode (a refit): the decision at the end of
+    episode 6 reads the copy taken when episode 5 began, for the pair 5, 6 and the
+    reference 0-4, and equals that model's standardised gated means."""
+    model = _fitted()
+    det = RescoredDetector(model, **FIXED)
+    data = torch.cat([_episodes(6, seed=2), _episodes(1, shift=0.05, seed=3)])
+    starts = []
+    for k in range(7):
+        _refit(model, k)
+        starts.append({n: v.clone() for n, v in model.state_dict().items()})
+        _replay(det, data[10 * k : 10 * (k + 1)])
+    assert det.decisions == 1
+    expected = _expected(_gated_means(starts[5], data, range(7)))
+    assert det.envs[0].last_decision == pytest.approx(expected, rel=1e-5)
+    for other in (starts[4], starts[6]):  # the neighbours' copies would read otherwise
+        assert _expected(_gated_means(other, data, range(7))) != pytest.approx(expected)
 
 
 def test_a_shift_is_flagged_on_its_second_episode_and_then_it_recalibrates() -> None:
@@ -152,11 +168,48 @@ def test_its_state_survives_a_checkpoint_mid_episode() -> None:
     _steps(det, data[:85])  # half-way through the shift's first episode
     again = RescoredDetector(model, **FIXED)
     again.load_state_dict(det.state_dict())
-    assert len(again.envs[0].current) == 5 and again.envs[0].previous_weights is not None
+    assert len(again.envs[0].current) == 5 and again.envs[0].pending_weights is not None
     for d in (det, again):
         _steps(d, data[85:])
     assert det.alarms == again.alarms == [10]
     assert det.envs[0].last_decision == again.envs[0].last_decision > 4
+
+
+def test_a_resume_restarts_the_half_episode_and_decides_as_without_it() -> None:
+    """A checkpoint half-way through episode 7, then (as a resumed run does) a reset and
+    episode 7 from its start: the pair 6, 7 is still scored by the copy of episode 6's
+    start, not by the restarted episode's."""
+    data = torch.cat([_episodes(7, seed=2), _episodes(1, shift=0.3, seed=5)])
+    model = _fitted()
+    plain = RescoredDetector(model, **FIXED)
+    for k in range(8):
+        _refit(model, k)
+        _steps(plain, data[10 * k : 10 * (k + 1)])
+    model = _fitted()
+    det = RescoredDetector(model, **FIXED)
+    for k in range(8):
+        _refit(model, k)
+        _steps(det, data[10 * k : 10 * k + (5 if k == 7 else 10)])
+    resumed = RescoredDetector(model, **FIXED)
+    resumed.load_state_dict(det.state_dict())
+    resumed._reset(None, TensorDict({}, []))  # the restored run restarts the episode
+    _steps(resumed, data[70:80])
+    assert resumed.decisions == plain.decisions == 2
+    assert resumed.envs[0].last_decision == pytest.approx(plain.envs[0].last_decision)
+    assert resumed.alarms == plain.alarms
+
+
+def test_a_warm_start_replays_its_calibrating_decisions_too() -> None:
+    from fastslow.switching import held_out_transitions, warm_start
+
+    model = _fitted()
+    det = RescoredDetector(model, **{**FIXED, "calibration_decisions": 2})
+    assert det.warm_episodes(10) == 9  # 5 + the pair + 2
+    data = _episodes(12, seed=2)
+    data.set("collected_at", torch.arange(len(data)))
+    done = warm_start(det, held_out_transitions(data, torch.ones(len(data), dtype=torch.bool)), 10)
+    assert done.episodes == 9 and done.calibrated and det.calibrated
+    assert det.decisions == 3 and len(det.envs[0].recent) == 2 and det.alarms == []
 
 
 @pytest.mark.parametrize(
@@ -196,7 +249,7 @@ def test_the_recipe_keys_reach_it_and_bad_ones_are_refused(root: str) -> None:
     det = make_detector(cfg, "rescored")
     assert isinstance(det, RescoredDetector)
     assert (det.threshold, det.calibration_episodes, det.min_reference) == (3.3, 16, 15)
-    assert det.warm_episodes(250) == 18
+    assert det.warm_episodes(250) == 38  # 16 + the pair + 20 calibrating decisions
     with pytest.raises(ConfigError, match="min_reference"):
         load_config(
             f"{root}/recipes/paper/fig7_sac_cpu.yaml", ["switching.rescored.calibration_episodes=5"]

@@ -138,7 +138,14 @@ class RescoredDetectorConfig:
         ge=2,
     )
     gate: float = _gate()
-    min_share: float = _min_share()
+    min_share: float = _f(
+        0.5,
+        help="An episode with a smaller share of gated transitions carries no evidence: a "
+        "pair holding one is not decided, a reference episode is left out (its place in the "
+        "window stays).",
+        ge=0,
+        le=1,
+    )
     min_reference: int = _f(
         15, help="The fewest reference episodes with evidence that a decision needs.", ge=2
     )

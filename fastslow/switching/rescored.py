@@ -8,8 +8,10 @@ of the committed runs' checkpoints):
 
 * the reference's spread is partly the spread *between models* — the model is refitted
   after every episode, and each refit moves its bias a little — not only between
-  episodes (on seed 18, in the dimension gravity moves most, the logged 35 episodes'
-  spread is 0.069, the last 10 scored by one model 0.040; less on all 13 seeds);
+  episodes: in the dimension a gravity change moves most, the 10 episodes before the
+  change spread less scored by one model than as logged on 10 of 13 seeds where that
+  model was fitted on none of them, on all 13 where it was fitted on them, as this
+  detector's reference is (seed 18: 0.057 logged, 0.040 and 0.040);
 * the model refitted after the first episode of a change can absorb part of it before
   the second is scored (seed 18, g = 6.81: that episode's gated mean +0.199 as logged,
   +0.352 scored by the model of before the change; higher so on 9 of 13 seeds).
@@ -35,17 +37,22 @@ decision comes ``calibration_episodes + 2`` episodes after arming, and after an 
 forgets every recorded episode (the reference must be the new dynamics') and waits as
 long again.
 
-Cost: it keeps the raw transitions of ``calibration_episodes + 2`` episodes and two
-copies of the model's weights (in its checkpointed state: about 3 MB for HalfCheetah's
-ensemble), and scores ``(calibration_episodes + 2) x`` an episode's transitions once per
-episode, at its end; the live model is not evaluated per step.
+Cost: it keeps the raw transitions of ``calibration_episodes + 2`` episodes and up to two
+copies of the model's weights in its checkpointed state, and scores ``(calibration_episodes
++ 2) x`` an episode's transitions once per episode, at its end; the live model is not
+evaluated per step.
+
+The copy "when an episode began" is taken at the episode's first step. In this library's
+loop (``frames_per_batch`` = the episode length, refits between batches) that is the model
+fitted on every earlier episode; on an env whose episodes can end early (Hopper,
+Walker2d) several episodes share a batch and its model, so the reference holds episodes
+that model was not fitted on, and the pair may be more than one episode newer than it.
 """
 
 from __future__ import annotations
 
 import copy
 import dataclasses
-import math
 from typing import Any
 
 import torch
@@ -73,9 +80,12 @@ class RescoredState:
     recording: bool = False
     #: Whether the current episode has had its first step.
     started: bool = False
-    #: The model's weights when the previous and the current recorded episode began.
-    previous_weights: dict[str, torch.Tensor] | None = None
-    current_weights: dict[str, torch.Tensor] | None = None
+    #: The model's weights when the last recorded episode began (the next pair's model).
+    pair_weights: dict[str, torch.Tensor] | None = None
+    #: The model's weights when the current episode began; they become ``pair_weights``
+    #: only if the episode is recorded to its end (a resumed run restarts an episode
+    #: that a checkpoint caught half-way: its first start's copy is dropped).
+    pending_weights: dict[str, torch.Tensor] | None = None
     #: The observation's width (splits a recorded row).
     obs_dim: int = 0
     statistic: float = 0.0
@@ -169,34 +179,46 @@ class RescoredDetector(DetectorTransform):
 
     @property
     def calibrated(self) -> bool:
-        """Whether env 0 has recorded enough episodes for a decision."""
-        return len(self.envs[0].episodes) >= self.calibration_episodes + 2
+        """Whether env 0's next decision may alarm (episodes and calibrating decisions)."""
+        c = self.envs[0]
+        return (
+            len(c.episodes) >= self.calibration_episodes + 2
+            and len(c.recent) >= self.calibration_decisions
+        )
 
     def warm_episodes(self, episode_steps: int) -> int:
-        """Recent episodes a warm start replays: the reference and the pair."""
-        return self.calibration_episodes + 2
+        """Recent episodes a warm start replays: reference, pair, calibrating decisions."""
+        return self.calibration_episodes + 2 + self.calibration_decisions
 
     def get_extra_state(self) -> dict[str, Any]:  # noqa: D102 (nn.Module state hook)
         return {"envs": [dataclasses.asdict(c) for c in self.envs]}
 
     def set_extra_state(self, state: dict[str, Any]) -> None:  # noqa: D102
-        self.envs.replace([RescoredState(**copy.deepcopy(c)) for c in state["envs"]])
+        envs = []
+        for c in copy.deepcopy(state["envs"]):
+            if "current_weights" in c:  # written before pair_weights (2026-12-25, 026f23f)
+                c["pair_weights"] = c.pop("current_weights")
+                c.pop("previous_weights", None)
+            envs.append(RescoredState(**c))
+        self.envs.replace(envs)
 
     def recalibrate(self) -> None:
         """Forget every env's recorded episodes."""
         for c in self.envs:
             c.forget()
 
-    def _score(self, weights: dict[str, torch.Tensor], c: RescoredState) -> list[tuple]:
-        """Each recorded episode's ``(gated mean, share)`` under the model of ``weights``."""
+    def _score(
+        self, weights: dict[str, torch.Tensor], c: RescoredState
+    ) -> list[torch.Tensor | None]:
+        """Each recorded episode's gated mean under ``weights`` (None: too few gated)."""
         model = self.model
         assert model is not None
-        scorer = self.__dict__["_scorer"]
-        if scorer is None:
-            scorer = self.__dict__["_scorer"] = copy.deepcopy(model).requires_grad_(False)
+        scorer, of = self.__dict__["_scorer"], self.__dict__.get("_scorer_of")
+        if scorer is None or of is not model:  # a copy of the armed model's module
+            scorer = copy.deepcopy(model).requires_grad_(False)
+            self.__dict__["_scorer"], self.__dict__["_scorer_of"] = scorer, model
         scorer.load_state_dict(weights)
-        device = model.in_mean.device
-        rows = torch.cat(c.episodes).to(device)
+        rows = torch.cat(c.episodes).to(scorer.in_mean.device)
         o = c.obs_dim
         a = rows.shape[-1] - 2 * o - 1
         residual, novelty = residual_evidence(
@@ -211,14 +233,15 @@ class RescoredDetector(DetectorTransform):
             gated = nov < self.gate
             share = float(gated.double().mean())
             ok = share >= self.min_share and bool(gated.any()) and bool(r[gated].isfinite().all())
-            out.append((r[gated].mean(0) if ok else None, share))
+            out.append(r[gated].mean(0) if ok else None)
         return out
 
     def _decide(self, c: RescoredState) -> bool:
         """The persistence rule on the last two recorded episodes (module docstring)."""
-        scored = self._score(c.previous_weights, c)  # type: ignore[arg-type]
-        reference = [m for m, _ in scored[: self.calibration_episodes] if m is not None]
-        (a, _), (b, _) = scored[-2], scored[-1]
+        assert c.pair_weights is not None
+        scored = self._score(c.pair_weights, c)
+        reference = [m for m in scored[: self.calibration_episodes] if m is not None]
+        a, b = scored[-2], scored[-1]
         if a is None or b is None or len(reference) < self.min_reference:
             c.statistic = 0.0
             return False
@@ -248,11 +271,16 @@ class RescoredDetector(DetectorTransform):
     def _step(self, tensordict: TensorDictBase, next_tensordict: TensorDictBase) -> TensorDictBase:
         n = env_count(next_tensordict)
         self.envs.resize(n, type(self).__name__)
-        obs, act, nxt, rew = (
-            t.detach().to("cpu", torch.float32)
-            for t in self._transitions(tensordict, next_tensordict, n)
-        )
-        rows = torch.cat([obs, act, nxt, rew], -1)
+        rows = torch.cat(  # on the CPU, as the env emits them (not via the model's device)
+            [
+                tensordict.get(keys.OBSERVATION).reshape(n, -1),
+                tensordict.get(keys.ACTION).reshape(n, -1),
+                next_tensordict.get(keys.OBSERVATION).reshape(n, -1),
+                next_tensordict.get(keys.REWARD).reshape(n, -1),
+            ],
+            -1,
+        ).to("cpu", torch.float32)
+        obs_dim = tensordict.get(keys.OBSERVATION).reshape(n, -1).shape[-1]
         done = next_tensordict.get(keys.DONE, None)
         ends = [False] * n if done is None else done.reshape(n, -1).any(-1).tolist()
         flags, scores = [], []
@@ -260,13 +288,9 @@ class RescoredDetector(DetectorTransform):
             if not c.started:  # the episode's first step: the model as it begins it
                 c.started = True
                 c.recording = self.model is not None
-                if c.recording:
-                    c.previous_weights, c.current_weights = (
-                        c.current_weights,
-                        _weights(self.model),  # type: ignore[arg-type]
-                    )
-                    c.obs_dim = obs.shape[-1]
-            if c.recording and math.isfinite(float(rows[i].sum())):
+                if self.model is not None:
+                    c.pending_weights, c.obs_dim = _weights(self.model), obs_dim
+            if c.recording and bool(rows[i].isfinite().all()):
                 c.current.append(rows[i])
             flag = False
             if end:
@@ -274,10 +298,11 @@ class RescoredDetector(DetectorTransform):
                     c.episodes = [*c.episodes, torch.stack(c.current)]
                     c.episodes = c.episodes[-(self.calibration_episodes + 2) :]
                     c.seen += 1
-                    if len(c.episodes) >= self.calibration_episodes + 2 and (
-                        c.previous_weights is not None
-                    ):
+                    # the pair (the last two recorded) is scored by the copy of its first
+                    # episode's start; then this episode's start copy is the next pair's
+                    if len(c.episodes) >= self.calibration_episodes + 2 and c.pair_weights:
                         flag = self._decide(c)
+                    c.pair_weights, c.pending_weights = c.pending_weights, None
                 c.current, c.started, c.recording = [], False, False
             flags.append(flag)
             scores.append(c.statistic)
