@@ -32,6 +32,13 @@ the real transitions through its ``_step``, with the model it would have read:
 The statistic is compared with the fixed threshold (``--threshold``, the detector's floor
 4): the adaptive part (``calibration_decisions``, ``margin``) needs a whole run's decisions.
 
+``--live-seeds`` checks the replay against the live detector: for held-out seeds whose
+pretraining and Fig. 7 runs had the detector watching (``--live-runs``, where the Fig. 7
+run directories are; the reference length of each seed's own recipe), the statistic the
+run logged at 30,500 (``watch/rescored/score``) beside the replay's on the same
+transitions with the model of 30,000 (equal where the live copy of the pair's start is
+that model, as the module docstring says it is).
+
 ``--shift-seeds`` adds body mass x1.5 and friction x0.5 at 30,000 (``fig7_sac_mass`` and
 ``fig7_sac_friction``; seeds 6-7's pretraining is the kept one in
 ``docs/results/pretrained``).
@@ -57,6 +64,7 @@ import torch
 from tensordict import TensorDictBase
 
 from fastslow import keys
+from fastslow.config import load_config
 from fastslow.experiments.checkpoint import CheckpointStore
 from fastslow.models import GaussianEnsemble
 from fastslow.switching import RescoredDetector
@@ -110,6 +118,8 @@ def main() -> None:
     ap.add_argument("--runs", type=Path, default=Path("runs"))
     ap.add_argument("--seeds", type=int, nargs="+", default=list(range(8, 21)))
     ap.add_argument("--shift-seeds", type=int, nargs="*", default=[6, 7, 8, 9])
+    ap.add_argument("--live-seeds", type=int, nargs="*", default=[])
+    ap.add_argument("--live-runs", type=Path, default=None)
     ap.add_argument("--threshold", type=float, default=RescoredDetector().threshold)
     ap.add_argument(
         "--calibration-episodes", type=int, default=RescoredDetector().calibration_episodes
@@ -174,6 +184,24 @@ def main() -> None:
                 v = feed(detector(model_at(c30)), buf[CHANGE - n * EPISODE : CHANGE + 2 * EPISODE])
                 cells.append(f"{v[-1]:6.2f}")
             print(f"{seed:4d} | " + " | ".join(cells))
+    if args.live_seeds:
+        print("\n# live check: seed g | logged statistic at 30,500 | replayed")
+        for seed in args.live_seeds:
+            pre = args.runs / "fig5_sac_cpu" / f"s{seed}"
+            cfg = load_config(pre / "config.yaml")
+            ref = cfg.switching.rescored.calibration_episodes
+            m30 = model_at(CheckpointStore.load(pre / "checkpoints" / "ckpt-000030000.pt"))
+            for g in GRAVITIES:
+                run = (args.live_runs or args.runs / "fig7_sac_cpu") / f"gravity={g}-s{seed}"
+                buf = CheckpointStore.load(run / "checkpoints" / "ckpt-000035000.pt")
+                buf = buf["parts"]["learner"]["d_real"]["rows"]
+                least = cfg.switching.rescored.min_reference
+                det = RescoredDetector(
+                    m30, calibration_episodes=ref, min_reference=least, calibration_decisions=0
+                )
+                feed(det, buf[CHANGE - ref * EPISODE : CHANGE + 2 * EPISODE])
+                live = logged(run, "watch/rescored/score")[CHANGE + 2 * EPISODE]
+                print(f"{seed:4d} {g:>5s} | {live:.6f} | {det.envs[0].last_decision:.6f}")
     print(
         "\n# why: seed | the dimension g=6.81's first episode moves most | the spread of the "
         "10 episodes before the change: logged / scored by the model of 27,500 / by the "
