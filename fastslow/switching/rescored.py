@@ -27,15 +27,22 @@ the statistic is the larger over dimensions of the smaller ``|u_d|`` where the s
 else 0). A change that starts at an episode's start is first decided on two episodes
 after it (500 real steps at HalfCheetah's 250-step episodes).
 
+The threshold adapts to how far a learning agent's stationary pairs reach: the first
+``calibration_decisions`` decisions after arming and after each alarm raise no alarm, and
+later ones alarm above ``max(threshold, margin x`` the largest statistic of the last
+``calibration_decisions`` decisions``)``. Early in learning, when the policy and the model
+change fastest, stationary pairs read high (up to 10.5 on the held-out seeds 21-22, where a
+fixed threshold of 4 raised three false alarms: ``benchmarks/results/rescored-prediction.txt``).
+
 The evidence per transition is :func:`~fastslow.switching.evidence.residual_evidence`
 (``x = (s' - s, r)``, elites' mean, total variance) with the novelty gate; an episode
 with fewer than ``min_share`` gated transitions carries no evidence (a pair with one
 such episode is not decided; the reference keeps the others and needs at least
 ``min_reference`` of them). It records only while armed (the agent's fitted model given,
 :meth:`DetectorWatch.arm <fastslow.switching.watch.DetectorWatch.arm>`), so its first
-decision comes ``calibration_episodes + 2`` episodes after arming, and after an alarm it
-forgets every recorded episode (the reference must be the new dynamics') and waits as
-long again.
+decision comes ``calibration_episodes + 2`` episodes after arming and its first possible
+alarm ``calibration_decisions`` later; after an alarm it forgets every recorded episode
+(the reference must be the new dynamics') and waits as long again.
 
 Cost: it keeps the raw transitions of ``calibration_episodes + 2`` episodes and up to two
 copies of the model's weights in its checkpointed state, and scores ``(calibration_episodes
