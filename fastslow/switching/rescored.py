@@ -142,11 +142,13 @@ class RescoredDetector(DetectorTransform):
         >>> torch.manual_seed(0)  # doctest: +ELLIPSIS
         <torch._C.Generator object at ...>
         >>> model = GaussianEnsemble(3, 1, members=3, elites=2, hidden_size=8)
-        >>> det = RescoredDetector(model, calibration_episodes=3, min_reference=2, gate=1e9)
+        >>> det = RescoredDetector(
+        ...     model, calibration_episodes=3, min_reference=2, gate=1e9, calibration_decisions=2
+        ... )
         >>> env = TransformedEnv(GymEnv("Pendulum-v1", max_episode_steps=20), det)
         >>> _ = env.rollout(120, break_when_any_done=False)
-        >>> det.seen, det.calibrated  # six 20-step episodes recorded
-        (6, True)
+        >>> det.seen, det.decisions, det.calibrated  # 6 episodes: decided on the 5th and 6th
+        (6, 2, True)
     """
 
     def __init__(
