@@ -236,6 +236,20 @@ def test_a_learning_agents_novelty_raises_no_alarm_and_a_change_does(
     decided = [r for r in rows if r.get("watch/rescored/score", 0.0) > 0]
     assert decided, "it never decided"
     assert alarms == ([] if shifts == "[]" else [1000]), alarms
+    # its adaptive state, logged per episode: the next decision's threshold is the floor
+    # or 1.5 x the largest of the (2) decided statistics since the last alarm
+    recent: list[float] = []
+    done = 0.0
+    logged = [r for r in rows if "watch/rescored/decisions" in r]
+    assert logged and logged[-1]["watch/rescored/decisions"] >= len(decided)
+    for r in logged:
+        if r["watch/rescored/decisions"] > done:
+            done, recent = r["watch/rescored/decisions"], [*recent, r["watch/rescored/score"]][-2:]
+        if "watch/rescored/alarm_at" in r:
+            recent = []
+        bar = max(4.0, 1.5 * max(recent, default=0.0))
+        assert r["watch/rescored/threshold"] == pytest.approx(bar)
+        assert r["watch/rescored/calibrating"] == float(len(recent) < 2)
 
 
 def test_the_recipe_keys_reach_it_and_bad_ones_are_refused(root: str) -> None:

@@ -195,6 +195,24 @@ class RescoredDetector(DetectorTransform):
             and len(c.recent) >= self.calibration_decisions
         )
 
+    @property
+    def next_threshold(self) -> float:
+        """The threshold env 0's next decision must exceed (the adaptive one)."""
+        return max(self.threshold, self.margin * max(self.envs[0].recent, default=0.0))
+
+    def summary(self, batch: TensorDictBase, prefix: str) -> dict[str, float]:
+        """Env 0's decision state as ``<prefix>/<name>`` metrics, logged per episode.
+
+        ``threshold`` is the one the next decision must exceed, ``calibrating`` 1 while
+        the next decision raises no alarm (too few episodes or calibrating decisions),
+        ``decisions`` the pairs decided so far (a step of it marks a decided episode).
+        """
+        return {
+            f"{prefix}/threshold": self.next_threshold,
+            f"{prefix}/calibrating": float(not self.calibrated),
+            f"{prefix}/decisions": float(self.decisions),
+        }
+
     def warm_episodes(self, episode_steps: int) -> int:
         """Recent episodes a warm start replays: reference, pair, calibrating decisions."""
         return self.calibration_episodes + 2 + self.calibration_decisions

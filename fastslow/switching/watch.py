@@ -15,7 +15,11 @@ keys, so a run with watchers logs the same metrics as one without, plus, per epi
   ``switch/change_detected_at``), only in episodes with an alarm;
 * ``watch/<name>/score``: its statistic at the episode's last step;
 * for the evidence recorder (``evidence``, :mod:`fastslow.switching.evidence`), which
-  never alarms, the episode's mean residuals, novelty and surprise.
+  never alarms, the episode's mean residuals, novelty and surprise;
+* for the re-scored detector (``rescored``), its adaptive state:
+  ``watch/rescored/threshold`` (what the next decision must exceed),
+  ``watch/rescored/calibrating`` (1 while its next decision cannot alarm) and
+  ``watch/rescored/decisions``.
 
 After an alarm a detector recalibrates and goes on watching, so a run counts every
 false alarm, not only the first. ``benchmarks/detector_table.py`` turns runs into the
@@ -32,7 +36,6 @@ from tensordict import TensorDictBase
 from fastslow import keys
 from fastslow.models import GaussianEnsemble
 from fastslow.switching.detectors import DetectorTransform
-from fastslow.switching.evidence import EvidenceRecorder
 
 __all__ = ["DetectorWatch"]
 
@@ -77,6 +80,7 @@ class DetectorWatch:
             if flags.any():
                 out[f"watch/{name}/alarm_at"] = first_step + int(flags.nonzero()[0]) + 1
             out[f"watch/{name}/score"] = float(score[-1])
-            if isinstance(det, EvidenceRecorder):
-                out.update(det.summary(batch, f"watch/{name}"))
+            summary = getattr(det, "summary", None)  # the evidence, a detector's state
+            if callable(summary):
+                out.update(summary(batch, f"watch/{name}"))
         return out
