@@ -199,6 +199,30 @@ def test_a_resume_restarts_the_half_episode_and_decides_as_without_it() -> None:
     assert resumed.alarms == plain.alarms
 
 
+@pytest.mark.parametrize("calibration_decisions", [0, 2])
+def test_the_logged_state_is_what_its_next_decision_uses(calibration_decisions: int) -> None:
+    """Before each episode's end, summary()'s threshold and calibrating are the threshold
+    the decision at that end uses and whether it could alarm; stationary episodes, then
+    shifted ones (alarms, forgetting, calibrating again)."""
+    model = _fitted()
+    kw = {"calibration_episodes": 3, "min_reference": 2, "gate": 1e9, "threshold": 0.3}
+    det = RescoredDetector(model, calibration_decisions=calibration_decisions, **kw)
+    data = torch.cat([_episodes(8, seed=2), _episodes(22, shift=0.3, seed=5)])
+    checked = 0
+    for k in range(30):
+        _steps(det, data[10 * k : 10 * k + 9])
+        logged, before = det.summary(TensorDict({}, []), "w"), det.decisions
+        could = logged["w/calibrating"] == 0.0
+        _steps(det, data[10 * k + 9 : 10 * k + 10])
+        if det.decisions > before:  # decided at this end
+            checked += 1
+            c = det.envs[0]
+            assert c.threshold == pytest.approx(logged["w/threshold"])
+            alarmed = bool(c.alarms) and c.alarms[-1] == c.seen
+            assert alarmed == (could and c.last_decision > c.threshold)
+    assert checked >= 6 and len(det.alarms) >= 2
+
+
 def test_a_warm_start_replays_its_calibrating_decisions_too() -> None:
     from fastslow.switching import held_out_transitions, warm_start
 

@@ -204,12 +204,14 @@ class RescoredDetector(DetectorTransform):
         """Env 0's decision state as ``<prefix>/<name>`` metrics, logged per episode.
 
         ``threshold`` is the one the next decision must exceed, ``calibrating`` 1 while
-        the next decision raises no alarm (too few episodes or calibrating decisions),
-        ``decisions`` the pairs decided so far (a step of it marks a decided episode).
+        the next decision, whenever the reference is full enough for one, raises no alarm
+        (fewer than ``calibration_decisions`` since arming or the last alarm), and
+        ``decisions`` the pairs decided since the detector started (alarms do not reset
+        it; a step of it marks a decided episode).
         """
         return {
             f"{prefix}/threshold": self.next_threshold,
-            f"{prefix}/calibrating": float(not self.calibrated),
+            f"{prefix}/calibrating": float(len(self.envs[0].recent) < self.calibration_decisions),
             f"{prefix}/decisions": float(self.decisions),
         }
 
