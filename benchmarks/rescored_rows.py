@@ -1,0 +1,89 @@
+"""Per-episode detector statistics of held-out runs, and the re-scored detector's state.
+
+    python benchmarks/rescored_rows.py RUN_DIR... --out docs/results/data/rescored_heldout.csv \
+        [--report benchmarks/results/rescored-heldout-state.txt]
+
+The run metrics are not committed (each run directory is hundreds of MB with its
+checkpoints); this keeps what the docs quote from them. One row per training episode of
+each run: ``run, seed, step`` (the real step at the episode's end), ``episode_return``,
+``rescored_score`` / ``persistent_score`` / ``bias_score`` (``watch/<name>/score``),
+``rescored_alarm`` / ``persistent_alarm`` / ``bias_alarm`` (the step of an alarm in the
+episode, else empty) and, for a run whose last checkpoint holds ``D_real`` from step 0
+(a pretraining), ``pitch_over_1_5``: the share of the episode's steps whose torso pitch
+(HalfCheetah observation 1, radians) exceeds 1.5 in size (the cheetah on its back).
+A run from ``run.init_from`` carries its pretraining's rows; only its own (after its
+start step) are written. ``--report`` writes, per run, the re-scored watcher's state in
+its last checkpoint: decisions, the threshold its next decision must exceed
+(``max(threshold, margin x`` the largest of its recent decisions``)``), its recent
+decisions' largest statistic and its alarms.
+"""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import glob
+import json
+from pathlib import Path
+
+from fastslow.experiments.checkpoint import CheckpointStore
+from fastslow.switching import RescoredDetector
+
+DETECTORS = ("rescored", "persistent", "bias")
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("runs", nargs="+", type=Path)
+    ap.add_argument("--out", type=Path, required=True)
+    ap.add_argument("--report", type=Path)
+    args = ap.parse_args()
+    rows, report = [], []
+    default = RescoredDetector()
+    for run in args.runs:
+        cfg = json.loads((run / "run.json").read_text())
+        start = int((cfg.get("init_from") or {}).get("step") or 0)
+        name = f"{run.parent.name}/{run.name}"
+        seed = int(run.name.rsplit("s", 1)[-1])
+        last = sorted(glob.glob(str(run / "checkpoints" / "*.pt")))[-1]
+        ck = CheckpointStore.load(last)
+        pitch = None
+        d_real = ck["parts"]["learner"]["d_real"]["rows"]
+        if start == 0 and int(d_real["collected_at"][0]) == 0:
+            pitch = d_real["observation"][:, 1].abs() > 1.5
+        for line in (run / "metrics.jsonl").read_text().splitlines():
+            r = json.loads(line)
+            if "train/episode_return" not in r or r["step"] <= start:
+                continue
+            row = {"run": name, "seed": seed, "step": r["step"],
+                   "episode_return": r["train/episode_return"]}  # fmt: skip
+            for d in DETECTORS:
+                row[f"{d}_score"] = r.get(f"watch/{d}/score", "")
+                row[f"{d}_alarm"] = r.get(f"watch/{d}/alarm_at", "")
+            if pitch is not None:
+                ep = pitch[r["step"] - 250 : r["step"]]  # rows are steps (collected_at)
+                row["pitch_over_1_5"] = round(float(ep.float().mean()), 3) if len(ep) else ""
+            rows.append(row)
+        state = ck["parts"]["envs"]["watch"].get("rescored")
+        if state is not None:
+            c = state["state"]["_extra_state"]["envs"][0]
+            top = max(c["recent"], default=0.0)
+            report.append(
+                f"{name}: at {ck['step']}: decisions {c['decisions']}, next threshold "
+                f"{max(default.threshold, default.margin * top):.3f}, largest recent "
+                f"{top:.3f} ({len(c['recent'])} recent), alarms at episode {c['alarms']}"
+            )
+    cols = ["run", "seed", "step", "episode_return"]
+    cols += [f"{d}_{k}" for d in DETECTORS for k in ("score", "alarm")] + ["pitch_over_1_5"]
+    with args.out.open("w", newline="") as f:
+        w = csv.DictWriter(f, cols)
+        w.writeheader()
+        w.writerows(rows)
+    print(f"wrote {args.out}: {len(rows)} rows, {len(args.runs)} runs")
+    if args.report:
+        args.report.write_text("\n".join(report) + "\n")
+    print("\n".join(report))
+
+
+if __name__ == "__main__":
+    main()
