@@ -198,7 +198,11 @@ class RescoredDetector(DetectorTransform):
     @property
     def next_threshold(self) -> float:
         """The threshold env 0's next decision must exceed (the adaptive one)."""
-        return max(self.threshold, self.margin * max(self.envs[0].recent, default=0.0))
+        return self._bar(self.envs[0])
+
+    def _bar(self, c: RescoredState) -> float:
+        """The threshold ``c``'s next decision must exceed: the floor or margin x recent max."""
+        return max(self.threshold, self.margin * max(c.recent, default=0.0))
 
     def summary(self, batch: TensorDictBase, prefix: str) -> dict[str, float]:
         """Env 0's decision state as ``<prefix>/<name>`` metrics, logged per episode.
@@ -281,7 +285,7 @@ class RescoredDetector(DetectorTransform):
         both = torch.where(ua * ub > 0, torch.minimum(ua.abs(), ub.abs()), torch.zeros_like(ua))
         c.statistic = c.last_decision = float(both.max())
         calibrating = len(c.recent) < self.calibration_decisions
-        c.threshold = max(self.threshold, self.margin * max(c.recent, default=0.0))
+        c.threshold = self._bar(c)
         if self.calibration_decisions:
             c.recent = [*c.recent, c.statistic][-self.calibration_decisions :]
         return not calibrating and c.statistic > c.threshold
