@@ -29,11 +29,14 @@ SMALL = (
 FIXED = {"calibration_episodes": 5, "min_reference": 3, "gate": 1e9, "calibration_decisions": 0}
 
 
-def _episodes(n: int, steps: int = 10, shift: float = 0.0, seed: int = 0) -> TensorDict:
-    """``n`` episodes of a 2-d system: ``s' = s + 0.1 a + shift`` plus noise."""
+def _episodes(
+    n: int, steps: int = 10, shift: float = 0.0, seed: int = 0, at: float = 0.0
+) -> TensorDict:
+    """``n`` episodes of a 2-d system: ``s' = s + 0.1 a + shift`` plus noise; states
+    drawn around ``at`` (the model is fitted around 0)."""
     g = torch.Generator().manual_seed(seed)
     t = n * steps
-    obs, act = torch.randn(t, 2, generator=g), torch.randn(t, 1, generator=g)
+    obs, act = torch.randn(t, 2, generator=g) + at, torch.randn(t, 1, generator=g)
     nxt = obs + 0.1 * act + shift + 0.01 * torch.randn(t, 2, generator=g)
     return TensorDict(
         {
@@ -128,6 +131,29 @@ def test_a_shift_is_flagged_on_its_second_episode_and_then_it_recalibrates() -> 
         flags.append(list(det.alarms))
     assert flags == [[], [10]]  # its 10th recorded episode, the shift's second
     assert not det.calibrated and det.statistic == 0.0 and det.envs[0].last_decision > 4
+
+
+def test_the_support_gate_leaves_a_pair_in_unvisited_states_undecided() -> None:
+    """The dynamics unchanged, but the pair's states lie 6 spreads from every state the
+    reference (and the model's data) visited, and the novelty gate is off: the model's
+    error there persists over the pair and reads as a change. With the support gate the
+    pair's transitions are outside the support, so it is not decided (the seed-27 case,
+    a cheetah on its back). A real shift inside the support is flagged with it."""
+    model = _fitted()
+    seen = {}
+    for q in (None, 0.99):
+        det = RescoredDetector(model, **FIXED, support_quantile=q)
+        _replay(det, _episodes(8, seed=2))
+        before = det.decisions
+        _replay(det, _episodes(2, at=6.0, seed=7))
+        seen[q] = (det.alarms, det.decisions - before, det.envs[0].support)
+    assert seen[None][0] == [10] and seen[None][2] == 1.0
+    alarms, decided, support = seen[0.99]
+    assert alarms == [] and decided == 0 and support == 0.0  # neither pair decided
+    det = RescoredDetector(model, **FIXED, support_quantile=0.99)
+    _replay(det, _episodes(8, seed=2))
+    _replay(det, _episodes(2, shift=0.3, seed=10))
+    assert det.alarms == [10] and det.envs[0].support > 0.9
 
 
 def test_its_first_decisions_calibrate_an_adaptive_threshold() -> None:

@@ -170,6 +170,28 @@ class RescoredDetectorConfig:
         "benchmarks/results/rescored-prediction.txt).",
         ge=0,
     )
+    support_quantile: float | None = _f(
+        None,
+        help="The support gate (experimental; null: off): a pair's transition counts only "
+        "where its observation is no farther from the reference's observations than this "
+        "quantile of the reference's own distances to other reference episodes (chosen "
+        "after seed 27's false alarm on a cheetah on its back: benchmarks/rescored_support.py, "
+        "docs/fast_slow.md).",
+        gt=0,
+        le=1,
+    )
+    support_stride: int = _f(
+        5,
+        help="The support gate compares with every support_stride-th reference observation.",
+        ge=1,
+    )
+    support_min_share: float = _f(
+        0.1,
+        help="With the support gate, a pair episode with a smaller share of transitions both "
+        "gated and inside the reference's support carries no evidence.",
+        ge=0,
+        le=1,
+    )
 
     def _check(self) -> list[tuple[str, str]]:
         if self.min_reference > self.calibration_episodes:

@@ -160,6 +160,9 @@ WIRING: dict[Callable[..., Any], dict[str, str]] = {
         "threshold": "switching.rescored.threshold",
         "calibration_decisions": "switching.rescored.calibration_decisions",
         "margin": "switching.rescored.margin",
+        "support_quantile": "switching.rescored.support_quantile",
+        "support_stride": "switching.rescored.support_stride",
+        "support_min_share": "switching.rescored.support_min_share",
     },
     EpisodeErrorDetector: {
         "calibration_episodes": "switching.calibration_episodes",

@@ -34,6 +34,24 @@ later ones alarm above ``max(threshold, margin x`` the largest statistic of the 
 change fastest, stationary pairs read high (up to 10.5 on the held-out seeds 21-22, where a
 fixed threshold of 4 raised three false alarms: ``benchmarks/results/rescored-prediction.txt``).
 
+The support gate (``support_quantile``, off by default; experimental). The model's bias
+depends on the state, so a pair's residual bias is comparable with its reference's only
+where the pair visits states the reference visited. The novelty gate (ensemble
+disagreement) is meant to drop the rest, but on seed 27 the ensemble agreed on two
+training episodes of a cheetah on its back and kept 96-98 % of their transitions, and the
+rule read them as a change (a false alarm at 22,000:
+``benchmarks/results/rescored-prediction.txt``). With the gate, a pair's transition counts
+only where its observation, standardised per dimension by the reference's, is no farther
+from the nearest (strided) reference observation than the ``support_quantile`` quantile
+of the reference observations' distances to the nearest observation of another
+reference episode; a pair episode with fewer than ``support_min_share`` of its
+transitions left carries no evidence. It drops states, not episodes: after a gravity
+change to 4.81 the cheetah flies higher, and on seed 25 only 17 % of the change's second
+episode lies inside, yet the change still reads far above the threshold on them
+(``benchmarks/rescored_support.py``, report ``benchmarks/results/rescored-support.txt``).
+What it cannot do: a change that takes the agent wholly outside the states the reference
+visited is not decided until the reference holds such states.
+
 The evidence per transition is :func:`~fastslow.switching.evidence.residual_evidence`
 (``x = (s' - s, r)``, elites' mean, total variance) with the novelty gate; an episode
 with fewer than ``min_share`` gated transitions carries no evidence (a pair with one
@@ -104,6 +122,9 @@ class RescoredState:
     recent: list[float] = dataclasses.field(default_factory=list)
     #: The threshold of the last decision.
     threshold: float = 0.0
+    #: The smaller share of the last scored pair's transitions inside the reference's
+    #: state support (1 without the support gate).
+    support: float = 1.0
     alarms: list[int] = dataclasses.field(default_factory=list)
     seen: int = 0  # episodes recorded
 
@@ -135,6 +156,15 @@ class RescoredDetector(DetectorTransform):
             last ``calibration_decisions`` decisions (0: ``threshold`` alone). While SAC
             learns fast early in a run, a stationary pair's statistic runs high; this
             follows it (``docs/fast_slow.md``).
+        support_quantile: With a value, the support gate (module docstring): a pair's
+            transition counts only where its observation is no farther from the
+            reference's observations than this quantile of the reference's own distances
+            to other reference episodes. ``None``: off (the default).
+        support_stride: The support gate compares with every ``support_stride``-th
+            reference observation (its cost: ``(calibration_episodes x steps /
+            support_stride)²`` distances per decision).
+        support_min_share: With the support gate, a pair episode with a smaller share
+            of its transitions both gated and inside the support carries no evidence.
 
     Examples:
         >>> import torch
@@ -162,6 +192,9 @@ class RescoredDetector(DetectorTransform):
         threshold: float = 4.0,
         calibration_decisions: int = 20,
         margin: float = 1.5,
+        support_quantile: float | None = None,
+        support_stride: int = 5,
+        support_min_share: float = 0.1,
     ) -> None:
         super().__init__(
             in_keys=[keys.OBSERVATION, keys.ACTION], out_keys=[keys.CHANGE, keys.CHANGE_SCORE]
@@ -171,7 +204,16 @@ class RescoredDetector(DetectorTransform):
                 f"RescoredDetector: need 2 <= min_reference <= calibration_episodes, got "
                 f"min_reference={min_reference}, calibration_episodes={calibration_episodes}"
             )
+        if support_quantile is not None and not 0 < support_quantile <= 1:
+            raise ValueError(
+                f"RescoredDetector: support_quantile must be in (0, 1] or None, got "
+                f"{support_quantile}"
+            )
+        if support_stride < 1:
+            raise ValueError(f"RescoredDetector: support_stride must be >= 1, got {support_stride}")
         self.model = model
+        self.support_quantile, self.support_stride = support_quantile, support_stride
+        self.support_min_share = support_min_share
         self.calibration_episodes, self.min_reference = calibration_episodes, min_reference
         self.gate, self.min_share, self.threshold = gate, min_share, threshold
         self.calibration_decisions, self.margin = calibration_decisions, margin
@@ -209,15 +251,20 @@ class RescoredDetector(DetectorTransform):
 
         ``threshold`` is the one the next decision must exceed, ``calibrating`` 1 while
         the next decision, whenever the reference is full enough for one, raises no alarm
-        (fewer than ``calibration_decisions`` since arming or the last alarm), and
+        (fewer than ``calibration_decisions`` since arming or the last alarm),
         ``decisions`` the pairs decided since the detector started (alarms do not reset
-        it; a step of it marks a decided episode).
+        it; a step of it marks a decided episode) and, with the support gate,
+        ``support``: the smaller share of the last scored pair's transitions inside the
+        reference's support.
         """
-        return {
+        out = {
             f"{prefix}/threshold": self.next_threshold,
             f"{prefix}/calibrating": float(len(self.envs[0].recent) < self.calibration_decisions),
             f"{prefix}/decisions": float(self.decisions),
         }
+        if self.support_quantile is not None:
+            out[f"{prefix}/support"] = self.envs[0].support
+        return out
 
     def warm_episodes(self, episode_steps: int) -> int:
         """Recent episodes a warm start replays: reference, pair, calibrating decisions."""
@@ -240,10 +287,40 @@ class RescoredDetector(DetectorTransform):
         for c in self.envs:
             c.forget()
 
+    def _in_support(self, c: RescoredState) -> list[torch.Tensor]:
+        """Per pair episode, whether each transition's observation is in the reference's support.
+
+        Observations are standardised per dimension by the reference's; a pair
+        observation is inside where its distance to the nearest (strided) reference
+        observation is at most the ``support_quantile`` quantile of the reference
+        observations' distances to the nearest one of *another* reference episode.
+        """
+        assert self.support_quantile is not None
+        o, n = c.obs_dim, self.calibration_episodes
+        ref_eps = [e[:: self.support_stride, :o].double() for e in c.episodes[:n]]
+        ref = torch.cat(ref_eps)
+        mean, std = ref.mean(0), ref.std(0).clamp_min(1e-6)
+        z = (ref - mean) / std
+        episode = torch.repeat_interleave(
+            torch.arange(len(ref_eps)), torch.tensor([len(e) for e in ref_eps])
+        )
+        within = torch.cdist(z, z).masked_fill_(episode[:, None] == episode[None, :], torch.inf)
+        radius = within.min(1).values.quantile(self.support_quantile)
+        return [
+            torch.cdist((e[:, :o].double() - mean) / std, z).min(1).values <= radius
+            for e in c.episodes[n:]
+        ]
+
     def _score(
-        self, weights: dict[str, torch.Tensor], c: RescoredState
+        self,
+        weights: dict[str, torch.Tensor],
+        c: RescoredState,
+        pair_mask: list[torch.Tensor] | None = None,
     ) -> list[torch.Tensor | None]:
-        """Each recorded episode's gated mean under ``weights`` (None: too few gated)."""
+        """Each recorded episode's gated mean under ``weights`` (None: too few gated).
+
+        ``pair_mask`` (the support gate's) further gates the last two episodes.
+        """
         model = self.model
         assert model is not None
         scorer, of = self.__dict__["_scorer"], self.__dict__.get("_scorer_of")
@@ -257,22 +334,31 @@ class RescoredDetector(DetectorTransform):
         residual, novelty = residual_evidence(
             scorer, rows[:, :o], rows[:, o : o + a], rows[:, o + a : -1], rows[:, -1:]
         )
+        masks: list[torch.Tensor | None] = [None] * len(c.episodes)
+        if pair_mask is not None:
+            masks[-2:] = pair_mask
         out = []
-        for r, nov in zip(
+        for r, nov, mask in zip(
             residual.double().split([len(e) for e in c.episodes]),
             novelty.split([len(e) for e in c.episodes]),
+            masks,
             strict=True,
         ):
             gated = nov < self.gate
-            share = float(gated.double().mean())
-            ok = share >= self.min_share and bool(gated.any()) and bool(r[gated].isfinite().all())
+            ok = float(gated.double().mean()) >= self.min_share
+            if mask is not None:  # the support gate, with its own (smaller) share
+                gated = gated & mask.to(gated.device)
+                ok = ok and float(gated.double().mean()) >= self.support_min_share
+            ok = ok and bool(gated.any()) and bool(r[gated].isfinite().all())
             out.append(r[gated].mean(0) if ok else None)
         return out
 
     def _decide(self, c: RescoredState) -> bool:
         """The persistence rule on the last two recorded episodes (module docstring)."""
         assert c.pair_weights is not None
-        scored = self._score(c.pair_weights, c)
+        pair_mask = None if self.support_quantile is None else self._in_support(c)
+        c.support = 1.0 if pair_mask is None else min(float(m.double().mean()) for m in pair_mask)
+        scored = self._score(c.pair_weights, c, pair_mask)
         reference = [m for m in scored[: self.calibration_episodes] if m is not None]
         a, b = scored[-2], scored[-1]
         if a is None or b is None or len(reference) < self.min_reference:
