@@ -10,7 +10,9 @@ each run: ``run, seed, step`` (the real step at the episode's end), ``episode_re
 ``rescored_alarm`` / ``persistent_alarm`` / ``bias_alarm`` (the step of an alarm in the
 episode, else empty) and, for a run whose last checkpoint holds ``D_real`` from step 0
 (a pretraining), ``pitch_over_1_5``: the share of the episode's steps whose torso pitch
-(HalfCheetah observation 1, radians) exceeds 1.5 in size (the cheetah on its back).
+(HalfCheetah observation 1, radians) exceeds 1.5 in size (the cheetah on its back), and,
+for a run with the support gate on, ``rescored_support`` (``watch/rescored/support``: the
+smaller in-support share of the last scored pair).
 A run from ``run.init_from`` carries its pretraining's rows; only its own (after its
 start step) are written. ``--report`` writes, per run, the re-scored watcher's state in
 its last checkpoint: decisions, the threshold its next decision must exceed
@@ -60,6 +62,7 @@ def main() -> None:
             for d in DETECTORS:
                 row[f"{d}_score"] = r.get(f"watch/{d}/score", "")
                 row[f"{d}_alarm"] = r.get(f"watch/{d}/alarm_at", "")
+            row["rescored_support"] = r.get("watch/rescored/support", "")
             if pitch is not None:
                 ep = pitch[r["step"] - 250 : r["step"]]  # rows are steps (collected_at)
                 row["pitch_over_1_5"] = round(float(ep.float().mean()), 3) if len(ep) else ""
@@ -74,7 +77,8 @@ def main() -> None:
                 f"{top:.3f} ({len(c['recent'])} recent), alarms at episode {c['alarms']}"
             )
     cols = ["run", "seed", "step", "episode_return"]
-    cols += [f"{d}_{k}" for d in DETECTORS for k in ("score", "alarm")] + ["pitch_over_1_5"]
+    cols += [f"{d}_{k}" for d in DETECTORS for k in ("score", "alarm")]
+    cols += ["rescored_support", "pitch_over_1_5"]
     with args.out.open("w", newline="") as f:
         w = csv.DictWriter(f, cols)
         w.writeheader()
