@@ -12,9 +12,13 @@ episode, else empty) and, for a run whose last checkpoint holds ``D_real`` from 
 (a pretraining), ``pitch_over_1_5``: the share of the episode's steps whose torso pitch
 (HalfCheetah observation 1, radians) exceeds 1.5 in size (the cheetah on its back), and,
 for a run with the support gate on, ``rescored_support`` (``watch/rescored/support``: the
-smaller in-support share of the last scored pair).
+smaller in-support share of the last *scored* pair, logged every episode, so it repeats
+until the next pair is scored; runs before the 2026-12-25 review fix repeat it after an
+alarm too).
 A run from ``run.init_from`` carries its pretraining's rows; only its own (after its
-start step) are written. ``--report`` writes, per run, the re-scored watcher's state in
+start step) are written. Rows (and report lines) of runs already in the files and not
+given are kept, so runs whose directories are gone keep their rows. ``--report`` writes,
+per run, the re-scored watcher's state in
 its last checkpoint: decisions, the threshold its next decision must exceed
 (``max(threshold, margin x`` the largest of its recent decisions``)``), its recent
 decisions' largest statistic and its alarms.
@@ -79,13 +83,22 @@ def main() -> None:
     cols = ["run", "seed", "step", "episode_return"]
     cols += [f"{d}_{k}" for d in DETECTORS for k in ("score", "alarm")]
     cols += ["rescored_support", "pitch_over_1_5"]
-    with args.out.open("w", newline="") as f:
-        w = csv.DictWriter(f, cols)
+    ours = {r["run"] for r in rows}
+    kept = []
+    if args.out.is_file():  # rows of runs not given (gone from disk) stay
+        with args.out.open(newline="") as f:
+            kept = [r for r in csv.DictReader(f) if r["run"] not in ours]
+    tmp = args.out.with_name(args.out.name + ".tmp")
+    with tmp.open("w", newline="") as f:
+        w = csv.DictWriter(f, cols, restval="")
         w.writeheader()
-        w.writerows(rows)
-    print(f"wrote {args.out}: {len(rows)} rows, {len(args.runs)} runs")
+        w.writerows(kept + rows)
+    tmp.replace(args.out)
+    print(f"wrote {args.out}: {len(rows)} rows of {len(args.runs)} runs, {len(kept)} kept")
     if args.report:
-        args.report.write_text("\n".join(report) + "\n")
+        old = args.report.read_text().splitlines() if args.report.is_file() else []
+        old = [line for line in old if line.split(":", 1)[0] not in ours]
+        args.report.write_text("\n".join(old + report) + "\n")
     print("\n".join(report))
 
 

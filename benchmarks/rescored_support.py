@@ -24,9 +24,12 @@ and ``--friction`` naming the sweep directories):
 - ``--flip SEED:STEP``: a pair decided at STEP scored by the model of 27,500 (which was
   fitted on it: not the live model), without and with the gate.
 
-The threshold compared with is the live one at the change (the pretraining's last
-checkpoint's watcher state, ``max(4, 1.5 x`` its recent decisions``)``); with the gate on,
-a whole run's recent decisions would differ, so "flagged" with the gate is an estimate.
+The threshold compared with is the one the live watcher had at the pretraining's end
+(its last checkpoint's state, ``max(4, 1.5 x`` its recent decisions``)``): the threshold of
+the decision at 30,250, one before the one replayed; a watcher still calibrating there
+could not alarm at all (marked; such a watcher is warm-started in the Fig. 7 runs, so the
+logged statistic is another reference's). With the gate on, a whole run's recent
+decisions would differ too, so every ``*`` is an estimate.
 """
 
 from __future__ import annotations
@@ -50,11 +53,15 @@ CHANGE = 30000
 GRAVITIES = ("4.81", "6.81", "12.81", "14.81")
 
 
-def live_bar(pretrain: Path) -> float:
-    """The threshold the live watcher's next decision had at the pretraining's end."""
+def live_bar(pretrain: Path) -> tuple[float, bool]:
+    """The threshold the live watcher's next decision had at the pretraining's end, and
+    whether it was still calibrating (its next decisions could not alarm)."""
     ck = CheckpointStore.load(pretrain / "checkpoints" / "ckpt-000030000.pt")
-    state = ck["parts"]["envs"]["watch"]["rescored"]["state"]["_extra_state"]["envs"][0]
-    return RescoredDetector()._bar(RescoredState(**state))
+    state = ck["parts"]["envs"]["watch"]["rescored"]["state"]["_extra_state"]
+    det = RescoredDetector()
+    det.set_extra_state(state)  # migrates older states
+    c = det.envs[0]
+    return det._bar(c), len(c.recent) < det.calibration_decisions
 
 
 def shares(det: RescoredDetector, obs: torch.Tensor, start: int, end: int) -> list[float]:
@@ -116,11 +123,13 @@ def main() -> None:
         c30 = CheckpointStore.load(pre / "checkpoints" / "ckpt-000030000.pt")
         m27, m30 = model_at(c27), model_at(c30)
         rows = c30["parts"]["learner"]["d_real"]["rows"]
-        bar = live_bar(pre)
+        bar, calibrating = live_bar(pre)
         stat = shares(det(None, True), rows["observation"].float(), 18000, CHANGE)
         low = sorted(stat)[:3]
         out(
-            f"seed {seed}: live threshold at the change {bar:.2f}; stationary pairs 18,000-30,000: "
+            f"seed {seed}: live threshold at the change {bar:.2f}"
+            + (" (calibrating: no alarm possible)" if calibrating else "")
+            + "; stationary pairs 18,000-30,000: "
             f"{len(stat)}, support share lowest {', '.join(f'{v:.3f}' for v in low)}"
         )
         n = RescoredDetector().calibration_episodes

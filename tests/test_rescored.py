@@ -134,11 +134,13 @@ def test_a_shift_is_flagged_on_its_second_episode_and_then_it_recalibrates() -> 
 
 
 def test_the_support_gate_leaves_a_pair_in_unvisited_states_undecided() -> None:
-    """The dynamics unchanged, but the pair's states lie 6 spreads from every state the
-    reference (and the model's data) visited, and the novelty gate is off: the model's
-    error there persists over the pair and reads as a change. With the support gate the
-    pair's transitions are outside the support, so it is not decided (the seed-27 case,
-    a cheetah on its back). A real shift inside the support is flagged with it."""
+    """The dynamics unchanged, but the pair's states are drawn around 6 spreads from
+    where the reference (and the model's data) lie, and the novelty gate is off: the
+    model's error there persists over the pair and reads as a change (an alarm at the
+    pair's second episode). With the support gate none of the pair's transitions is
+    inside the support (share 0), so neither pair holding a novel episode is decided (the
+    seed-27 case, a cheetah on its back). A real shift inside the support is flagged with
+    it (share above 0.9)."""
     model = _fitted()
     seen = {}
     for q in (None, 0.99):
@@ -147,13 +149,15 @@ def test_the_support_gate_leaves_a_pair_in_unvisited_states_undecided() -> None:
         before = det.decisions
         _replay(det, _episodes(2, at=6.0, seed=7))
         seen[q] = (det.alarms, det.decisions - before, det.envs[0].support)
-    assert seen[None][0] == [10] and seen[None][2] == 1.0
+    assert seen[None][0] == [10] and seen[None][2] is None  # no gate: no share
     alarms, decided, support = seen[0.99]
     assert alarms == [] and decided == 0 and support == 0.0  # neither pair decided
     det = RescoredDetector(model, **FIXED, support_quantile=0.99)
     _replay(det, _episodes(8, seed=2))
-    _replay(det, _episodes(2, shift=0.3, seed=10))
-    assert det.alarms == [10] and det.envs[0].support > 0.9
+    _replay(det, _episodes(1, shift=0.3, seed=10))
+    assert det.alarms == [] and det.envs[0].support > 0.9
+    _replay(det, _episodes(1, shift=0.3, seed=11))
+    assert det.alarms == [10] and det.envs[0].support is None  # forgotten after it
 
 
 def test_its_first_decisions_calibrate_an_adaptive_threshold() -> None:

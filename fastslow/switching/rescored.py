@@ -46,11 +46,16 @@ from the nearest (strided) reference observation than the ``support_quantile`` q
 of the reference observations' distances to the nearest observation of another
 reference episode; a pair episode with fewer than ``support_min_share`` of its
 transitions left carries no evidence. It drops states, not episodes: after a gravity
-change to 4.81 the cheetah flies higher, and on seed 25 only 17 % of the change's second
-episode lies inside, yet the change still reads far above the threshold on them
+change to 4.81 the cheetah flies higher, and on seed 25 only 17 % of one of the change's
+first two episodes lies inside (at a quantile of 0.99), yet the change still reads far
+above the threshold on them
 (``benchmarks/rescored_support.py``, report ``benchmarks/results/rescored-support.txt``).
-What it cannot do: a change that takes the agent wholly outside the states the reference
-visited is not decided until the reference holds such states.
+Live on the held-out seeds 29-30 with it on (``support_quantile=0.99``): no false alarm,
+8 of 8 gravity changes at 500 steps; neither seed's pretraining had a flipped cheetah, so
+whether it removes that kind of false alarm is not measured. What it cannot do: a change
+that takes the agent wholly outside the states the reference visited is not decided
+until the reference holds such states; and a false alarm on states the reference did
+visit (seed 2's at 29,750, as SAC began to run) it does not touch.
 
 The evidence per transition is :func:`~fastslow.switching.evidence.residual_evidence`
 (``x = (s' - s, r)``, elites' mean, total variance) with the novelty gate; an episode
@@ -122,15 +127,17 @@ class RescoredState:
     recent: list[float] = dataclasses.field(default_factory=list)
     #: The threshold of the last decision.
     threshold: float = 0.0
-    #: The smaller share of the last scored pair's transitions inside the reference's
-    #: state support (1 without the support gate).
-    support: float = 1.0
+    #: With the support gate, the smaller share of the last scored pair's transitions
+    #: inside the reference's state support (None before one, after an alarm and
+    #: without the gate).
+    support: float | None = None
     alarms: list[int] = dataclasses.field(default_factory=list)
     seen: int = 0  # episodes recorded
 
     def forget(self) -> None:
         """Forget the recorded episodes, the statistic and the recent decisions (after an alarm)."""
         self.episodes, self.statistic, self.recent = [], 0.0, []
+        self.support = None
 
 
 def _weights(model: GaussianEnsemble) -> dict[str, torch.Tensor]:
@@ -253,16 +260,16 @@ class RescoredDetector(DetectorTransform):
         the next decision, whenever the reference is full enough for one, raises no alarm
         (fewer than ``calibration_decisions`` since arming or the last alarm),
         ``decisions`` the pairs decided since the detector started (alarms do not reset
-        it; a step of it marks a decided episode) and, with the support gate,
-        ``support``: the smaller share of the last scored pair's transitions inside the
-        reference's support.
+        it; a step of it marks a decided episode) and, with the support gate once a pair
+        is scored (until an alarm), ``support``: the smaller share of the last scored
+        pair's transitions inside the reference's support.
         """
         out = {
             f"{prefix}/threshold": self.next_threshold,
             f"{prefix}/calibrating": float(len(self.envs[0].recent) < self.calibration_decisions),
             f"{prefix}/decisions": float(self.decisions),
         }
-        if self.support_quantile is not None:
+        if self.envs[0].support is not None:
             out[f"{prefix}/support"] = self.envs[0].support
         return out
 
@@ -357,7 +364,8 @@ class RescoredDetector(DetectorTransform):
         """The persistence rule on the last two recorded episodes (module docstring)."""
         assert c.pair_weights is not None
         pair_mask = None if self.support_quantile is None else self._in_support(c)
-        c.support = 1.0 if pair_mask is None else min(float(m.double().mean()) for m in pair_mask)
+        if pair_mask is not None:
+            c.support = min(float(m.double().mean()) for m in pair_mask)
         scored = self._score(c.pair_weights, c, pair_mask)
         reference = [m for m in scored[: self.calibration_episodes] if m is not None]
         a, b = scored[-2], scored[-1]
