@@ -14,7 +14,9 @@ episode, else empty) and, for a run whose last checkpoint holds ``D_real`` from 
 for a run with the support gate on, ``rescored_support`` (``watch/rescored/support``: the
 smaller in-support share of the last *scored* pair, logged every episode, so it repeats
 until the next pair is scored; runs before the 2026-12-25 review fix repeat it after an
-alarm too).
+alarm too); where logged, ``rescored_threshold`` and ``rescored_calibrating``
+(``watch/rescored/threshold``, ``/calibrating``: what the next decision must exceed, and
+1 while it cannot alarm).
 A run from ``run.init_from`` carries its pretraining's rows; only its own (after its
 start step) are written. Rows (and report lines) of runs already in the files and not
 given are kept, so runs whose directories are gone keep their rows. ``--report`` writes,
@@ -67,6 +69,8 @@ def main() -> None:
                 row[f"{d}_score"] = r.get(f"watch/{d}/score", "")
                 row[f"{d}_alarm"] = r.get(f"watch/{d}/alarm_at", "")
             row["rescored_support"] = r.get("watch/rescored/support", "")
+            row["rescored_threshold"] = r.get("watch/rescored/threshold", "")
+            row["rescored_calibrating"] = r.get("watch/rescored/calibrating", "")
             if pitch is not None:
                 ep = pitch[r["step"] - 250 : r["step"]]  # rows are steps (collected_at)
                 row["pitch_over_1_5"] = round(float(ep.float().mean()), 3) if len(ep) else ""
@@ -82,7 +86,7 @@ def main() -> None:
             )
     cols = ["run", "seed", "step", "episode_return"]
     cols += [f"{d}_{k}" for d in DETECTORS for k in ("score", "alarm")]
-    cols += ["rescored_support", "pitch_over_1_5"]
+    cols += ["rescored_support", "rescored_threshold", "rescored_calibrating", "pitch_over_1_5"]
     ours = {r["run"] for r in rows}
     kept = []
     if args.out.is_file():  # rows of runs not given (gone from disk) stay

@@ -216,6 +216,10 @@ class RescoredDetector(DetectorTransform):
                 f"RescoredDetector: support_quantile must be in (0, 1] or None, got "
                 f"{support_quantile}"
             )
+        if not 0 <= support_min_share <= 1:
+            raise ValueError(
+                f"RescoredDetector: support_min_share must be in [0, 1], got {support_min_share}"
+            )
         if support_stride < 1:
             raise ValueError(f"RescoredDetector: support_stride must be >= 1, got {support_stride}")
         self.model = model
