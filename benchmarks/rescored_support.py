@@ -108,6 +108,7 @@ def main() -> None:
             model,
             calibration_decisions=0,
             margin=0.0,
+            threshold=math.inf,  # never alarms, so its last pair's support share stays
             support_quantile=args.quantile if gate else None,
             support_min_share=args.min_share,
         )
