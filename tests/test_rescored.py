@@ -160,6 +160,49 @@ def test_the_support_gate_leaves_a_pair_in_unvisited_states_undecided() -> None:
     assert det.alarms == [10] and det.envs[0].support is None  # forgotten after it
 
 
+def _visiting(n: int, far_share: float, seed: int, shift: float = 0.0) -> TensorDict:
+    """``n`` episodes of a world whose dynamics the model gets wrong by state: ``s' = s +
+    0.1 a + 0.3 tanh(s) + shift`` (the model was fitted without the tanh term), the last
+    ``far_share`` of each episode's states drawn around +3, the rest around -3."""
+    at = torch.where(torch.arange(n * 10).reshape(-1, 1) % 10 >= 10 * (1 - far_share), 3.0, -3.0)
+    td = _episodes(n, shift=shift, seed=seed, at=at)  # type: ignore[arg-type]
+    td["next", "observation"] += 0.3 * torch.tanh(td["observation"])
+    return td
+
+
+def test_matched_residuals_tell_a_policy_visiting_other_states_from_a_change() -> None:
+    """The world is stationary, but the model's error depends on the state (+2.7 where
+    the states lie around +3, -2.9 around -3, in its standardised units). The reference
+    visits both regions (30 % of each episode around +3); the pair then visits only +3,
+    inside the reference's states, as a policy that begins to run does (seed 2's false
+    alarm at 29,750). The plain gated mean reads that as a change (an alarm, statistic
+    above 10); matched with each transition's 5 nearest reference transitions it stays
+    below 2 -- and a real shift on the reference's own mix of states is flagged by it."""
+    model = _fitted()
+    out = {}
+    for k in (None, 5):
+        det = RescoredDetector(model, **FIXED, match_neighbours=k, match_stride=1)
+        _replay(det, _visiting(8, 0.3, seed=2))
+        assert det.alarms == []
+        stats = []
+        for j in range(2):
+            _replay(det, _visiting(1, 1.0, seed=7 + j))
+            stats.append(det.envs[0].last_decision)
+        out[k] = (det.alarms, max(stats))
+    assert out[None][0] == [10] and out[None][1] > 10, out
+    assert out[5][0] == [] and out[5][1] < 2, out
+    det = RescoredDetector(model, **FIXED, match_neighbours=5, match_stride=1)
+    _replay(det, _visiting(8, 0.3, seed=2))
+    _replay(det, _visiting(2, 0.3, seed=10, shift=0.3))
+    assert det.alarms == [10] and det.envs[0].last_decision > 10
+
+
+def test_matched_residuals_reject_bad_settings() -> None:
+    for kw in ({"match_neighbours": 0}, {"match_stride": 0}):
+        with pytest.raises(ValueError, match=next(iter(kw))):
+            RescoredDetector(**kw)
+
+
 def test_its_first_decisions_calibrate_an_adaptive_threshold() -> None:
     """calibration_decisions 3, margin 1.5: a shift inside the first three decisions
     raises no alarm and lifts the threshold to 1.5 x its statistic; after them a

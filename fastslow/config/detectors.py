@@ -192,6 +192,21 @@ class RescoredDetectorConfig:
         ge=0,
         le=1,
     )
+    match_neighbours: int | None = _f(
+        None,
+        help="Matched residuals (experimental; null: off): an episode's evidence is the mean "
+        "over its gated transitions of the residual less the mean residual of this many "
+        "nearest gated reference transitions of other episodes in standardised (observation, "
+        "action), so that a policy visiting other reference states moves it less (chosen "
+        "after seed 2's false alarm as its SAC began to run: benchmarks/rescored_matched.py, "
+        "docs/fast_slow.md).",
+        ge=1,
+    )
+    match_stride: int = _f(
+        5,
+        help="Matched residuals compare with every match_stride-th gated reference transition.",
+        ge=1,
+    )
 
     def _check(self) -> list[tuple[str, str]]:
         if self.min_reference > self.calibration_episodes:

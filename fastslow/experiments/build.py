@@ -163,6 +163,8 @@ WIRING: dict[Callable[..., Any], dict[str, str]] = {
         "support_quantile": "switching.rescored.support_quantile",
         "support_stride": "switching.rescored.support_stride",
         "support_min_share": "switching.rescored.support_min_share",
+        "match_neighbours": "switching.rescored.match_neighbours",
+        "match_stride": "switching.rescored.match_stride",
     },
     EpisodeErrorDetector: {
         "calibration_episodes": "switching.calibration_episodes",

@@ -57,6 +57,20 @@ that takes the agent wholly outside the states the reference visited is not deci
 until the reference holds such states; and a false alarm on states the reference did
 visit (seed 2's at 29,750, as SAC began to run) it does not touch.
 
+Matched residuals (``match_neighbours``, off by default; experimental). The model's bias
+depends on the state and action, so where the policy starts to visit another part of the
+reference's states, the pair's gated mean moves with no change of dynamics: seed 2's false
+alarm at 29,750, as its SAC began to run, was on a pair wholly inside the reference's
+support. Matched, each gated transition's residual is compared with the mean residual of
+its ``match_neighbours`` nearest gated reference transitions of *other* episodes, in
+(observation, action) standardised by the reference's: an episode's evidence is the mean
+of those differences, and the reference's mean and spread are its own episodes' matched
+the same way (each against the others). Where only the visited states change, the
+differences stay near zero; a change of dynamics moves them by its bias. Replayed on the
+checkpoints of seeds 25-30, 2 and 4 (``benchmarks/rescored_matched.py``, chosen on: report
+``benchmarks/results/rescored-matched.txt``) it reads seed 2's false-alarm pair 2.29
+instead of 6.28 and leaves the weakest gravity change of those seeds above 5.
+
 The evidence per transition is :func:`~fastslow.switching.evidence.residual_evidence`
 (``x = (s' - s, r)``, elites' mean, total variance) with the novelty gate; an episode
 with fewer than ``min_share`` gated transitions carries no evidence (a pair with one
@@ -172,6 +186,14 @@ class RescoredDetector(DetectorTransform):
             support_stride)²`` distances per decision).
         support_min_share: With the support gate, a pair episode with a smaller share
             of its transitions both gated and inside the support carries no evidence.
+        match_neighbours: With a value, matched residuals (module docstring): each
+            episode's evidence is the mean over its gated transitions of the residual
+            less the mean residual of the ``match_neighbours`` nearest gated reference
+            transitions of *other* episodes, in (observation, action) standardised by
+            the reference's. ``None``: the plain gated mean (the default).
+        match_stride: Matched residuals compare with every ``match_stride``-th gated
+            reference transition (its cost: ``(calibration_episodes + 2) x steps x
+            (calibration_episodes x steps / match_stride)`` distances per decision).
 
     Examples:
         >>> import torch
@@ -202,6 +224,8 @@ class RescoredDetector(DetectorTransform):
         support_quantile: float | None = None,
         support_stride: int = 5,
         support_min_share: float = 0.1,
+        match_neighbours: int | None = None,
+        match_stride: int = 5,
     ) -> None:
         super().__init__(
             in_keys=[keys.OBSERVATION, keys.ACTION], out_keys=[keys.CHANGE, keys.CHANGE_SCORE]
@@ -222,6 +246,13 @@ class RescoredDetector(DetectorTransform):
             )
         if support_stride < 1:
             raise ValueError(f"RescoredDetector: support_stride must be >= 1, got {support_stride}")
+        if match_neighbours is not None and match_neighbours < 1:
+            raise ValueError(
+                f"RescoredDetector: match_neighbours must be >= 1 or None, got {match_neighbours}"
+            )
+        if match_stride < 1:
+            raise ValueError(f"RescoredDetector: match_stride must be >= 1, got {match_stride}")
+        self.match_neighbours, self.match_stride = match_neighbours, match_stride
         self.model = model
         self.support_quantile, self.support_stride = support_quantile, support_stride
         self.support_min_share = support_min_share
@@ -348,12 +379,10 @@ class RescoredDetector(DetectorTransform):
         masks: list[torch.Tensor | None] = [None] * len(c.episodes)
         if pair_mask is not None:
             masks[-2:] = pair_mask
-        out = []
+        sizes = [len(e) for e in c.episodes]
+        per: list[tuple[torch.Tensor, torch.Tensor, bool]] = []
         for r, nov, mask in zip(
-            residual.double().split([len(e) for e in c.episodes]),
-            novelty.split([len(e) for e in c.episodes]),
-            masks,
-            strict=True,
+            residual.double().split(sizes), novelty.split(sizes), masks, strict=True
         ):
             gated = nov < self.gate
             ok = float(gated.double().mean()) >= self.min_share
@@ -361,7 +390,47 @@ class RescoredDetector(DetectorTransform):
                 gated = gated & mask.to(gated.device)
                 ok = ok and float(gated.double().mean()) >= self.support_min_share
             ok = ok and bool(gated.any()) and bool(r[gated].isfinite().all())
-            out.append(r[gated].mean(0) if ok else None)
+            per.append((r, gated, ok))
+        if self.match_neighbours is None:
+            return [r[gated].mean(0) if ok else None for r, gated, ok in per]
+        return self._matched(rows[:, : o + a].double().split(sizes), per)
+
+    def _matched(
+        self,
+        inputs: tuple[torch.Tensor, ...],
+        per: list[tuple[torch.Tensor, torch.Tensor, bool]],
+    ) -> list[torch.Tensor | None]:
+        """Each episode's mean matched residual (None: too few gated; module docstring).
+
+        ``inputs`` are the episodes' (observation, action) rows, ``per`` their residuals,
+        gates and whether they carry evidence. The pool is every ``match_stride``-th
+        gated transition of the reference episodes with evidence; an episode's
+        transitions are matched with the pool's transitions of other episodes only.
+        """
+        assert self.match_neighbours is not None
+        n = self.calibration_episodes
+        pool_x, pool_r, pool_e = [], [], []
+        for e, ((r, gated, ok), x) in enumerate(zip(per[:n], inputs[:n], strict=True)):
+            if ok:
+                idx = gated.nonzero().squeeze(-1)[:: self.match_stride]
+                pool_x.append(x[idx])
+                pool_r.append(r[idx])
+                pool_e.append(torch.full((len(idx),), e, device=idx.device))
+        if not pool_x:
+            return [None] * len(per)
+        px, pr, pe = torch.cat(pool_x), torch.cat(pool_r), torch.cat(pool_e)
+        mean, std = px.mean(0), px.std(0).clamp_min(1e-6)
+        pz = (px - mean) / std
+        out: list[torch.Tensor | None] = []
+        for e, ((r, gated, ok), x) in enumerate(zip(per, inputs, strict=True)):
+            others = int((pe != e).sum())
+            if not ok or others == 0:
+                out.append(None)
+                continue
+            d = torch.cdist((x[gated] - mean) / std, pz)
+            d[:, pe == e] = torch.inf  # its own transitions are not its neighbours
+            nn = d.topk(min(self.match_neighbours, others), largest=False).indices
+            out.append((r[gated] - pr[nn].mean(1)).mean(0))
         return out
 
     def _decide(self, c: RescoredState) -> bool:
