@@ -310,16 +310,25 @@ def test_a_warm_start_replays_its_calibrating_decisions_too() -> None:
 
 
 @pytest.mark.parametrize(
-    ("shifts", "seed"), [("[{at_step: 900, gravity: 3.0}]", 0), ("[]", 3)], ids=["g3", "none"]
+    ("shifts", "seed", "matched"),
+    [
+        ("[{at_step: 900, gravity: 3.0}]", 0, False),
+        ("[]", 3, False),
+        ("[{at_step: 900, gravity: 3.0}]", 0, True),
+        ("[]", 3, True),
+    ],
+    ids=["g3", "none", "g3-matched", "none-matched"],
 )
 def test_a_learning_agents_novelty_raises_no_alarm_and_a_change_does(
-    shifts: str, seed: int, root: str, tmp_path: Path
+    shifts: str, seed: int, matched: bool, root: str, tmp_path: Path
 ) -> None:
     """Model-based SAC learning on the point mass, the detector watching (reference 6, 2
     calibrating decisions). Measured (seeds 0-3; the same with none calibrating): the
     change at 900 flagged at 1,000 (its second episode) in seeds 0-2, missed in 3; with
     no change no alarm in any over 1,200 steps. Seed 3 without a change is where the
-    surprise detector raised its false alarm."""
+    surprise detector raised its false alarm. With matched residuals (10 neighbours) the
+    same: seed 0's change at 1,000 (statistic 26.7; before it at most 1.6), seed 3 none
+    (at most 1.6)."""
     rows = _sac_run(
         root,
         tmp_path,
@@ -328,6 +337,7 @@ def test_a_learning_agents_novelty_raises_no_alarm_and_a_change_does(
         f"run.seed={seed}",
         f"env.shifts={shifts}",
         *SMALL,
+        *(["switching.rescored.match_neighbours=10"] if matched else []),
     )
     alarms = [r["watch/rescored/alarm_at"] for r in rows if "watch/rescored/alarm_at" in r]
     decided = [r for r in rows if r.get("watch/rescored/score", 0.0) > 0]
