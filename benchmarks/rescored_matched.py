@@ -40,6 +40,7 @@ from fastslow.models import GaussianEnsemble
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 from rescored_checkpoints import EPISODE, feed, model_at
+from rescored_oos import nanmax
 
 from fastslow.switching import RescoredDetector
 
@@ -93,7 +94,9 @@ def main() -> None:
         f"--friction {args.friction} --k {args.k} --stride {args.stride}"
         + (" --gate" if args.gate else "")
         + (f" --extra {' '.join(args.extra)}" if args.extra else ""),
-        "# statistic plain (today's, no support gate) / matched; the floor is 4",
+        "# statistic plain / matched, "
+        + ("both with the support gate (0.99)" if args.gate else "no support gate")
+        + "; the floor is 4",
     ]
 
     def out(line: str) -> None:
@@ -112,7 +115,7 @@ def main() -> None:
             matched(m27, rows[stop - (n + 2) * EPISODE : stop], args.k, args.stride, args.gate)
             for stop in range(28000, CHANGE + 1, EPISODE)
         ]
-        top = {k: max(d.get(k, math.nan) for d in stat) for k in ("plain", "matched")}
+        top = {k: nanmax([d.get(k, math.nan) for d in stat]) for k in ("plain", "matched")}
         out(
             f"seed {seed}: stationary 28,000-30,000 (model of 27,500), plain "
             + " ".join(f"{d.get('plain', math.nan):.2f}" for d in stat)

@@ -7,7 +7,8 @@
 30-episode reference with the model of the pair's start. That model was fitted on the
 reference's trained rows but on none of the pair's, so the reference is scored in
 sample and the pair out of sample. The trainer's fixed holdout
-(:meth:`~fastslow.models.EnsembleTrainer.holdout_mask`, 20 % of ``D_real``'s rows) was
+(:meth:`~fastslow.models.EnsembleTrainer.holdout_mask`, 20 % of ``D_real``'s rows at the
+recipes' ``holdout_ratio``; its seed and offset read from each checkpoint) was
 never trained on: scored on its rows only, the reference is out of sample too. This
 replays, on what the checkpoints hold (the layout of ``benchmarks/rescored_support.py``):
 
@@ -52,6 +53,20 @@ CHANGE = 30000
 GRAVITIES = ("4.81", "6.81", "12.81", "14.81")
 DET = RescoredDetector()
 KINDS = ("all", "held-out", "corrected")
+
+
+def nanmax(values: list[float]) -> float:
+    """The largest of ``values`` that is not NaN (NaN if none)."""
+    return max((v for v in values if not math.isnan(v)), default=math.nan)
+
+
+def holdout(ckpt: dict, n: int) -> torch.Tensor:
+    """The first ``n`` rows' fixed-holdout mask, from the checkpoint's trainer state
+    (its ``split_seed`` and ``row_offset``; the recipes' default ratio of 0.2)."""
+    state = ckpt["parts"]["learner"]["trainer"]
+    trainer = EnsembleTrainer(GaussianEnsemble(2, 1, members=2, elites=1))
+    trainer.split_seed, trainer.row_offset = int(state["split_seed"]), int(state["row_offset"])
+    return trainer.holdout_mask(n)
 
 
 def evidence(model: GaussianEnsemble, rows: TensorDictBase) -> tuple[torch.Tensor, torch.Tensor]:
@@ -173,8 +188,7 @@ def main() -> None:
         c30 = CheckpointStore.load(pre / "checkpoints" / "ckpt-000030000.pt")
         m27, m30 = model_at(c27), model_at(c30)
         rows = c30["parts"]["learner"]["d_real"]["rows"]
-        trainer = EnsembleTrainer(GaussianEnsemble(2, 1, members=2, elites=1), split_seed=seed)
-        held = trainer.holdout_mask(len(rows))
+        held = holdout(c30, len(rows))
         out(
             f"seed {seed}: in-sample gap, model of 30,000: "
             + gap(m30, rows[CHANGE - n * EPISODE : CHANGE], held[CHANGE - n * EPISODE : CHANGE])
@@ -188,7 +202,7 @@ def main() -> None:
             out(
                 f"  stationary 28,000-30,000 (model of 27,500), {k:9s}: "
                 + " ".join(f"{v:.2f}" for v in vals)
-                + f"  max {max(vals):.2f}"
+                + f"  max {nanmax(vals):.2f}"
             )
         runs = [(f"gravity={g}", args.gravity, f"gravity={g}-s{seed}") for g in GRAVITIES]
         runs += [
@@ -200,14 +214,15 @@ def main() -> None:
             ck = args.runs / root / run_name / "checkpoints" / "ckpt-000035000.pt"
             if not ck.exists():
                 continue
-            buf = CheckpointStore.load(ck)["parts"]["learner"]["d_real"]["rows"]
+            ck_ = CheckpointStore.load(ck)
+            buf = ck_["parts"]["learner"]["d_real"]["rows"]
             s = slice(CHANGE - n * EPISODE, CHANGE + 2 * EPISODE)
-            h = trainer.holdout_mask(len(buf))
+            h = holdout(ck_, len(buf))
             d = decide(m30, buf[s], h[s])
             out(f"  {name:14s} at 30,500 (model of 30,000): all/ho/hoc {fmt(d)}")
             if name.startswith("gravity"):
                 weakest = {k: min(weakest[k], d.get(k, math.nan)) for k in KINDS}
-        ratio = {k: weakest[k] / max(x.get(k, math.nan) for x in stat) for k in KINDS}
+        ratio = {k: weakest[k] / nanmax([x.get(k, math.nan) for x in stat]) for k in KINDS}
         out(
             "  weakest gravity change / largest stationary: all/ho/hoc "
             + " ".join(f"{ratio[k]:.2f}" for k in KINDS)
@@ -216,10 +231,9 @@ def main() -> None:
         seed, step = (int(x) for x in item.split(":"))
         pre = args.runs / args.pretrain / f"s{seed}"
         m27 = model_at(CheckpointStore.load(pre / "checkpoints" / "ckpt-000027500.pt"))
-        rows = CheckpointStore.load(pre / "checkpoints" / "ckpt-000030000.pt")
-        rows = rows["parts"]["learner"]["d_real"]["rows"]
-        held = EnsembleTrainer(GaussianEnsemble(2, 1, members=2, elites=1), split_seed=seed)
-        held = held.holdout_mask(len(rows))
+        ck_ = CheckpointStore.load(pre / "checkpoints" / "ckpt-000030000.pt")
+        rows = ck_["parts"]["learner"]["d_real"]["rows"]
+        held = holdout(ck_, len(rows))
         s = slice(step - (n + 2) * EPISODE, step)
         out(
             f"seed {seed} pair decided at {step:,} (model of 27,500): all/ho/hoc "

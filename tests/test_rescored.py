@@ -327,8 +327,8 @@ def test_a_learning_agents_novelty_raises_no_alarm_and_a_change_does(
     change at 900 flagged at 1,000 (its second episode) in seeds 0-2, missed in 3; with
     no change no alarm in any over 1,200 steps. Seed 3 without a change is where the
     surprise detector raised its false alarm. With matched residuals (10 neighbours) the
-    same: seed 0's change at 1,000 (statistic 26.7; before it at most 1.6), seed 3 none
-    (at most 1.6)."""
+    same (measured: seed 0's change at 1,000 with statistic 26.7, at most 1.6 before it;
+    seed 3 at most 1.6)."""
     rows = _sac_run(
         root,
         tmp_path,

@@ -68,8 +68,9 @@ of those differences, and the reference's mean and spread are its own episodes' 
 the same way (each against the others). Where only the visited states change, the
 differences stay near zero; a change of dynamics moves them by its bias. Replayed on the
 checkpoints of seeds 25-30, 2 and 4 (``benchmarks/rescored_matched.py``, chosen on: report
-``benchmarks/results/rescored-matched.txt``) it reads seed 2's false-alarm pair 2.29
-instead of 6.28 and leaves the weakest gravity change of those seeds above 5.
+``benchmarks/results/rescored-matched.txt``, with the support gate) it reads seed 2's
+false-alarm pair 3.26 instead of 6.28 and the weakest gravity change of those seeds
+6.46 instead of 5.67.
 
 The evidence per transition is :func:`~fastslow.switching.evidence.residual_evidence`
 (``x = (s' - s, r)``, elites' mean, total variance) with the novelty gate; an episode
