@@ -103,6 +103,28 @@ def gated_means(model: GaussianEnsemble, rows: TensorDictBase) -> torch.Tensor:
     return r[nov < GATE].double().mean(0)
 
 
+def add_run_arguments(ap: argparse.ArgumentParser) -> None:
+    """The run-directory arguments the checkpoint replays share (``--runs``, ``--seeds``
+    and the sweep directories of the pretraining and the changes)."""
+    ap.add_argument("--runs", type=Path, required=True)
+    ap.add_argument("--seeds", type=int, nargs="+", required=True)
+    ap.add_argument("--pretrain", default="fig5_sac_cpu")
+    ap.add_argument("--gravity", default="fig7_sac_cpu")
+    ap.add_argument("--mass", default="fig7_sac_mass")
+    ap.add_argument("--friction", default="fig7_sac_friction")
+
+
+def change_runs(args: argparse.Namespace, seed: int) -> list[tuple[str, Path]]:
+    """``(shift, run directory)`` of the seed's changes at 30,000: four gravities, body
+    mass x1.5, friction x0.5 (the layout of :func:`add_run_arguments`)."""
+    runs = [(f"gravity={g}", args.runs / args.gravity / f"gravity={g}-s{seed}") for g in GRAVITIES]
+    runs += [
+        ("body_mass=1.5", args.runs / args.mass / f"s{seed}"),
+        ("friction=0.5", args.runs / args.friction / f"s{seed}"),
+    ]
+    return runs
+
+
 def logged(run: Path, key: str) -> dict[int, float]:
     """``step -> value`` of one logged metric of the run."""
     out = {}

@@ -39,12 +39,10 @@ from fastslow.experiments.checkpoint import CheckpointStore
 from fastslow.models import GaussianEnsemble
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from rescored_checkpoints import EPISODE, feed, model_at
+from rescored_checkpoints import EPISODE, add_run_arguments, change_runs, feed, model_at
 from rescored_oos import nanmax
 
 from fastslow.switching import RescoredDetector
-
-GRAVITIES = ("4.81", "6.81", "12.81", "14.81")
 
 CHANGE = 30000
 
@@ -74,12 +72,7 @@ def matched(
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--runs", type=Path, required=True)
-    ap.add_argument("--seeds", type=int, nargs="+", required=True)
-    ap.add_argument("--pretrain", default="fig5_sac_cpu")
-    ap.add_argument("--gravity", default="fig7_sac_cpu")
-    ap.add_argument("--mass", default="fig7_sac_mass")
-    ap.add_argument("--friction", default="fig7_sac_friction")
+    add_run_arguments(ap)
     ap.add_argument("--k", type=int, default=10)
     ap.add_argument("--stride", type=int, default=5)
     ap.add_argument("--gate", action="store_true", help="with the support gate on the pair")
@@ -123,14 +116,9 @@ def main() -> None:
             + " ".join(f"{d.get('matched', math.nan):.2f}" for d in stat)
             + f" (max {top['matched']:.2f})"
         )
-        runs = [(f"gravity={g}", args.gravity, f"gravity={g}-s{seed}") for g in GRAVITIES]
-        runs += [
-            ("body_mass=1.5", args.mass, f"s{seed}"),
-            ("friction=0.5", args.friction, f"s{seed}"),
-        ]
         weakest = {k: math.inf for k in top}
-        for name, root, run_name in runs:
-            ck = args.runs / root / run_name / "checkpoints" / "ckpt-000035000.pt"
+        for name, run in change_runs(args, seed):
+            ck = run / "checkpoints" / "ckpt-000035000.pt"
             if not ck.exists():
                 continue
             buf = CheckpointStore.load(ck)["parts"]["learner"]["d_real"]["rows"]

@@ -47,10 +47,9 @@ from fastslow.switching import RescoredDetector
 from fastslow.switching.evidence import residual_evidence
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from rescored_checkpoints import EPISODE, model_at
+from rescored_checkpoints import EPISODE, add_run_arguments, change_runs, model_at
 
 CHANGE = 30000
-GRAVITIES = ("4.81", "6.81", "12.81", "14.81")
 DET = RescoredDetector()
 KINDS = ("all", "held-out", "corrected")
 
@@ -156,12 +155,7 @@ def gap(model: GaussianEnsemble, rows: TensorDictBase, held: torch.Tensor) -> st
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--runs", type=Path, required=True)
-    ap.add_argument("--seeds", type=int, nargs="+", required=True)
-    ap.add_argument("--pretrain", default="fig5_sac_cpu")
-    ap.add_argument("--gravity", default="fig7_sac_cpu")
-    ap.add_argument("--mass", default="fig7_sac_mass")
-    ap.add_argument("--friction", default="fig7_sac_friction")
+    add_run_arguments(ap)
     ap.add_argument("--extra", nargs="*", default=[], help="SEED:STEP stationary decisions")
     ap.add_argument("--out", type=Path)
     args = ap.parse_args()
@@ -204,14 +198,9 @@ def main() -> None:
                 + " ".join(f"{v:.2f}" for v in vals)
                 + f"  max {nanmax(vals):.2f}"
             )
-        runs = [(f"gravity={g}", args.gravity, f"gravity={g}-s{seed}") for g in GRAVITIES]
-        runs += [
-            ("body_mass=1.5", args.mass, f"s{seed}"),
-            ("friction=0.5", args.friction, f"s{seed}"),
-        ]
         weakest = {k: math.inf for k in KINDS}
-        for name, root, run_name in runs:
-            ck = args.runs / root / run_name / "checkpoints" / "ckpt-000035000.pt"
+        for name, run in change_runs(args, seed):
+            ck = run / "checkpoints" / "ckpt-000035000.pt"
             if not ck.exists():
                 continue
             ck_ = CheckpointStore.load(ck)

@@ -47,10 +47,9 @@ from fastslow.switching import RescoredDetector
 from fastslow.switching.rescored import RescoredState
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from rescored_checkpoints import EPISODE, feed, logged, model_at
+from rescored_checkpoints import EPISODE, add_run_arguments, change_runs, feed, logged, model_at
 
 CHANGE = 30000
-GRAVITIES = ("4.81", "6.81", "12.81", "14.81")
 
 
 def live_bar(pretrain: Path) -> tuple[float, bool]:
@@ -79,12 +78,7 @@ def shares(det: RescoredDetector, obs: torch.Tensor, start: int, end: int) -> li
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--runs", type=Path, required=True)
-    ap.add_argument("--seeds", type=int, nargs="+", required=True)
-    ap.add_argument("--pretrain", default="fig5_sac_cpu")
-    ap.add_argument("--gravity", default="fig7_sac_cpu")
-    ap.add_argument("--mass", default="fig7_sac_mass")
-    ap.add_argument("--friction", default="fig7_sac_friction")
+    add_run_arguments(ap)
     ap.add_argument("--quantile", type=float, default=0.99)
     ap.add_argument("--min-share", type=float, default=0.1)
     ap.add_argument("--flip", nargs="*", default=[], help="SEED:STEP pairs to score")
@@ -141,13 +135,7 @@ def main() -> None:
             f"  stationary 28,000-30,000 (model of 27,500): without "
             f"{' '.join(fmt(v) for v in null_off)}; with {' '.join(fmt(v) for v in null_on)}"
         )
-        runs = [(f"gravity={g}", args.gravity, f"gravity={g}-s{seed}") for g in GRAVITIES]
-        runs += [
-            ("body_mass=1.5", args.mass, f"s{seed}"),
-            ("friction=0.5", args.friction, f"s{seed}"),
-        ]
-        for name, root, run_name in runs:
-            run = args.runs / root / run_name
+        for name, run in change_runs(args, seed):
             ck = CheckpointStore.load(run / "checkpoints" / "ckpt-000035000.pt")
             buf = ck["parts"]["learner"]["d_real"]["rows"]
             window = buf[CHANGE - n * EPISODE : CHANGE + 2 * EPISODE]
