@@ -193,6 +193,22 @@ def test_the_replay_counts_a_carried_pretraining_once_and_its_report_is_current(
     assert body == [line for line in out.splitlines() if not line.startswith("#")]
 
 
+@pytest.mark.parametrize(
+    "report", ["persistence-replay-heldout.txt", "bias-separation-persistent-heldout.txt"]
+)
+def test_the_held_out_evidence_reports_are_current(root: str, report: str) -> None:
+    """Each report over ``docs/results/data/evidence_heldout.csv`` is what the command on
+    its first line prints today: evidence added without regenerating it fails here (as
+    ``persistence-combine.txt`` did once, in its own test)."""
+    from test_bias import _report_is_current
+
+    committed = Path(f"{root}/benchmarks/results/{report}").read_text()
+    command = committed.splitlines()[0].removeprefix("# python ").split()
+    evidence = "docs/results/data/evidence_heldout.csv"
+    assert command[0].startswith("benchmarks/") and evidence in command, command
+    _report_is_current(root, report, command[0].removeprefix("benchmarks/"), *command[1:])
+
+
 def test_the_recipe_keys_reach_it_and_it_warm_starts(root: str) -> None:
     """``switching.persistent.*`` builds the detector with those settings; a warm start
     replays its reference and lag (35 episodes at the defaults) and leaves it calibrated."""
