@@ -375,3 +375,48 @@ def test_the_recipe_keys_reach_it_and_bad_ones_are_refused(root: str) -> None:
         load_config(
             f"{root}/recipes/paper/fig7_sac_cpu.yaml", ["switching.rescored.calibration_episodes=5"]
         )
+
+
+def test_the_goal_scoreboard_pairs_each_pretraining_with_its_runs_and_is_current(
+    root: str,
+) -> None:
+    """``benchmarks/goal_scoreboard.py``: a seed passes only with no false alarm in 30,000
+    stationary steps and all four gravity changes within 500; a pretraining pairs with
+    its own batch's runs, live with live and replayed with replayed; a seed missing a
+    gravity is incomplete; the committed report is what the script prints today."""
+    import sys
+
+    from test_bias import _report_is_current
+
+    sys.path.insert(0, f"{root}/benchmarks")
+    try:
+        from goal_scoreboard import family, scoreboard
+    finally:
+        sys.path.pop(0)
+    assert family("fig7_sac_mass_gate/s29") == ("gate", "mass")
+    assert family("fig7_sac_friction/s23") == ("cpu", "friction")
+    assert family("fig7_sac_rerun/gravity=4.81-s2") == ("rerun", "gravity")
+
+    def row(run: str, shift: str, seed: int, delay: str = "", fa: int = 0) -> dict[str, str]:
+        steps = "30000" if shift == "none" else "0"
+        return {"detector": "rescored", "run": run, "shift": shift, "seed": str(seed),
+                "delay_steps": delay, "false_alarms": str(fa), "stationary_steps": steps,
+                "commit": "abcdef0", "calibration": "continued"}  # fmt: skip
+
+    rows = []
+    for seed, fa, late in ((1, 0, "500"), (2, 1, "500"), (3, 0, "750")):
+        rows.append(row(f"fig5_sac_gate/s{seed}", "none", seed, fa=fa))
+        for g in ("4.81", "6.81", "12.81", "14.81"):
+            rows.append(row(f"fig7_sac_gate/gravity={g}-s{seed}", f"gravity={g}", seed,
+                            late if g == "12.81" else "250"))  # fmt: skip
+            # another batch's and a replay's rows of the same seed must not be mixed in
+            rows.append(row(f"fig7_sac_cpu/gravity={g}-s{seed}", f"gravity={g}", seed))
+            rows.append(row(f"fig7_sac_gate/gravity={g}-s{seed} (replay)", f"gravity={g}", seed))
+    rows.append(row("fig5_sac_match/s4", "none", 4))
+    rows.append(row("fig7_sac_match/gravity=4.81-s4", "gravity=4.81", 4, "500"))
+    lines = scoreboard(rows, "rescored", [1, 2, 3, 4])
+    verdicts = [line.rsplit("| ", 1)[1] for line in lines[2:6]]
+    assert verdicts == ["pass", "FAIL", "FAIL", "incomplete"], lines
+    assert lines[-2].endswith("1 of 3 pass; fail: 2, 3"), lines
+    assert lines[-1].endswith("0 of 1 pass; incomplete: 4"), lines
+    _report_is_current(root, "goal-scoreboard.txt", "goal_scoreboard.py")
