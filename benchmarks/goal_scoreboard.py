@@ -11,7 +11,9 @@ false alarms of its stationary pretraining (the row with ``shift`` = ``none``), 
 at each gravity change of the Fig. 7 SAC runs from that pretraining, body mass ×1.5 and
 friction ×0.5 where they ran, and whether the seed meets the goal. A seed with a
 pretraining of fewer than 30,000 stationary steps, or missing a gravity, is "incomplete",
-not a pass.
+not a pass; a pretraining with no change runs (a check re-run) is "pretraining only"
+where it raised no false alarm ("FAIL" where it did), and counts as neither. A seed with
+no pretraining row of the detector says so.
 
 The rows are grouped by the batch they ran in, named by the pretraining's run root (the
 ``run`` column before ``/``), with the configuration each batch ran (``BATCHES``, from the
@@ -100,9 +102,15 @@ def scoreboard(rows: list[dict[str, str]], detector: str, seeds: list[int]) -> l
         if r["detector"] != detector or not r["seed"].isdigit() or int(r["seed"]) not in seeds:
             continue
         suffix, kind = family(r["run"])
-        if kind != "other":
-            key = (int(r["seed"]), suffix, r["run"].endswith(" (replay)"))
-            runs[key][r["shift"] if kind != "pretraining" else "none"] = r
+        # a pretraining is the stationary run of its batch; runs joined with " + " (a
+        # pretraining and a change run replayed as one) belong to no batch here
+        joined = " + " in r["run"]
+        if kind == "other" or joined or (kind == "pretraining") != (r["shift"] == "none"):
+            continue
+        key = (int(r["seed"]), suffix, r["run"].endswith(" (replay)"))
+        if r["shift"] in runs[key]:
+            raise ValueError(f"{r['run']}: a second {detector} row for {key} and {r['shift']}")
+        runs[key][r["shift"]] = r
     lines = [
         f"detector {detector}: rows of detector.csv ((replay): replayed on the logged "
         f"evidence, else live); delays in real steps after the change (miss: not flagged "
@@ -113,16 +121,19 @@ def scoreboard(rows: list[dict[str, str]], detector: str, seeds: list[int]) -> l
     ]
     groups: dict[str, list[tuple[int, str]]] = defaultdict(list)
     for seed in seeds:
-        for (s, *_), shifts in sorted(runs.items(), key=lambda kv: kv[0][1:]):
-            if s != seed or "none" not in shifts:
-                continue
+        mine = [(k, v) for k, v in runs.items() if k[0] == seed and "none" in v]
+        if not mine:
+            lines.append(f"{seed:>4} | no pretraining row of {detector}")
+        for _, shifts in sorted(mine, key=lambda kv: kv[0][1:]):
             pre = shifts["none"]
             root, label = batch_of(pre["run"], pre["commit"])
             if detector != "rescored":
                 label = f"pretrainings under {root}/, {detector} at its defaults"
             grav = [shifts.get(f"gravity={g}") for g in GRAVITIES]
             fa, steps = int(pre["false_alarms"]), int(pre["stationary_steps"])
-            if steps < STATIONARY or any(g is None for g in grav):
+            if steps >= STATIONARY and all(g is None for g in grav):
+                verdict = "pretraining only" if fa == 0 else "FAIL"
+            elif steps < STATIONARY or any(g is None for g in grav):
                 verdict = "incomplete"
             else:
                 fast = all(g["delay_steps"] and int(g["delay_steps"]) <= WITHIN
@@ -138,7 +149,8 @@ def scoreboard(rows: list[dict[str, str]], detector: str, seeds: list[int]) -> l
             groups[label].append((seed, verdict))
     lines.append("per configuration (seeds in the order above):")
     for label, entries in groups.items():
-        named = {v: [str(s) for s, w in entries if w == v] for v in ("FAIL", "incomplete")}
+        kinds = ("FAIL", "incomplete", "pretraining only")
+        named = {v: [str(s) for s, w in entries if w == v] for v in kinds}
         passed = sum(v == "pass" for _, v in entries)
         lines.append(
             f"  {label}: {passed} of {len(entries)} pass"

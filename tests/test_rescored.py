@@ -414,9 +414,14 @@ def test_the_goal_scoreboard_pairs_each_pretraining_with_its_runs_and_is_current
             rows.append(row(f"fig7_sac_gate/gravity={g}-s{seed} (replay)", f"gravity={g}", seed))
     rows.append(row("fig5_sac_match/s4", "none", 4))
     rows.append(row("fig7_sac_match/gravity=4.81-s4", "gravity=4.81", 4, "500"))
-    lines = scoreboard(rows, "rescored", [1, 2, 3, 4])
-    verdicts = [line.rsplit("| ", 1)[1] for line in lines[2:6]]
-    assert verdicts == ["pass", "FAIL", "FAIL", "incomplete"], lines
+    # a pretraining and a change run replayed as one is no batch's pretraining
+    rows.append(row("fig5_sac_match/s4 + fig6_sac_cpu/gravity=6.81-s4", "gravity=6.81", 4))
+    lines = scoreboard(rows, "rescored", [1, 2, 3, 4, 5])
+    verdicts = [line.rsplit("| ", 1)[1] for line in lines[2:7]]
+    assert verdicts == ["pass", "FAIL", "FAIL", "incomplete", "no pretraining row of rescored"]
     assert lines[-2].endswith("1 of 3 pass; fail: 2, 3"), lines
     assert lines[-1].endswith("0 of 1 pass; incomplete: 4"), lines
+    with pytest.raises(ValueError, match="a second rescored row"):
+        twice = row("fig7_sac_gate/gravity=4.81-s1", "gravity=4.81", 1)
+        scoreboard([*rows, twice], "rescored", [1])
     _report_is_current(root, "goal-scoreboard.txt", "goal_scoreboard.py")
