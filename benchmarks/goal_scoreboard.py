@@ -38,6 +38,8 @@ import csv
 from collections import defaultdict
 from pathlib import Path
 
+from figure_rows import seeds as seed_list
+
 GRAVITIES = ("4.81", "6.81", "12.81", "14.81")
 WITHIN = 500
 STATIONARY = 30_000
@@ -53,15 +55,6 @@ BATCHES: dict[tuple[str, str | None], str] = {
     ("fig5_sac_match", None): "default + support gate + matched residuals (k = 10)",
     ("fig5_sac_match31", None): "check: seed 31's pretraining re-run, gate + matched",
 }
-
-
-def seed_list(spec: str) -> list[int]:
-    """``"21-23,2"`` -> ``[21, 22, 23, 2]``."""
-    out: list[int] = []
-    for part in spec.split(","):
-        low, _, high = part.partition("-")
-        out += range(int(low), int(high or low) + 1)
-    return out
 
 
 def batch_of(run: str, commit: str) -> tuple[str, str]:
