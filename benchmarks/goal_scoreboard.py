@@ -6,7 +6,8 @@
 The goal (item 2 of the learned-detector issue): every gravity change of ±3 m/s² or more
 (``gravity=4.81, 6.81, 12.81, 14.81``) flagged within 500 real steps, and no false alarm
 over at least 30,000 stationary steps of a learning agent, in every seed. This script
-reads the live rows of ``detector.csv`` (not a replay) for one detector: per seed, the
+reads the rows of ``detector.csv`` for each detector named (live, or replayed where the
+pretraining's row is a replay; below): per seed, the
 false alarms of its stationary pretraining (the row with ``shift`` = ``none``), the delay
 at each gravity change of the Fig. 7 SAC runs from that pretraining, body mass ×1.5 and
 friction ×0.5 where they ran, and whether the seed meets the goal. A seed with a
