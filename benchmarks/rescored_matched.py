@@ -21,13 +21,16 @@ Decided by :class:`~fastslow.switching.RescoredDetector` itself (``match_neighbo
 ``match_stride``; ``--gate``: with the support gate at 0.99 as well), fed the real
 transitions like ``benchmarks/rescored_support.py``: stationary pairs decided at
 28,000-30,000 with the model of 27,500 (staler than live after the first), the changes at
-30,500 with the model of 30,000 (as live), and pairs named by ``--extra``. Chosen-on seeds
+30,500 with the model of 30,000 (as live), and pairs named by ``--extra``; ``--set
+KEY=VALUE`` passes further detector arguments to both (e.g. ``support_episodes=5``,
+with ``--gate``). Chosen-on seeds
 all: a measurement to decide whether a held-out run is worth it, not a test.
 """
 
 from __future__ import annotations
 
 import argparse
+import json
 import math
 import sys
 from pathlib import Path
@@ -48,11 +51,17 @@ CHANGE = 30000
 
 
 def matched(
-    model: GaussianEnsemble, rows: TensorDictBase, k: int, stride: int, gate: bool = False
+    model: GaussianEnsemble,
+    rows: TensorDictBase,
+    k: int,
+    stride: int,
+    gate: bool = False,
+    extra: dict[str, object] | None = None,
 ) -> dict[str, float]:
     """The pair (the last two episodes of ``rows``) against the 30 before it, decided by
     :class:`~fastslow.switching.RescoredDetector` itself, plain and matched (never
-    alarming: the threshold is infinite). ``gate``: with the support gate (0.99)."""
+    alarming: the threshold is infinite). ``gate``: with the support gate (0.99);
+    ``extra``: further detector arguments (``--set``)."""
     out = {}
     for name, neighbours in (("plain", None), ("matched", k)):
         det = RescoredDetector(
@@ -63,6 +72,7 @@ def matched(
             support_quantile=0.99 if gate else None,
             match_neighbours=neighbours,
             match_stride=stride,
+            **(extra or {}),
         )
         v = feed(det, rows)[-1]
         if not math.isnan(v):
@@ -77,16 +87,21 @@ def main() -> None:
     ap.add_argument("--stride", type=int, default=5)
     ap.add_argument("--gate", action="store_true", help="with the support gate on the pair")
     ap.add_argument("--extra", nargs="*", default=[], help="SEED:STEP pairs (model of 27,500)")
+    ap.add_argument(
+        "--set", nargs="*", default=[], help="KEY=VALUE detector arguments (JSON values)"
+    )
     ap.add_argument("--out", type=Path)
     args = ap.parse_args()
     torch.set_num_threads(1)
+    extra = {k: json.loads(v) for k, _, v in (item.partition("=") for item in args.set)}
     n = RescoredDetector().calibration_episodes
     lines = [
         f"# python benchmarks/rescored_matched.py --seeds {' '.join(map(str, args.seeds))} "
         f"--pretrain {args.pretrain} --gravity {args.gravity} --mass {args.mass} "
         f"--friction {args.friction} --k {args.k} --stride {args.stride}"
         + (" --gate" if args.gate else "")
-        + (f" --extra {' '.join(args.extra)}" if args.extra else ""),
+        + (f" --extra {' '.join(args.extra)}" if args.extra else "")
+        + (f" --set {' '.join(args.set)}" if args.set else ""),
         "# statistic plain / matched, "
         + ("both with the support gate (0.99)" if args.gate else "no support gate")
         + "; the floor is 4",
@@ -105,7 +120,9 @@ def main() -> None:
         c30 = CheckpointStore.load(pre / "checkpoints" / "ckpt-000030000.pt")
         m30, rows = model_at(c30), c30["parts"]["learner"]["d_real"]["rows"]
         stat = [
-            matched(m27, rows[stop - (n + 2) * EPISODE : stop], args.k, args.stride, args.gate)
+            matched(
+                m27, rows[stop - (n + 2) * EPISODE : stop], args.k, args.stride, args.gate, extra
+            )
             for stop in range(28000, CHANGE + 1, EPISODE)
         ]
         top = {k: nanmax([d.get(k, math.nan) for d in stat]) for k in ("plain", "matched")}
@@ -128,6 +145,7 @@ def main() -> None:
                 args.k,
                 args.stride,
                 args.gate,
+                extra,
             )
             out(f"  {name:14s} at 30,500 (model of 30,000): plain / matched {fmt(d)}")
             if name.startswith("gravity"):
@@ -142,7 +160,9 @@ def main() -> None:
         m27 = model_at(CheckpointStore.load(pre / "checkpoints" / "ckpt-000027500.pt"))
         rows = CheckpointStore.load(pre / "checkpoints" / "ckpt-000030000.pt")
         rows = rows["parts"]["learner"]["d_real"]["rows"]
-        d = matched(m27, rows[step - (n + 2) * EPISODE : step], args.k, args.stride, args.gate)
+        d = matched(
+            m27, rows[step - (n + 2) * EPISODE : step], args.k, args.stride, args.gate, extra
+        )
         out(f"seed {seed} pair decided at {step:,} (model of 27,500): plain / matched {fmt(d)}")
     if args.out:
         args.out.write_text("\n".join(lines) + "\n")

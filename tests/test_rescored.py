@@ -160,6 +160,35 @@ def test_the_support_gate_leaves_a_pair_in_unvisited_states_undecided() -> None:
     assert det.alarms == [10] and det.envs[0].support is None  # forgotten after it
 
 
+def test_the_steady_support_leaves_states_few_reference_episodes_visited_undecided() -> None:
+    """Two of the five reference episodes visit a region 6 spreads from the rest (as four
+    of seed 31's thirty spent part of their steps on the cheetah's back), where the pair
+    then shows a bias the reference's visits there did not (that region's evidence: in
+    sample for the reference, out of sample for the pair). With the support gate alone
+    (``support_episodes`` 1) and 2 the pair is inside the support and read as a change;
+    with 3 its states are visited steadily by too few reference episodes, so it is not
+    decided -- and a real shift where every reference episode goes is still flagged."""
+    model = _fitted()
+
+    def run(m: int, kinds: str) -> RescoredDetector:
+        det = RescoredDetector(
+            model, **FIXED, support_quantile=0.99, support_stride=1, support_episodes=m
+        )
+        for i, k in enumerate(kinds):  # n: near 0, f: far, F: far and biased, S: biased
+            at, shift = (6.0 if k in "fF" else 0.0), (0.3 if k in "FS" else 0.0)
+            _replay(det, _episodes(1, seed=20 + i, at=at, shift=shift))
+        return det
+
+    for m in (1, 2):
+        assert run(m, "nnnfnfnFF").alarms == [9]
+    det = run(3, "nnnfnfnFF")
+    assert det.alarms == [] and det.decisions == 1 and det.envs[0].support == 0.0
+    assert run(3, "nnnfnfnSS").alarms == [9]
+    for bad in (0, FIXED["calibration_episodes"] + 1):
+        with pytest.raises(ValueError, match="support_episodes"):
+            RescoredDetector(**{**FIXED, "support_episodes": bad})
+
+
 def _visiting(n: int, far_share: float, seed: int, shift: float = 0.0) -> TensorDict:
     """``n`` episodes of a world whose dynamics the model gets wrong by state: ``s' = s +
     0.1 a + 0.3 tanh(s) + shift`` (the model was fitted without the tanh term), the last
@@ -365,15 +394,24 @@ def test_the_recipe_keys_reach_it_and_bad_ones_are_refused(root: str) -> None:
 
     cfg = load_config(
         f"{root}/recipes/paper/fig7_sac_cpu.yaml",
-        ["switching.rescored.threshold=3.3", "switching.rescored.calibration_episodes=16"],
+        [
+            "switching.rescored.threshold=3.3",
+            "switching.rescored.calibration_episodes=16",
+            "switching.rescored.support_episodes=5",
+        ],
     )
     det = make_detector(cfg, "rescored")
     assert isinstance(det, RescoredDetector)
     assert (det.threshold, det.calibration_episodes, det.min_reference) == (3.3, 16, 15)
+    assert det.support_episodes == 5
     assert det.warm_episodes(250) == 38  # 16 + the pair + 20 calibrating decisions
     with pytest.raises(ConfigError, match="min_reference"):
         load_config(
             f"{root}/recipes/paper/fig7_sac_cpu.yaml", ["switching.rescored.calibration_episodes=5"]
+        )
+    with pytest.raises(ConfigError, match="support_episodes"):
+        load_config(
+            f"{root}/recipes/paper/fig7_sac_cpu.yaml", ["switching.rescored.support_episodes=31"]
         )
 
 

@@ -192,6 +192,14 @@ class RescoredDetectorConfig:
         ge=0,
         le=1,
     )
+    support_episodes: int = _f(
+        1,
+        help="With the support gate, a pair's observation is inside only where observations "
+        "of at least this many distinct reference episodes lie within the gate's radius "
+        "(experimental; 1: the nearest one alone): states the policy visits steadily "
+        "(benchmarks/rescored_dense.py, docs/fast_slow.md).",
+        ge=1,
+    )
     match_neighbours: int | None = _f(
         None,
         help="Matched residuals (experimental; null: off): an episode's evidence is the mean "
@@ -209,15 +217,17 @@ class RescoredDetectorConfig:
     )
 
     def _check(self) -> list[tuple[str, str]]:
-        if self.min_reference > self.calibration_episodes:
-            return [
-                (
-                    "min_reference",
-                    f"{self.min_reference} exceeds calibration_episodes "
-                    f"({self.calibration_episodes})",
+        out = []
+        for name in ("min_reference", "support_episodes"):
+            if getattr(self, name) > self.calibration_episodes:
+                out.append(
+                    (
+                        name,
+                        f"{getattr(self, name)} exceeds calibration_episodes "
+                        f"({self.calibration_episodes})",
+                    )
                 )
-            ]
-        return []
+        return out
 
 
 @dataclass

@@ -163,6 +163,7 @@ WIRING: dict[Callable[..., Any], dict[str, str]] = {
         "support_quantile": "switching.rescored.support_quantile",
         "support_stride": "switching.rescored.support_stride",
         "support_min_share": "switching.rescored.support_min_share",
+        "support_episodes": "switching.rescored.support_episodes",
         "match_neighbours": "switching.rescored.match_neighbours",
         "match_stride": "switching.rescored.match_stride",
     },

@@ -187,6 +187,10 @@ class RescoredDetector(DetectorTransform):
             support_stride)²`` distances per decision).
         support_min_share: With the support gate, a pair episode with a smaller share
             of its transitions both gated and inside the support carries no evidence.
+        support_episodes: With the support gate, a pair's observation is inside only
+            where observations of at least this many distinct reference episodes lie
+            within the gate's radius (1: the nearest one alone, the default). Above 1 it
+            keeps the states the policy visits steadily (module docstring).
         match_neighbours: With a value, matched residuals (module docstring): each
             episode's evidence is the mean over its gated transitions of the residual
             less the mean residual of the ``match_neighbours`` nearest gated reference
@@ -225,6 +229,7 @@ class RescoredDetector(DetectorTransform):
         support_quantile: float | None = None,
         support_stride: int = 5,
         support_min_share: float = 0.1,
+        support_episodes: int = 1,
         match_neighbours: int | None = None,
         match_stride: int = 5,
     ) -> None:
@@ -245,6 +250,12 @@ class RescoredDetector(DetectorTransform):
             raise ValueError(
                 f"RescoredDetector: support_min_share must be in [0, 1], got {support_min_share}"
             )
+        if not 1 <= support_episodes <= calibration_episodes:
+            raise ValueError(
+                f"RescoredDetector: need 1 <= support_episodes <= calibration_episodes, got "
+                f"support_episodes={support_episodes}, calibration_episodes="
+                f"{calibration_episodes}"
+            )
         if support_stride < 1:
             raise ValueError(f"RescoredDetector: support_stride must be >= 1, got {support_stride}")
         if match_neighbours is not None and match_neighbours < 1:
@@ -256,7 +267,7 @@ class RescoredDetector(DetectorTransform):
         self.match_neighbours, self.match_stride = match_neighbours, match_stride
         self.model = model
         self.support_quantile, self.support_stride = support_quantile, support_stride
-        self.support_min_share = support_min_share
+        self.support_min_share, self.support_episodes = support_min_share, support_episodes
         self.calibration_episodes, self.min_reference = calibration_episodes, min_reference
         self.gate, self.min_share, self.threshold = gate, min_share, threshold
         self.calibration_decisions, self.margin = calibration_decisions, margin
@@ -336,7 +347,9 @@ class RescoredDetector(DetectorTransform):
         Observations are standardised per dimension by the reference's; a pair
         observation is inside where its distance to the nearest (strided) reference
         observation is at most the ``support_quantile`` quantile of the reference
-        observations' distances to the nearest one of *another* reference episode.
+        observations' distances to the nearest one of *another* reference episode; with
+        ``support_episodes`` above 1, where observations of at least that many distinct
+        reference episodes lie that near.
         """
         assert self.support_quantile is not None
         o, n = c.obs_dim, self.calibration_episodes
@@ -349,10 +362,16 @@ class RescoredDetector(DetectorTransform):
         )
         within = torch.cdist(z, z).masked_fill_(episode[:, None] == episode[None, :], torch.inf)
         radius = within.min(1).values.quantile(self.support_quantile)
-        return [
-            torch.cdist((e[:, :o].double() - mean) / std, z).min(1).values <= radius
-            for e in c.episodes[n:]
-        ]
+        out = []
+        for e in c.episodes[n:]:
+            near = torch.cdist((e[:, :o].double() - mean) / std, z) <= radius
+            if self.support_episodes == 1:
+                out.append(near.any(1))
+                continue
+            visits = torch.zeros(len(e), len(ref_eps), dtype=torch.long)
+            visits.index_add_(1, episode, near.long())  # near observations per ref episode
+            out.append((visits > 0).sum(1) >= self.support_episodes)
+        return out
 
     def _score(
         self,
