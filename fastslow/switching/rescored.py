@@ -57,6 +57,24 @@ that takes the agent wholly outside the states the reference visited is not deci
 until the reference holds such states; and a false alarm on states the reference did
 visit (seed 2's at 29,750, as SAC began to run) it does not touch.
 
+The steady support (``support_episodes``, with the support gate; 1 by default, which is
+the gate alone; experimental). The gate keeps a pair's state if *one* reference episode
+came near it. On seed 31 four of the 30 reference episodes had spent part of their steps
+with the cheetah on its back, so a pair of two flipped episodes lay inside the support
+and alarmed (23,750, with matched residuals: 16.55 against 8.17). Where few episodes
+went, the model was fitted on few transitions: its error on the reference's own visits
+there (in sample) says little of its error on the pair's (out of sample). With
+``support_episodes = m`` a pair state counts only where observations of at least ``m``
+distinct reference episodes lie within the gate's radius. Replayed exactly on seeds 27
+and 31's pretrainings re-run with a checkpoint after every refit
+(``benchmarks/rescored_dense.py``, report ``benchmarks/results/rescored-dense.txt``;
+chosen on), ``m = 5`` with ``support_min_share = 0.05`` reads that pair 5.22 against
+8.11 and raises no alarm on either seed (``m = 3``: 17.18, the alarm stays); on the
+checkpoints of seeds 2, 4 and 25-36 it moves the gravity changes' statistics at 30,500
+little (``benchmarks/results/rescored-steady.txt``). A change that moves the agent into
+states few reference episodes visited (g = 4.81 on seed 25: 8 % of the change's second
+episode inside at ``m = 5``) is decided on fewer states.
+
 Matched residuals (``match_neighbours``, off by default; experimental). The model's bias
 depends on the state and action, so where the policy starts to visit another part of the
 reference's states, the pair's gated mean moves with no change of dynamics: seed 2's false
