@@ -55,7 +55,8 @@ BATCHES: dict[tuple[str, str | None], str] = {
     ("fig5_sac_gate2", None): "default + support gate (support_quantile=0.99)",
     ("fig5_sac_match", None): "default + support gate + matched residuals (k = 10)",
     ("fig5_sac_match31", None): "check: seed 31's pretraining re-run, gate + matched",
-    ("fig5_sac_dense", None): "check: seed 27's pretraining re-run, gate + matched",
+    ("fig5_sac_dense", None): "check: seed 27's pretraining re-run, gate + matched (its s31 repeats"
+    " fig5_sac_match31/s31; not in the data)",
     ("fig5_sac_steady", None): "gate + matched + steady support (5 episodes, share 0.05)",
 }
 

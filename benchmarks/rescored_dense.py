@@ -20,7 +20,9 @@ and alarm as live.
 
 - **live**: the detector configured as the run's ``switching.rescored`` section; its
   statistics are compared with the logged ``watch/rescored/score`` at every decided step
-  (the largest difference is printed: it checks the replay);
+  (the largest difference is printed), and its decided steps and alarms with the steps
+  where the logged ``watch/rescored/decisions`` and ``alarms`` counts rose: it checks
+  the replay;
 - each ``--variant NAME:KEY=VALUE,...``: the same with those detector arguments changed
   (e.g. ``steady5:support_episodes=5``); none of a variant's decisions changes the run.
 
@@ -111,6 +113,16 @@ def replay(
     return out
 
 
+def stepped(counts: dict[int, float]) -> list[int]:
+    """The steps where a logged running count rose (a decision, an alarm)."""
+    out, last = [], 0.0
+    for step in sorted(counts):
+        if counts[step] > last:
+            out.append(step)
+        last = counts[step]
+    return out
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("runs", type=Path, nargs="+")
@@ -135,6 +147,8 @@ def main() -> None:
         out(f"{run}: checkpoints {steps[0]:,}-{steps[-1]:,} ({len(steps)}); live settings "
             + ", ".join(f"{k}={v}" for k, v in live.items() if v is not None))  # fmt: skip
         scores = logged(run, "watch/rescored/score")
+        counts = logged(run, "watch/rescored/decisions")
+        alarmed = logged(run, "watch/rescored/alarms")
         for name, change in [("live", {}), *variants]:
             decided = replay(rows, models, {**live, **change})
             alarms = [s for s, (_, _, a) in decided.items() if a]
@@ -154,7 +168,10 @@ def main() -> None:
                     (abs(v[0] - scores[s]) for s, v in decided.items() if s in scores),
                     default=math.nan,
                 )
-                text += f"; largest |replay - logged| {diff:.2g}"
+                same = sorted(decided) == stepped(counts) and alarms == stepped(alarmed)
+                text += f"; largest |replay - logged| {diff:.2g}; " + (
+                    "decided steps and alarms as logged" if same else "DECISIONS OR ALARMS DIFFER"
+                )
             for s in args.show:
                 if s in decided:
                     text += f"; at {s:,}: {decided[s][0]:.2f} (threshold {decided[s][1]:.2f})"

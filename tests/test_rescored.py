@@ -160,19 +160,29 @@ def test_the_support_gate_leaves_a_pair_in_unvisited_states_undecided() -> None:
     assert det.alarms == [10] and det.envs[0].support is None  # forgotten after it
 
 
-def test_the_steady_support_leaves_states_few_reference_episodes_visited_undecided() -> None:
+@pytest.mark.parametrize("stride", [1, 2])
+def test_the_steady_support_leaves_states_few_reference_episodes_visited_undecided(
+    stride: int,
+) -> None:
     """Two of the five reference episodes visit a region 6 spreads from the rest (as four
     of seed 31's thirty spent part of their steps on the cheetah's back), where the pair
     then shows a bias the reference's visits there did not (that region's evidence: in
     sample for the reference, out of sample for the pair). With the support gate alone
     (``support_episodes`` 1) and 2 the pair is inside the support and read as a change;
     with 3 its states are visited steadily by too few reference episodes, so it is not
-    decided -- and a real shift where every reference episode goes is still flagged."""
+    decided -- and a real shift where every reference episode goes is still flagged.
+
+    Its one decision at 3 is the pair (far, near) at the 7th episode, against a reference
+    with one far episode: that lone episode's distances to the others set the gate's
+    radius (its 0.99 quantile), wide enough that the far episode reads 70 % inside. The
+    radius is the reference's own spread between episodes, so a mode only one of them
+    visited widens it; the steady support counts episodes within that radius, it does not
+    narrow it."""
     model = _fitted()
 
     def run(m: int, kinds: str) -> RescoredDetector:
         det = RescoredDetector(
-            model, **FIXED, support_quantile=0.99, support_stride=1, support_episodes=m
+            model, **FIXED, support_quantile=0.99, support_stride=stride, support_episodes=m
         )
         for i, k in enumerate(kinds):  # n: near 0, f: far, F: far and biased, S: biased
             at, shift = (6.0 if k in "fF" else 0.0), (0.3 if k in "FS" else 0.0)
@@ -186,7 +196,9 @@ def test_the_steady_support_leaves_states_few_reference_episodes_visited_undecid
     assert run(3, "nnnfnfnSS").alarms == [9]
     for bad in (0, FIXED["calibration_episodes"] + 1):
         with pytest.raises(ValueError, match="support_episodes"):
-            RescoredDetector(**{**FIXED, "support_episodes": bad})
+            RescoredDetector(**{**FIXED, "support_quantile": 0.99, "support_episodes": bad})
+    with pytest.raises(ValueError, match="support gate"):  # nothing to count without it
+        RescoredDetector(**{**FIXED, "support_episodes": 3})
 
 
 def _visiting(n: int, far_share: float, seed: int, shift: float = 0.0) -> TensorDict:
@@ -397,6 +409,7 @@ def test_the_recipe_keys_reach_it_and_bad_ones_are_refused(root: str) -> None:
         [
             "switching.rescored.threshold=3.3",
             "switching.rescored.calibration_episodes=16",
+            "switching.rescored.support_quantile=0.99",
             "switching.rescored.support_episodes=5",
         ],
     )
@@ -412,6 +425,10 @@ def test_the_recipe_keys_reach_it_and_bad_ones_are_refused(root: str) -> None:
     with pytest.raises(ConfigError, match="support_episodes"):
         load_config(
             f"{root}/recipes/paper/fig7_sac_cpu.yaml", ["switching.rescored.support_episodes=31"]
+        )
+    with pytest.raises(ConfigError, match="support gate"):
+        load_config(
+            f"{root}/recipes/paper/fig7_sac_cpu.yaml", ["switching.rescored.support_episodes=3"]
         )
 
 

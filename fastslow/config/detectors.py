@@ -227,6 +227,8 @@ class RescoredDetectorConfig:
                         f"({self.calibration_episodes})",
                     )
                 )
+        if self.support_episodes > 1 and self.support_quantile is None:
+            out.append(("support_episodes", "needs the support gate (a support_quantile)"))
         return out
 
 

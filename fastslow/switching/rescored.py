@@ -59,21 +59,25 @@ visit (seed 2's at 29,750, as SAC began to run) it does not touch.
 
 The steady support (``support_episodes``, with the support gate; 1 by default, which is
 the gate alone; experimental). The gate keeps a pair's state if *one* reference episode
-came near it. On seed 31 four of the 30 reference episodes had spent part of their steps
-with the cheetah on its back, so a pair of two flipped episodes lay inside the support
-and alarmed (23,750, with matched residuals: 16.55 against 8.17). Where few episodes
-went, the model was fitted on few transitions: its error on the reference's own visits
-there (in sample) says little of its error on the pair's (out of sample). With
-``support_episodes = m`` a pair state counts only where observations of at least ``m``
-distinct reference episodes lie within the gate's radius. Replayed exactly on seeds 27
-and 31's pretrainings re-run with a checkpoint after every refit
-(``benchmarks/rescored_dense.py``, report ``benchmarks/results/rescored-dense.txt``;
-chosen on), ``m = 5`` with ``support_min_share = 0.05`` reads that pair 5.22 against
-8.11 and raises no alarm on either seed (``m = 3``: 17.18, the alarm stays); on the
-checkpoints of seeds 2, 4 and 25-36 it moves the gravity changes' statistics at 30,500
-little (``benchmarks/results/rescored-steady.txt``). A change that moves the agent into
-states few reference episodes visited (g = 4.81 on seed 25: 8 % of the change's second
-episode inside at ``m = 5``) is decided on fewer states.
+came near it. On seed 31 four of the 30 reference episodes had spent 41-60 % of their
+steps with the cheetah on its back (a fifth 10 %), so a pair of two flipped episodes lay
+inside the support and alarmed (23,750, with matched residuals: 16.55 against 8.17).
+Where few episodes went, the model was fitted on few transitions: its error on the
+reference's own visits there (in sample) says little of its error on the pair's (out of
+sample). With ``support_episodes = m`` a pair state counts only where observations of at
+least ``m`` distinct reference episodes lie within the gate's radius. The radius itself
+is unchanged: a quantile of the reference's own distances between episodes, so a mode
+that only one reference episode visited widens it. ``m = 5`` with ``support_min_share =
+0.05`` was chosen on the states alone (``benchmarks/rescored_shares.py``, report
+``benchmarks/results/rescored-shares.txt``: seed 31's flipped pair keeps 9.6 % and 12.8 %
+of its states at ``m = 5``, seed 25's change to g = 4.81 8 % of its second episode), then
+checked on the checkpoints of seeds 2, 4 and 25-36 (``rescored-steady.txt``: the gravity
+changes' statistics move by -12 % to +20 %, body mass on seed 28 falls from 17.25 to
+9.84, and seed 28's friction, the only one above 4 before, from 6.94 to 2.63) and
+exactly on seeds 27 and 31's pretrainings re-run with a checkpoint after every refit
+(``benchmarks/rescored_dense.py``, ``rescored-dense.txt``): seed 31's flipped pair reads
+5.22, below the adaptive threshold of 8.11 there but above the floor of 4; no alarm on
+either seed (``m = 3``: 17.18, the alarm stays). All chosen on.
 
 Matched residuals (``match_neighbours``, off by default; experimental). The model's bias
 depends on the state and action, so where the policy starts to visit another part of the
@@ -273,6 +277,11 @@ class RescoredDetector(DetectorTransform):
                 f"RescoredDetector: need 1 <= support_episodes <= calibration_episodes, got "
                 f"support_episodes={support_episodes}, calibration_episodes="
                 f"{calibration_episodes}"
+            )
+        if support_episodes > 1 and support_quantile is None:
+            raise ValueError(
+                f"RescoredDetector: support_episodes={support_episodes} needs the support "
+                f"gate (a support_quantile), got support_quantile=None"
             )
         if support_stride < 1:
             raise ValueError(f"RescoredDetector: support_stride must be >= 1, got {support_stride}")
