@@ -1,7 +1,7 @@
 """Which seeds meet the learned-detector issue's goal, per seed and per configuration.
 
     python benchmarks/goal_scoreboard.py [--data docs/results/data/detector.csv] \
-        [--detector rescored:21-38,2,4 persistent:12-36]
+        [--detector rescored:21-38,2,4 persistent:12-38]
 
 The goal (item 2 of the learned-detector issue): every gravity change of ±3 m/s² or more
 (``gravity=4.81, 6.81, 12.81, 14.81``) flagged within 500 real steps, and no false alarm
@@ -160,9 +160,9 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--data", type=Path, default=Path("docs/results/data/detector.csv"))
     ap.add_argument(
-        "--detector", nargs="+", default=["rescored:21-38,2,4", "persistent:12-36"],
+        "--detector", nargs="+", default=["rescored:21-38,2,4", "persistent:12-38"],
         help="DETECTOR:SEEDS, e.g. rescored:21-38,2,4 (the re-scored detector's held-out "
-        "seeds; 2 and 4 re-run with it live) or persistent:12-36",
+        "seeds; 2 and 4 re-run with it live) or persistent:12-38",
     )  # fmt: skip
     args = ap.parse_args()
     with args.data.open(newline="") as f:
