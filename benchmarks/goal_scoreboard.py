@@ -172,7 +172,7 @@ def main() -> None:
     for i, spec in enumerate(args.detector):
         name, sep, seeds = spec.partition(":")
         if not sep:
-            ap.error(f"--detector {spec!r}: expected DETECTOR:SEEDS, e.g. rescored:21-36")
+            ap.error(f"--detector {spec!r}: expected DETECTOR:SEEDS, e.g. rescored:21-38")
         print(("\n" if i else "") + "\n".join(scoreboard(rows, name, seed_list(seeds))))
 
 
