@@ -77,7 +77,9 @@ changes' statistics move by -12 % to +20 %, body mass on seed 28 falls from 17.2
 exactly on seeds 27 and 31's pretrainings re-run with a checkpoint after every refit
 (``benchmarks/rescored_dense.py``, ``rescored-dense.txt``): seed 31's flipped pair reads
 5.22, below the adaptive threshold of 8.11 there but above the floor of 4; no alarm on
-either seed (``m = 3``: 17.18, the alarm stays). All chosen on.
+either seed (``m = 3``: 17.18, the alarm stays). All chosen on. Held out, live on seeds
+37-38 with gate, matching and ``m = 5`` (``benchmarks/results/rescored-prediction.txt``):
+no false alarm, 8 of 8 gravity changes at 500 steps. Off by default.
 
 Matched residuals (``match_neighbours``, off by default; experimental). The model's bias
 depends on the state and action, so where the policy starts to visit another part of the
