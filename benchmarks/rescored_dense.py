@@ -55,7 +55,7 @@ from rescored_checkpoints import EPISODE, logged
 
 def checkpoints(run: Path) -> dict[int, Path]:
     """``step -> checkpoint file`` of the run."""
-    return {int(p.stem.split("-")[1]): p for p in (run / "checkpoints").glob("ckpt-*.pt")}
+    return {int(p.stem.split("-")[1]): p for p in CheckpointStore(run / "checkpoints").files()}
 
 
 def parse_variant(text: str) -> tuple[str, dict[str, object]]:

@@ -61,11 +61,6 @@ def shares(
     return out
 
 
-def last_checkpoint(run: Path) -> Path:
-    """The run's checkpoint of the latest step."""
-    return max((run / "checkpoints").glob("ckpt-*.pt"), key=lambda p: int(p.stem.split("-")[1]))
-
-
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--runs", type=Path, required=True)
@@ -87,8 +82,8 @@ def main() -> None:
 
     for item in args.pair:
         run, _, step = item.rpartition(":")
-        ck = last_checkpoint(args.runs / run)
-        rows = CheckpointStore.load(ck)["parts"]["learner"]["d_real"]["rows"]
+        latest = CheckpointStore(args.runs / run / "checkpoints").load_latest()
+        rows = latest["parts"]["learner"]["d_real"]["rows"]
         eps = episodes(rows, int(step) - (n + 2) * EPISODE, int(step))
         d = shares(eps, rows["observation"].shape[-1], args.episodes, args.quantile)
         out(f"{run} pair decided at {int(step):,}", d)
